@@ -1,0 +1,73 @@
+"""2D keypoint layouts: OpenPose BODY_25 and COCO-17, and how they map.
+
+``COCO17_IN_BODY25[k]`` is the BODY_25 index of COCO keypoint ``k`` (the
+mapping of ``formats.md``); BODY_25's neck (1) and mid-hip (8) have no COCO
+counterpart and are derived as midpoints of the shoulders and of the hips.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+COCO17 = [
+    "nose", "left_eye", "right_eye", "left_ear", "right_ear",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hip", "right_hip",
+    "left_knee", "right_knee", "left_ankle", "right_ankle",
+]
+
+BODY25 = [
+    "nose", "neck", "right_shoulder", "right_elbow", "right_wrist",
+    "left_shoulder", "left_elbow", "left_wrist", "mid_hip",
+    "right_hip", "right_knee", "right_ankle", "left_hip", "left_knee",
+    "left_ankle", "right_eye", "left_eye", "right_ear", "left_ear",
+    "left_big_toe", "left_small_toe", "left_heel",
+    "right_big_toe", "right_small_toe", "right_heel",
+]
+
+COCO17_IN_BODY25 = [0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11]
+
+LAYOUTS = {"coco17": COCO17, "body25": BODY25}
+
+# Skeleton edges for drawing, as index pairs of each layout.
+EDGES = {
+    "coco17": [
+        (0, 1), (0, 2), (1, 3), (2, 4), (5, 6), (5, 7), (7, 9), (6, 8), (8, 10),
+        (5, 11), (6, 12), (11, 12), (11, 13), (13, 15), (12, 14), (14, 16),
+    ],
+    "body25": [
+        (0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (5, 6), (6, 7), (1, 8), (8, 9),
+        (9, 10), (10, 11), (8, 12), (12, 13), (13, 14), (0, 15), (15, 17),
+        (0, 16), (16, 18), (14, 19), (19, 20), (14, 21), (11, 22), (22, 23), (11, 24),
+    ],
+}
+
+
+def layout_names(layout: str) -> list[str]:
+    try:
+        return LAYOUTS[layout]
+    except KeyError:
+        raise ValueError(f"unknown keypoint layout {layout!r}; known: {sorted(LAYOUTS)}") from None
+
+
+def coco17_to_body25(points: np.ndarray) -> np.ndarray:
+    """(..., 17, C) COCO points to (..., 25, C) BODY_25; missing points are zeros.
+
+    Neck and mid-hip are the midpoints of the shoulders and hips when both are
+    present (confidence, the last channel, taken as the smaller of the two).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    out = np.zeros(points.shape[:-2] + (25, points.shape[-1]))
+    out[..., COCO17_IN_BODY25, :] = points
+    for target, (a, b) in ((1, (5, 6)), (8, (11, 12))):
+        pa, pb = points[..., a, :], points[..., b, :]
+        both = (pa[..., -1] > 0) & (pb[..., -1] > 0)
+        mid = (pa + pb) / 2
+        mid[..., -1] = np.minimum(pa[..., -1], pb[..., -1])
+        out[..., target, :] = np.where(both[..., None], mid, 0.0)
+    return out
+
+
+def body25_to_coco17(points: np.ndarray) -> np.ndarray:
+    """(..., 25, C) BODY_25 points to (..., 17, C) COCO points."""
+    return np.asarray(points)[..., COCO17_IN_BODY25, :]

@@ -1,0 +1,25 @@
+"""Where ContactLab keeps its caches and user settings."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def cache_dir() -> Path:
+    """The cache folder: ``$CONTACTLAB_CACHE_DIR``, else ``~/.cache/contactlab``."""
+    env = os.environ.get("CONTACTLAB_CACHE_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "contactlab"
+
+
+def anny_cache_dir() -> Path:
+    """The folder Anny builds its model cache into (a sub-folder of ours)."""
+    return cache_dir() / "anny"
+
+
+def resources_dir() -> Path:
+    """The package's bundled resources (region tables, demo material)."""
+    return Path(__file__).resolve().parent / "resources"
