@@ -1,0 +1,128 @@
+"""A 3D view of body meshes: one pyvistaqt interactor, camera presets, reset.
+
+Software OpenGL is slow, so anti-aliasing and multi-sampling are off and the
+interactor renders only when asked (no auto-update timer).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from pyvistaqt import QtInteractor
+from PySide6.QtCore import QPoint
+from PySide6.QtGui import QCloseEvent
+from PySide6.QtWidgets import QVBoxLayout, QWidget
+
+pv.global_theme.multi_samples = 0
+pv.global_theme.anti_aliasing = None
+pv.global_theme.smooth_shading = False
+
+BACKGROUND = "#2b2d31"
+
+# name -> (direction from the focal point to the camera, view-up); world is y up, facing +z, left +x.
+CAMERA_PRESETS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "back": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "left": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "right": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "top": ((0.0, 1.0, 0.0), (0.0, 0.0, -1.0)),
+}
+
+
+def faces_to_vtk(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) triangles -> VTK's flat ``[3, a, b, c, ...]`` cell array."""
+    cells = np.empty((len(faces), 4), dtype=np.int64)
+    cells[:, 0] = 3
+    cells[:, 1:] = faces
+    return cells.ravel()
+
+
+def triangle_mesh(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
+    return pv.PolyData(np.asarray(vertices, dtype=np.float32), faces_to_vtk(np.asarray(faces)))
+
+
+class MeshView(QWidget):
+    """A widget holding one 3D renderer; subclasses add meshes."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0)
+        self.plotter.set_background(BACKGROUND)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.plotter)
+        self.preset = "front"
+        self._linked: list[MeshView] = []
+
+    # -- camera ------------------------------------------------------------
+    def set_camera_preset(self, name: str) -> None:
+        """Look at the whole scene from ``name`` (one of :data:`CAMERA_PRESETS`)."""
+        direction, up = CAMERA_PRESETS[name]
+        self.preset = name
+        bounds = np.array(self.plotter.renderer.ComputeVisiblePropBounds())
+        if not np.all(np.isfinite(bounds)) or bounds[0] > bounds[1]:
+            return
+        center = (bounds[0::2] + bounds[1::2]) / 2
+        camera = self.plotter.renderer.GetActiveCamera()
+        camera.SetFocalPoint(*center)
+        camera.SetPosition(*(center + np.array(direction) * 4.0))
+        camera.SetViewUp(*up)
+        self.plotter.renderer.ResetCamera()
+        self.render()
+
+    def reset_camera(self) -> None:
+        """Back to the current preset's framing."""
+        self.set_camera_preset(self.preset)
+
+    def link_camera(self, other: "MeshView") -> None:
+        """Share one camera with ``other``: moving either moves both."""
+        other.plotter.renderer.SetActiveCamera(self.plotter.renderer.GetActiveCamera())
+        self._linked.append(other)
+        other._linked.append(self)
+        for view in (self, other):
+            view.plotter.iren.add_observer("InteractionEvent", view._render_linked)
+        other.render()
+
+    def unlink_cameras(self) -> None:
+        """Give every linked view its own copy of the camera again."""
+        for other in self._linked:
+            camera = other.plotter.renderer.GetActiveCamera()
+            copy = type(camera)()
+            copy.DeepCopy(camera)
+            other.plotter.renderer.SetActiveCamera(copy)
+            other._linked.remove(self)
+            other.render()
+        self._linked.clear()
+
+    def _render_linked(self, *_args) -> None:
+        for view in self._linked:
+            view.render()
+
+    # -- drawing -----------------------------------------------------------
+    def render(self) -> None:  # type: ignore[override]
+        self.plotter.render()
+
+    def world_to_widget(self, point: np.ndarray) -> QPoint:
+        """Where a 3D point appears, in this widget's Qt (y-down) pixel coordinates."""
+        renderer = self.plotter.renderer
+        renderer.SetWorldPoint(float(point[0]), float(point[1]), float(point[2]), 1.0)
+        renderer.WorldToDisplay()
+        x, y, _ = renderer.GetDisplayPoint()
+        ratio = self.plotter.devicePixelRatioF()
+        height = self.plotter.render_window.GetSize()[1]
+        return QPoint(round(x / ratio), round((height - 1 - y) / ratio))
+
+    def widget_to_display(self, pos: QPoint) -> tuple[float, float]:
+        """Qt's y-down widget pixel -> VTK's y-up display pixel."""
+        ratio = self.plotter.devicePixelRatioF()
+        height = self.plotter.render_window.GetSize()[1]
+        return pos.x() * ratio, height - 1 - pos.y() * ratio
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
+        self.close_plotter()
+        super().closeEvent(event)
+
+    def close_plotter(self) -> None:
+        if getattr(self.plotter, "_closed", False):
+            return
+        self.plotter.close()

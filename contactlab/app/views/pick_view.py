@@ -1,0 +1,130 @@
+"""A body in a neutral pose, coloured per face, that reports what is clicked.
+
+A click (press and release within a few pixels, so camera drags do not pick)
+runs a ``vtkCellPicker`` at that screen position (about 2 ms) and emits
+``picked(face, vertex, region)``; moving the mouse emits ``hovered(region)``
+when the region under it changes (-1 off the body). Highlights are drawn by
+rewriting the face-colour array in place: the mesh is added once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import vtk
+from PySide6.QtCore import QEvent, QObject, QPoint, Qt, Signal
+from PySide6.QtWidgets import QWidget
+
+from contactlab.app.views.mesh_view import MeshView, triangle_mesh
+
+CLICK_SLOP_PX = 4
+COLORS = "face_colors"
+
+
+@dataclasses.dataclass(frozen=True)
+class Pick:
+    """One pick: the face hit, its vertex nearest the hit point, and its region."""
+
+    face: int
+    vertex: int
+    region: int
+    position: tuple[float, float, float]
+
+
+class PickView(MeshView):
+    """One person's body to click on; see the module docstring."""
+
+    picked = Signal(int, int, int)
+    hovered = Signal(int)
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._mesh = None
+        self._faces = np.zeros((0, 3), dtype=np.int64)
+        self._face_region = np.zeros(0, dtype=np.int64)
+        self._picker = vtk.vtkCellPicker()
+        self._picker.SetTolerance(0.0005)
+        self._picker.PickFromListOn()
+        self._press: QPoint | None = None
+        self._hovered_region = -1
+        self.plotter.setMouseTracking(True)
+        self.plotter.installEventFilter(self)
+
+    # -- content -------------------------------------------------------------
+    def set_body(self, vertices: np.ndarray, faces: np.ndarray, face_region: np.ndarray,
+                 face_colors: np.ndarray) -> None:
+        """Show one body; ``face_region`` maps faces to the region ids emitted."""
+        self.plotter.clear_actors()
+        self._faces = np.asarray(faces, dtype=np.int64)
+        self._face_region = np.asarray(face_region, dtype=np.int64)
+        self._mesh = triangle_mesh(vertices, self._faces)
+        self._mesh.cell_data[COLORS] = np.asarray(face_colors, dtype=np.uint8)
+        actor = self.plotter.add_mesh(self._mesh, scalars=COLORS, rgb=True, show_scalar_bar=False,
+                                      lighting=True, reset_camera=False)
+        self._picker.InitializePickList()
+        self._picker.AddPickList(actor)
+        self.set_camera_preset(self.preset)
+
+    def set_face_colors(self, face_colors: np.ndarray) -> None:
+        """Recolour every face (``(F, 3)`` uint8), in place, and redraw."""
+        if self._mesh is None:
+            return
+        self._mesh.cell_data[COLORS][:] = face_colors
+        self._mesh.GetCellData().GetArray(COLORS).Modified()
+        self.render()
+
+    @property
+    def face_colors(self) -> np.ndarray:
+        return np.asarray(self._mesh.cell_data[COLORS]) if self._mesh is not None else np.zeros((0, 3), np.uint8)
+
+    def face_center(self, face: int) -> np.ndarray:
+        return np.asarray(self._mesh.points)[self._faces[face]].mean(axis=0)
+
+    def widget_position_of_face(self, face: int) -> QPoint:
+        """Where the centre of ``face`` appears in the interactor widget (Qt pixels)."""
+        return self.world_to_widget(self.face_center(face))
+
+    # -- picking ---------------------------------------------------------------
+    def pick_at(self, pos: QPoint) -> Pick | None:
+        """The face under the widget pixel ``pos`` (Qt coordinates), or None."""
+        if self._mesh is None:
+            return None
+        x, y = self.widget_to_display(pos)
+        self._picker.Pick(x, y, 0.0, self.plotter.renderer)
+        face = int(self._picker.GetCellId())
+        if face < 0:
+            return None
+        hit = np.array(self._picker.GetPickPosition())
+        corners = self._faces[face]
+        nearest = int(corners[np.argmin(np.linalg.norm(np.asarray(self._mesh.points)[corners] - hit, axis=1))])
+        return Pick(face, nearest, int(self._face_region[face]), tuple(hit))
+
+    def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802
+        kind = event.type()
+        if kind == QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
+            self._press = event.position().toPoint()
+        elif kind == QEvent.Type.MouseButtonRelease and event.button() == Qt.MouseButton.LeftButton:
+            self._release(event.position().toPoint())
+        elif kind == QEvent.Type.MouseMove and event.buttons() == Qt.MouseButton.NoButton:
+            self._hover(event.position().toPoint())
+        elif kind == QEvent.Type.Leave:
+            self._set_hovered(-1)
+        return False
+
+    def _release(self, pos: QPoint) -> None:
+        press, self._press = self._press, None
+        if press is None or (pos - press).manhattanLength() > CLICK_SLOP_PX:
+            return
+        pick = self.pick_at(pos)
+        if pick is not None:
+            self.picked.emit(pick.face, pick.vertex, pick.region)
+
+    def _hover(self, pos: QPoint) -> None:
+        pick = self.pick_at(pos)
+        self._set_hovered(-1 if pick is None else pick.region)
+
+    def _set_hovered(self, region: int) -> None:
+        if region != self._hovered_region:
+            self._hovered_region = region
+            self.hovered.emit(region)

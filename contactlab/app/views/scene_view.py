@@ -1,0 +1,81 @@
+"""Both people posed as fitted, correspondences as colours and connecting lines.
+
+Each body is added once; later poses and colours are written into the same
+arrays (points, face colours), and lines are one poly-data replaced per edit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from PySide6.QtWidgets import QWidget
+
+from contactlab.app.views.mesh_view import MeshView, triangle_mesh
+
+COLORS = "face_colors"
+LINE_COLORS = "line_colors"
+
+
+class SceneView(MeshView):
+    """Two posed bodies; ``set_links`` draws the correspondence lines."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._meshes: list[pv.PolyData | None] = [None, None]
+        self._actors: list = [None, None]
+        self._lines_actor = None
+
+    def set_bodies(self, bodies: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+        """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies)."""
+        self.plotter.clear_actors()
+        self._lines_actor = None
+        self._meshes, self._actors = [None, None], [None, None]
+        for index, (vertices, faces, colors) in enumerate(bodies[:2]):
+            mesh = triangle_mesh(vertices, faces)
+            mesh.cell_data[COLORS] = np.asarray(colors, dtype=np.uint8)
+            self._meshes[index] = mesh
+            self._actors[index] = self.plotter.add_mesh(mesh, scalars=COLORS, rgb=True,
+                                                        show_scalar_bar=False, reset_camera=False)
+        self.set_camera_preset(self.preset)
+
+    def set_face_colors(self, index: int, colors: np.ndarray) -> None:
+        mesh = self._meshes[index]
+        if mesh is None:
+            return
+        mesh.cell_data[COLORS][:] = colors
+        mesh.GetCellData().GetArray(COLORS).Modified()
+        self.render()
+
+    def set_vertices(self, index: int, vertices: np.ndarray) -> None:
+        """Move body ``index`` to new vertex positions (a re-fit), in place."""
+        mesh = self._meshes[index]
+        if mesh is None:
+            return
+        mesh.points[:] = vertices
+        mesh.GetPoints().Modified()
+        self.render()
+
+    def set_opacity(self, index: int, opacity: float) -> None:
+        actor = self._actors[index]
+        if actor is not None:
+            actor.GetProperty().SetOpacity(float(opacity))
+            self.render()
+
+    def body_vertices(self, index: int) -> np.ndarray | None:
+        mesh = self._meshes[index]
+        return None if mesh is None else np.asarray(mesh.points)
+
+    def set_links(self, starts: np.ndarray, ends: np.ndarray, colors: np.ndarray) -> None:
+        """Lines from ``starts[i]`` to ``ends[i]`` (N, 3), coloured ``colors`` (N, 3) uint8."""
+        if self._lines_actor is not None:
+            self.plotter.remove_actor(self._lines_actor, render=False)
+            self._lines_actor = None
+        if len(starts):
+            points = np.concatenate([starts, ends]).astype(np.float32)
+            count = len(starts)
+            cells = np.column_stack([np.full(count, 2), np.arange(count), np.arange(count) + count]).ravel()
+            lines = pv.PolyData(points, lines=cells)
+            lines.cell_data[LINE_COLORS] = np.asarray(colors, dtype=np.uint8)
+            self._lines_actor = self.plotter.add_mesh(lines, scalars=LINE_COLORS, rgb=True, line_width=3,
+                                                      show_scalar_bar=False, reset_camera=False, lighting=False)
+        self.render()
