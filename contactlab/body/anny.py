@@ -12,11 +12,14 @@ loads never read are deleted, so the cache stays about 50 MB.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import sys
+import tempfile
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import roma
@@ -24,7 +27,7 @@ import torch
 
 from contactlab import paths
 from contactlab.body.base import BodyOutput
-from contactlab.body.keypoints import BODY25, COCO17
+from contactlab.body.keypoints import BODY25, COCO17, averaging_matrix
 from contactlab.body.params import BodyParams, ParamSpec
 from contactlab.errors import ContactLabError
 
@@ -68,14 +71,52 @@ class _LogRelay(logging.Handler):
         self.callback(f"[{time.monotonic() - self.start:5.1f} s] {record.getMessage()}")
 
 
-def _load_anny(progress: ProgressCallback | None):
-    os.environ.setdefault("WARP_CACHE_PATH", str(paths.cache_dir() / "warp"))
+# Printed by warp's C library on every machine without an NVIDIA driver (ours run on CPU).
+_WARP_NO_DRIVER = b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+
+
+def _init_warp_quietly() -> None:
+    """Initialise warp (which anny uses) without its greeting, module-load lines and no-driver line.
+
+    Anny's modules call ``wp.init()`` at import; initialising first, quietly,
+    makes those calls no-ops.
+    """
     try:
         import warp
-
-        warp.config.quiet = True
     except ImportError:
-        pass
+        return
+    warp.config.log_level = getattr(warp, "LOG_WARNING", 30)  # warp >= 1.10; older ones used config.quiet
+    warp.config.quiet = True
+    with _without_warp_driver_warning():
+        warp.init()
+
+
+@contextlib.contextmanager
+def _without_warp_driver_warning() -> Iterator[None]:
+    """Hide warp's no-CUDA-driver line (a C fprintf to fd 2); other stderr output is replayed."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            captured.seek(0)
+            rest = [line for line in captured.read().splitlines(keepends=True) if not line.startswith(_WARP_NO_DRIVER)]
+            if rest:
+                sys.stderr.write(b"".join(rest).decode(errors="replace"))
+
+
+def _load_anny(progress: ProgressCallback | None):
+    os.environ.setdefault("WARP_CACHE_PATH", str(paths.cache_dir() / "warp"))
+    _init_warp_quietly()
     import anny
     import anny.paths
 
@@ -126,10 +167,11 @@ class AnnyBody:
         self._to_world = _TO_WORLD.to(device=self.device, dtype=dtype)
         regressor = anny.KeypointsRegressor.coco(self._model)
         self._keypoint_labels = list(regressor.labels)
-        self._keypoint_weights = regressor.regression_weights.to(device=self.device, dtype=dtype)
-        self._layout_rows = {
-            "coco17": [self._keypoint_labels.index(n) for n in COCO17],
-            "body25": self._body25_recipe(),
+        regressor_weights = regressor.regression_weights.to(device=self.device, dtype=dtype)
+        # Keypoint layouts as (K, V) vertex weights: layout averaging x Anny's regressor.
+        self._layout_weights = {
+            layout: (averaging_matrix(names, self._keypoint_labels).to(self.device, dtype) @ regressor_weights)
+            for layout, names in (("coco17", COCO17), ("body25", BODY25))
         }
 
     # -- interface -------------------------------------------------------
@@ -171,25 +213,19 @@ class AnnyBody:
 
     __call__ = forward
 
-    def keypoints(self, vertices: torch.Tensor, layout: str) -> torch.Tensor:
-        """(B, K, 3) keypoints regressed from vertices (Anny's COCO regressor)."""
-        base = torch.einsum("kv,bvc->bkc", self._keypoint_weights, vertices)
-        if layout == "coco17":
-            return base[:, self._layout_rows["coco17"]]
-        if layout == "body25":
-            rows = self._layout_rows["body25"]
-            return torch.stack([base[:, idx].mean(dim=1) for idx in rows], dim=1)
-        raise ContactLabError(f"unknown keypoint layout {layout!r} (known: coco17, body25)")
+    def keypoints(self, output: BodyOutput | torch.Tensor, layout: str) -> torch.Tensor:
+        """(B, K, 3) keypoints regressed from vertices (Anny's COCO regressor).
+
+        ``output`` is the BodyOutput of :meth:`forward`; a (B, V, 3) vertex
+        tensor is still accepted (the interface's former signature).
+        """
+        weights = self._layout_weights.get(layout)
+        if weights is None:
+            raise ContactLabError(f"unknown keypoint layout {layout!r} (known: coco17, body25)")
+        vertices = output.vertices if isinstance(output, BodyOutput) else output
+        return torch.einsum("kv,bvc->bkc", weights, vertices)
 
     # -- helpers ---------------------------------------------------------
-    def _body25_recipe(self) -> list[list[int]]:
-        """For each BODY_25 point, the regressor rows whose mean gives it."""
-        derived = {"neck": ["left_shoulder", "right_shoulder"], "mid_hip": ["left_hip", "right_hip"]}
-        return [
-            [self._keypoint_labels.index(n) for n in derived.get(name, [name])]
-            for name in BODY25
-        ]
-
     def neutral_vertices(self) -> np.ndarray:
         """(V, 3) vertices at rest pose and average phenotype, in the world frame."""
         with torch.no_grad():

@@ -53,6 +53,14 @@ class BodyModel(Protocol):
 
     def forward(self, params: BodyParams) -> BodyOutput: ...
 
-    def keypoints(self, vertices: torch.Tensor, layout: str) -> torch.Tensor:
-        """(B, K, 3) 3D keypoints of ``layout`` (``"coco17"`` or ``"body25"``)."""
+    def neutral_vertices(self) -> np.ndarray:
+        """(V, 3) vertices at rest pose and the model's neutral shape."""
+        ...
+
+    def keypoints(self, output: BodyOutput, layout: str) -> torch.Tensor:
+        """(B, K, 3) 3D keypoints of ``layout`` (``"coco17"`` or ``"body25"``).
+
+        Takes the whole :class:`BodyOutput` of :meth:`forward`: Anny regresses
+        keypoints from vertices, SMPL-X takes them from its joints.
+        """
         ...

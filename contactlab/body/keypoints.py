@@ -8,6 +8,7 @@ counterpart and are derived as midpoints of the shoulders and of the hips.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 COCO17 = [
     "nose", "left_eye", "right_eye", "left_ear", "right_ear",
@@ -28,6 +29,9 @@ BODY25 = [
 COCO17_IN_BODY25 = [0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11]
 
 LAYOUTS = {"coco17": COCO17, "body25": BODY25}
+
+# Keypoints a model may lack, given as the mean of others (BODY_25's neck and mid-hip).
+DERIVED = {"neck": ("left_shoulder", "right_shoulder"), "mid_hip": ("left_hip", "right_hip")}
 
 # Skeleton edges for drawing, as index pairs of each layout.
 EDGES = {
@@ -71,3 +75,19 @@ def coco17_to_body25(points: np.ndarray) -> np.ndarray:
 def body25_to_coco17(points: np.ndarray) -> np.ndarray:
     """(..., 25, C) BODY_25 points to (..., 17, C) COCO points."""
     return np.asarray(points)[..., COCO17_IN_BODY25, :]
+
+
+def averaging_matrix(names: list[str], source_names: list[str]) -> torch.Tensor:
+    """(K, S) weights giving each keypoint of ``names`` from ``source_names`` points.
+
+    A :data:`DERIVED` keypoint is always the mean of its sources (so BODY_25's
+    neck means the same for every model and for 2D data converted from COCO,
+    even where a model has its own "neck" joint); others copy the point of
+    the same name. ``keypoints = einsum("ks,bsc->bkc", W, points)``.
+    """
+    weights = torch.zeros(len(names), len(source_names), dtype=torch.float64)
+    for row, name in enumerate(names):
+        sources = DERIVED.get(name, (name,))
+        for source in sources:
+            weights[row, source_names.index(source)] = 1.0 / len(sources)
+    return weights
