@@ -1,0 +1,96 @@
+"""``contactlab import``, ``contactlab export`` and ``contactlab status``: projects on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable
+
+from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
+from contactlab.io.formats import IMPORT_FORMATS
+
+MAX_LISTED = 10
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project")
+    imp.add_argument("project", help="project folder (created when it does not exist)")
+    imp.add_argument("source", help="file or folder to import")
+    imp.add_argument("--format", required=True, choices=IMPORT_FORMATS, help="format of SOURCE")
+    imp.add_argument("--images", metavar="DIR", help="folder of the images (keypoint and annotation formats)")
+    imp.add_argument("--copy-images", action="store_true", help="copy the images into PROJECT/images/")
+    imp.add_argument("--body-model", default="anny", help="body model of a new project (default anny)")
+    imp.set_defaults(func=run_import)
+
+    exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes")
+    exp.add_argument("project", help="project folder")
+    exp.add_argument("out", help="output folder")
+    exp.add_argument("--format", required=True, metavar="F[,F...]",
+                     help=f"one or more of {', '.join(EXPORT_FORMATS)}, comma-separated")
+    exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes")
+    exp.add_argument("--model-path", help="folder of the SMPL-X model files (for smplx fits)")
+    exp.set_defaults(func=run_export)
+
+    status = subparsers.add_parser("status", help="count a project's items by status")
+    status.add_argument("project", help="project folder")
+    status.set_defaults(func=run_status)
+
+
+def _bar_factory(label: str, total: int) -> Callable[[int], None]:
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="item", file=sys.stderr, leave=False)
+    return bar.update
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from contactlab.io.importer import copy_images, read_source
+    from contactlab.io.store import Project
+
+    with Project.open_or_create(args.project, body_model=args.body_model) as project:
+        batch = read_source(project, args.source, args.format, args.images)
+        if args.copy_images:
+            copy_images(project, batch, _bar_factory("copy images", len(batch.items)))
+        stats = project.import_batch(batch, _bar_factory("import", len(batch.items)))
+        print(f"imported {args.source} ({args.format}) into {args.project}: {stats['items']} new items, "
+              f"{stats['persons']} persons, {stats['pairs']} pairs")
+        _report_missing(batch.missing_images)
+    return 0
+
+
+def _report_missing(missing: list[str]) -> None:
+    if not missing:
+        return
+    listed = ", ".join(missing[:MAX_LISTED]) + (" ..." if len(missing) > MAX_LISTED else "")
+    print(f"warning: {len(missing)} image(s) missing: {listed}", file=sys.stderr)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from contactlab.io.export import export_project, parse_formats
+    from contactlab.io.store import Project
+
+    formats = parse_formats(args.format)
+    with Project.open(args.project) as project:
+        written = export_project(project, args.out, formats, progress=_bar_factory,
+                                 mesh_format=args.mesh_format, model_path=args.model_path)
+    print(f"exported {', '.join(formats)} of {args.project} to {args.out}: {len(written)} file(s)")
+    return 0
+
+
+def run_status(args: argparse.Namespace) -> int:
+    from contactlab.io.store import Project
+
+    with Project.open(args.project) as project:
+        counts = project.counts()
+        missing = len(project.missing_images())
+        print(f"project {args.project}: body model {project.body_model}, schema {project.schema_version}")
+    print(f"items: {counts['items']} ({missing} without image file)")
+    for status, count in counts["items_by_status"].items():
+        print(f"  {status}: {count}")
+    print(f"persons: {counts['persons']}")
+    print(f"pairs: {counts['pairs']}, correspondences: {counts['correspondences']}, fits: {counts['fits']}")
+    for status, count in counts["pairs_by_review"].items():
+        print(f"  review {status}: {count}")
+    for contact_class, count in counts["pairs_by_class"].items():
+        print(f"  contact class {contact_class}: {count}")
+    return 0

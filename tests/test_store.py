@@ -1,0 +1,153 @@
+"""The project store: edits, history and undo, schema migrations, reopening."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+from contactlab.annotate.signature import Correspondence, PairAnnotation
+from contactlab.errors import ContactLabError
+from contactlab.io import store
+from contactlab.io.store import Project
+
+
+@pytest.fixture
+def project(tmp_path):
+    with Project.create(tmp_path / "proj", actor="tester") as p:
+        yield p
+
+
+def _pair(project: Project) -> int:
+    item = project.add_item("img", "images/img.png", 640, 480)
+    project.add_person(item, box=[0, 0, 10, 10])
+    project.add_person(item, box=[5, 5, 20, 20])
+    return project.add_pair(item, PairAnnotation(0, 1, description="person A hugs person B"))
+
+
+def test_create_open_and_wal(tmp_path):
+    Project.create(tmp_path / "p").close()
+    with Project.open(tmp_path / "p") as p:
+        assert p.body_model == "anny"
+        assert p.schema_version == store.SCHEMA_VERSION
+        assert p._db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    with pytest.raises(ContactLabError, match="already exists"):
+        Project.create(tmp_path / "p")
+    with pytest.raises(ContactLabError, match="not a ContactLab project"):
+        Project.open(tmp_path / "nothing")
+
+
+def test_edits_persist_across_reopen(project, tmp_path):
+    pair_id = _pair(project)
+    project.add_correspondence(pair_id, Correspondence(3, 4, 10, 20, 1, 2))
+    project.set_contact_class(pair_id, 1)
+    project.close()
+    with Project.open(tmp_path / "proj") as again:
+        annotation = again.annotation(pair_id)
+        assert annotation.contact_class == 1
+        assert annotation.correspondences == (Correspondence(3, 4, 10, 20, 1, 2),)
+        assert annotation.description == "person A hugs person B"
+
+
+def test_history_rebuilds_undo_stack_after_restart(project, tmp_path):
+    pair_id = _pair(project)
+    project.add_correspondence(pair_id, Correspondence(1, 2))
+    project.add_correspondence(pair_id, Correspondence(5, 6, 7, 8))
+    project.close()
+    with Project.open(tmp_path / "proj") as again:
+        done, undone = again.undo_stack(pair_id)
+        assert [e.action for e in done] == ["pair.add", "pair.add_correspondence", "pair.add_correspondence"]
+        assert undone == []
+        again.revert(done[-1])
+        assert again.annotation(pair_id).correspondences == (Correspondence(1, 2),)
+    with Project.open(tmp_path / "proj") as third:
+        done, undone = third.undo_stack(pair_id)
+        assert len(done) == 2 and len(undone) == 1
+        third.apply(undone[-1])
+        assert len(third.annotation(pair_id).correspondences) == 2
+        assert third.history(pair_id)[-1].actor == "tester" or third.history(pair_id)[-1].action == "redo"
+
+
+def test_revert_refuses_when_changed_since(project):
+    pair_id = _pair(project)
+    first = project.add_correspondence(pair_id, Correspondence(1, 2))
+    project.add_correspondence(pair_id, Correspondence(3, 4))
+    with pytest.raises(ContactLabError, match="changed since"):
+        project.revert(first)
+
+
+def test_undo_of_pair_creation_deletes_it(project):
+    pair_id = _pair(project)
+    done, _ = project.undo_stack(pair_id)
+    project.revert(done[0])
+    with pytest.raises(ContactLabError, match="no pair"):
+        project.pair(pair_id)
+    project.apply(done[0])
+    assert project.pair(pair_id).annotation.person_b == 1
+
+
+def test_invalid_edits_are_refused_and_leave_nothing(project):
+    pair_id = _pair(project)
+    before = len(project.history())
+    with pytest.raises(ContactLabError, match="out of range"):
+        project.add_correspondence(pair_id, Correspondence(1, 2, 99999, 3))
+    with pytest.raises(ContactLabError, match="region id"):
+        Correspondence(75, 1)
+    with pytest.raises(ContactLabError, match="not 0, 1 or 2"):
+        project.set_contact_class(pair_id, 3)
+    with pytest.raises(ContactLabError, match="not one of"):
+        project.review(pair_id, "great")
+    assert len(project.history()) == before
+    assert project.annotation(pair_id).correspondences == ()
+
+
+def test_review_and_item_status(project):
+    pair_id = _pair(project)
+    project.review(pair_id, "needs_changes", "left hand is wrong", reviewer="rev")
+    project.review(pair_id, "accepted")
+    assert project.pair(pair_id).review_status == "accepted"
+    assert [r.status for r in project.reviews(pair_id)] == ["needs_changes", "accepted"]
+    item_id = project.pair(pair_id).item_id
+    project.set_item_status(item_id, "reviewed")
+    assert project.counts()["items_by_status"] == {"reviewed": 1}
+
+
+def test_fits_keep_kind_and_acceptance(project):
+    from contactlab.body.params import BodyParams
+    import torch
+
+    pair_id = _pair(project)
+    params = BodyParams("anny", "1", torch.zeros(1, 3), torch.ones(1, 3), torch.zeros(1, 4, 3), torch.full((1, 6), 0.5))
+    fit_id = project.add_fit(pair_id, {0: params, 1: params}, {"pcc": 0.5})
+    project.add_fit(pair_id, {0: params, 1: params}, kind="reference")
+    project.set_fit_accepted(fit_id)
+    fits = project.fits(pair_id, kind="fit")
+    assert len(fits) == 1 and fits[0].accepted and fits[0].metrics == {"pcc": 0.5}
+    assert BodyParams.from_dict(fits[0].params["1"]).transl.tolist() == [[1.0, 1.0, 1.0]]
+    assert [f.kind for f in project.fits(pair_id)] == ["fit", "reference"]
+    nan = params.replace(transl=torch.full((1, 3), float("nan")))
+    with pytest.raises(ContactLabError, match="NaN"):
+        project.add_fit(pair_id, {0: nan, 1: params})
+
+
+def test_migration_from_version_1(tmp_path):
+    folder = tmp_path / "old"
+    folder.mkdir()
+    connection = store._connect(folder / store.DB_NAME)
+    store._migrate(connection, folder, initial_meta={"body_model": "anny", "created": "0"}, target=1)
+    connection.execute("INSERT INTO items (name, status, extra, created, updated) VALUES ('x', 'todo', '{}', 0, 0)")
+    connection.execute("INSERT INTO pairs (item_id, person_a, person_b, created, updated) VALUES (1, 0, 1, 0, 0)")
+    connection.close()
+    with Project.open(folder) as p:
+        assert p.schema_version == store.SCHEMA_VERSION
+        assert p.pairs()[0].review_status == "unreviewed"
+        assert p.fits(1) == []
+
+
+def test_newer_schema_is_refused(tmp_path):
+    Project.create(tmp_path / "p").close()
+    connection = sqlite3.connect(tmp_path / "p" / store.DB_NAME)
+    connection.execute(f"PRAGMA user_version = {store.SCHEMA_VERSION + 1}")
+    connection.close()
+    with pytest.raises(ContactLabError, match="newer ContactLab"):
+        Project.open(tmp_path / "p")
