@@ -36,22 +36,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     status.set_defaults(func=run_status)
 
 
-def _bar_factory(label: str, total: int) -> Callable[[int], None]:
-    from tqdm import tqdm
+class _Bars:
+    """tqdm progress bars on stderr, made on demand by the store and exporters, closed at the end."""
 
-    bar = tqdm(total=total, desc=label, unit="item", file=sys.stderr, leave=False)
-    return bar.update
+    def __init__(self) -> None:
+        self.bars: list = []
+
+    def __call__(self, label: str, total: int) -> Callable[[int], None]:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=label, unit="item", file=sys.stderr, leave=False)
+        self.bars.append(bar)
+        return bar.update
+
+    def close(self) -> None:
+        for bar in self.bars:
+            bar.close()
 
 
 def run_import(args: argparse.Namespace) -> int:
     from contactlab.io.importer import copy_images, read_source
     from contactlab.io.store import Project
 
+    bars = _Bars()
     with Project.open_or_create(args.project, body_model=args.body_model) as project:
         batch = read_source(project, args.source, args.format, args.images)
         if args.copy_images:
-            copy_images(project, batch, _bar_factory("copy images", len(batch.items)))
-        stats = project.import_batch(batch, _bar_factory("import", len(batch.items)))
+            copy_images(project, batch, bars("copy images", len(batch.items)))
+        stats = project.import_batch(batch, bars("import", len(batch.items)))
+        bars.close()
         print(f"imported {args.source} ({args.format}) into {args.project}: {stats['items']} new items, "
               f"{stats['persons']} persons, {stats['pairs']} pairs")
         _report_missing(batch.missing_images)
@@ -70,9 +83,11 @@ def run_export(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
     formats = parse_formats(args.format)
+    bars = _Bars()
     with Project.open(args.project) as project:
-        written = export_project(project, args.out, formats, progress=_bar_factory,
+        written = export_project(project, args.out, formats, progress=bars,
                                  mesh_format=args.mesh_format, model_path=args.model_path)
+    bars.close()
     print(f"exported {', '.join(formats)} of {args.project} to {args.out}: {len(written)} file(s)")
     return 0
 
