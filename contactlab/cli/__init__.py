@@ -16,7 +16,7 @@ from contactlab import __version__
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
-COMMAND_MODULES = ["info", "cache", "body", "project"]
+COMMAND_MODULES = ["info", "cache", "body", "project", "app"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
-    if not argv and "open" in COMMAND_MODULES:
+    if not argv and "app" in COMMAND_MODULES:  # the app module adds `open`
         argv = ["open"]
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -18,6 +18,7 @@ pv.global_theme.anti_aliasing = None
 pv.global_theme.smooth_shading = False
 
 BACKGROUND = "#2b2d31"
+PRESET_ZOOM = 1.3  # VTK's reset leaves wide margins
 
 # name -> (direction from the focal point to the camera, view-up); world is y up, facing +z, left +x.
 CAMERA_PRESETS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
@@ -68,6 +69,8 @@ class MeshView(QWidget):
         camera.SetPosition(*(center + np.array(direction) * 4.0))
         camera.SetViewUp(*up)
         self.plotter.renderer.ResetCamera()
+        camera.Zoom(PRESET_ZOOM)
+        self.plotter.renderer.ResetCameraClippingRange()
         self.render()
 
     def reset_camera(self) -> None:

@@ -1,0 +1,49 @@
+"""Loads the body model and region scheme off the GUI thread.
+
+The first load builds Anny's cache (a minute or more); the window stays
+responsive and shows the loader's progress lines in its status bar.
+"""
+
+from __future__ import annotations
+
+from PySide6.QtCore import QObject, QThread, Signal
+
+
+class BodyLoader(QObject):
+    """Runs in a worker thread; emits ``loaded(model, scheme)`` or ``failed(message)``."""
+
+    progress = Signal(str)
+    loaded = Signal(object, object)
+    failed = Signal(str)
+
+    def __init__(self, model_name: str) -> None:
+        super().__init__()
+        self.model_name = model_name
+
+    def run(self) -> None:
+        try:
+            from contactlab.annotate.regions import load_region_scheme
+            from contactlab.body import anny as anny_body
+            from contactlab.body import load_body_model
+
+            if self.model_name == "anny" and not anny_body.cache_is_built():
+                self.progress.emit("Building the body model cache (first use, 1-3 minutes)...")
+            else:
+                self.progress.emit("Loading the body model...")
+            model = load_body_model(self.model_name)
+            scheme = load_region_scheme(self.model_name)
+        except Exception as exc:  # shown in a dialog; the window keeps running
+            self.failed.emit(str(exc))
+            return
+        self.loaded.emit(model, scheme)
+
+
+def start_in_thread(worker: QObject, parent: QObject) -> QThread:
+    """Move ``worker`` to a new thread owned by ``parent`` and call its ``run`` there."""
+    thread = QThread(parent)
+    worker.moveToThread(thread)
+    thread.started.connect(worker.run)
+    for signal in (worker.loaded, worker.failed):
+        signal.connect(thread.quit)
+    thread.start()
+    return thread

@@ -1,0 +1,104 @@
+"""What the window shows of one item, read from the project (no Qt).
+
+:func:`load_item` gathers an item's image, persons and pairs;
+:func:`posed_bodies` turns a stored fit into vertices per person;
+:func:`project_to_image` maps vertices to pixels with the item's camera.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import torch
+
+from contactlab.annotate.signature import PairAnnotation
+from contactlab.body.params import BodyParams
+from contactlab.io.store import Fit, Item, Pair, Person, Project
+
+PERSON_COLORS = [(255, 120, 60), (70, 170, 255), (120, 220, 90), (230, 90, 220), (240, 210, 60), (90, 230, 220)]
+ROLE_COLORS = {"A": (255, 120, 60), "B": (70, 170, 255)}
+
+
+@dataclasses.dataclass
+class ItemData:
+    """One item as shown: its image (H, W, 3 uint8 or None), persons and pairs."""
+
+    item: Item
+    image: np.ndarray | None
+    persons: list[Person]
+    pairs: list[Pair]
+
+    def person(self, idx: int) -> Person | None:
+        return next((p for p in self.persons if p.idx == idx), None)
+
+    def pair_of(self, person_a: int, person_b: int) -> Pair | None:
+        """The stored pair made of these two persons, in either order."""
+        wanted = {person_a, person_b}
+        return next((p for p in self.pairs if {p.annotation.person_a, p.annotation.person_b} == wanted), None)
+
+
+class ProjectPairStore:
+    """The controller's :class:`~contactlab.app.controller.PairStore` on a :class:`Project`."""
+
+    def __init__(self, project: Project) -> None:
+        self.project = project
+
+    def load_pair(self, pair_key: int) -> PairAnnotation:
+        return self.project.annotation(pair_key)
+
+    def save_pair(self, pair_key: int, annotation: PairAnnotation, action: str) -> None:
+        self.project.update_annotation(pair_key, lambda _: annotation, f"app: {action}")
+
+
+def load_image(path) -> np.ndarray | None:
+    from PIL import Image
+
+    if path is None or not path.is_file():
+        return None
+    with Image.open(path) as image:
+        return np.asarray(image.convert("RGB"))
+
+
+def load_item(project: Project, item_id: int) -> ItemData:
+    item = project.item(item_id)
+    return ItemData(item, load_image(project.image_path(item)), project.persons(item_id), project.pairs(item_id))
+
+
+def current_fit(project: Project, pair_id: int) -> Fit | None:
+    """The newest accepted fit, else the newest fit, else the newest reference bodies."""
+    fits = project.fits(pair_id, "fit")
+    accepted = [f for f in fits if f.accepted]
+    for candidates in (accepted, fits, project.fits(pair_id, "reference")):
+        if candidates:
+            return candidates[-1]
+    return None
+
+
+def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
+    """Vertices (V, 3) of each person of ``fit``, keyed by person id in the image."""
+    ids = sorted(fit.params, key=int)
+    params = BodyParams.cat([BodyParams.from_dict(fit.params[i], expect=model.spec) for i in ids])
+    with torch.no_grad():
+        vertices = model.forward(params.to(model.device, model.dtype)).vertices.cpu().numpy()
+    return {int(i): vertices[k] for k, i in enumerate(ids)}
+
+
+def camera_matrix(item: Item, image_shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """The item's 3x3 intrinsics: ``extra["camera"]`` (fx, fy, cx, cy), else the fitter's default."""
+    from contactlab.fit.camera import Camera
+
+    camera: Any = item.extra.get("camera") if isinstance(item.extra, dict) else None
+    if isinstance(camera, dict):
+        return Camera.from_dict(camera).matrix
+    width, height = item.width, item.height
+    if (not width or not height) and image_shape is not None:
+        height, width = image_shape[:2]
+    return Camera.default(width, height).matrix if width and height else None
+
+
+def project_to_image(intrinsics: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(V, 2) pixels of camera-frame vertices (OpenCV: x right, y down, z forward)."""
+    depth = np.clip(vertices[:, 2:3], 1e-6, None)
+    return (vertices @ intrinsics.T)[:, :2] / depth

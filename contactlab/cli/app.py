@@ -1,0 +1,117 @@
+"""``contactlab open [PROJECT]`` and ``contactlab demo``: the annotation window.
+
+``open --screenshot OUT.png`` opens the window, waits until the first item is
+fully drawn, saves a picture of the whole window and quits (README picture,
+automated checks). ``demo`` builds the demo project from synthetic scenes in
+``<cache>/demo`` the first time (via ``contactlab synth``), then opens it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from contactlab import paths
+from contactlab.errors import ContactLabError
+
+DEMO_SCENES = 12
+DEMO_SEED = 0
+SCREENSHOT_SETTLE_MS = 700
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("open", help="open a project in the annotation window")
+    parser.add_argument("project", nargs="?", help="project folder (default: the last one opened)")
+    parser.add_argument("--screenshot", metavar="OUT.png",
+                        help="save a picture of the window once the first item is shown, then quit")
+    parser.set_defaults(func=run_open)
+    demo = subparsers.add_parser("demo", help="build the demo project (first time) and open it")
+    demo.add_argument("--screenshot", metavar="OUT.png", help="as for `open`")
+    demo.set_defaults(func=run_demo)
+
+
+def demo_folder() -> Path:
+    return paths.cache_dir() / "demo"
+
+
+def build_demo(folder: Path) -> None:
+    """Write the synthetic demo scenes into a new project at ``folder``."""
+    from contactlab.cli import main as cli_main
+
+    print(f"Building the demo project in {folder} ({DEMO_SCENES} synthetic scenes)...", flush=True)
+    code = cli_main(["synth", str(folder), "--scenes", str(DEMO_SCENES), "--seed", str(DEMO_SEED)])
+    if code != 0:
+        raise ContactLabError("could not build the demo project", file=folder)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from contactlab.io.store import DB_NAME
+
+    folder = demo_folder()
+    if not (folder / DB_NAME).is_file():
+        build_demo(folder)
+    return open_window(folder, args.screenshot)
+
+
+def run_open(args: argparse.Namespace) -> int:
+    return open_window(None if args.project is None else Path(args.project), args.screenshot)
+
+
+def _choose_folder(settings) -> Path | None:
+    """The last project opened, else one the user picks."""
+    last = settings.value("recent/project")
+    if last and Path(str(last)).is_dir():
+        return Path(str(last))
+    from PySide6.QtWidgets import QFileDialog
+
+    chosen = QFileDialog.getExistingDirectory(None, "ContactLab: open or create a project folder")
+    return Path(chosen) if chosen else None
+
+
+def open_window(folder: Path | None, screenshot: str | None) -> int:
+    """Run the window on ``folder`` until it closes (or the screenshot is saved)."""
+    from PySide6.QtCore import QSettings, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from contactlab.io.store import Project
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("ContactLab")
+    app.setOrganizationName("ContactLab")
+    settings = QSettings("ContactLab", "ContactLab")
+    folder = folder if folder is not None else _choose_folder(settings)
+    if folder is None:
+        return 0
+    project = Project.open_or_create(folder)
+    settings.setValue("recent/project", str(Path(folder).resolve()))
+    from contactlab.app.main_window import MainWindow
+
+    window = MainWindow(project, settings, quiet=bool(screenshot))
+    window.show()
+    result = {"code": 0}
+    if screenshot:
+        def save(_item_id: int) -> None:
+            QTimer.singleShot(SCREENSHOT_SETTLE_MS, lambda: _save_and_quit(window, screenshot, result))
+
+        window.item_shown.connect(save)
+        window.load_failed.connect(lambda message: _fail(window, message, result))
+    app.exec()
+    project.close()
+    return result["code"]
+
+
+def _save_and_quit(window, out: str, result: dict) -> None:
+    from contactlab.io.atomic import atomic_path
+
+    with atomic_path(out) as tmp:
+        if not window.screenshot().save(str(tmp), "PNG"):
+            result["code"] = 1
+    print(f"wrote {out}")
+    window.close()
+
+
+def _fail(window, message: str, result: dict) -> None:
+    print(f"contactlab: error: {message}", file=sys.stderr)
+    result["code"] = 1
+    window.close()
