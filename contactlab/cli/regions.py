@@ -1,0 +1,116 @@
+"""``contactlab regions ...``: the 75 contact regions as files, pictures and figures."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+MODELS = ("anny",)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("regions", help="the 75 contact regions: export, build, render, stats")
+    sub = parser.add_subparsers(dest="regions_command", metavar="ACTION", required=True)
+
+    export = sub.add_parser("export", help="write the region map, mirrors and levels as JSON")
+    export.add_argument("out", help="output .json file")
+    export.add_argument("--model", default="anny", choices=MODELS)
+    export.set_defaults(func=run_export)
+
+    build = sub.add_parser("build", help="regenerate the committed region table from the body model")
+    build.add_argument("--out", help="output table (default: contactlab/resources/regions_anny.npz)")
+    build.set_defaults(func=run_build)
+
+    render = sub.add_parser("render", help="render the front and back of the body coloured by region")
+    render.add_argument("out", help="output .png file")
+    render.add_argument("--model", default="anny", choices=MODELS)
+    render.add_argument("--level", default="75", choices=("75", "37", "17", "9"))
+    render.add_argument("--size", type=int, default=900, help="height of the picture in pixels")
+    render.set_defaults(func=run_render)
+
+    stats = sub.add_parser("stats", help="print each region's area, the area ratio and connectivity")
+    stats.add_argument("--model", default="anny", choices=MODELS)
+    stats.set_defaults(func=run_stats)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.io.atomic import write_json_atomic
+
+    scheme = load_region_scheme(args.model)
+    write_json_atomic(args.out, scheme.to_export_dict())
+    print(f"wrote {args.out}: {scheme.num_regions} regions on {scheme.num_faces} faces ({scheme.model})")
+    return 0
+
+
+def run_build(args: argparse.Namespace) -> int:
+    from contactlab.annotate.build_regions import main
+
+    return main([] if args.out is None else ["--out", args.out])
+
+
+def run_stats(args: argparse.Namespace) -> int:
+    from contactlab.annotate.build_regions import MeshGeometry, pieces_per_region, region_areas
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+
+    scheme = load_region_scheme(args.model)
+    model = load_body_model(args.model)
+    geometry = MeshGeometry.of(model.faces, model.neutral_vertices())
+    areas = region_areas(geometry, scheme.face_region)
+    pieces = pieces_per_region(geometry, scheme.face_region)
+    print(f"{'id':>3}  {'name':<32} {'mirror':>6} {'faces':>6} {'area cm2':>9} {'pieces':>6}")
+    for region in np.argsort(areas):
+        print(
+            f"{region:>3}  {scheme.names[region]:<32} {scheme.mirror[region]:>6} "
+            f"{len(scheme.region_faces(region)):>6} {areas[region] * 1e4:>9.1f} {pieces[region]:>6}"
+        )
+    print(f"total area {areas.sum():.3f} m2; max/min area ratio {areas.max() / areas.min():.2f}")
+    disconnected = [int(r) for r in np.flatnonzero(pieces != 1)]
+    print("every region is one connected patch" if not disconnected else f"regions in several pieces: {disconnected}")
+    return 0 if not disconnected else 1
+
+
+def run_render(args: argparse.Namespace) -> int:
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+
+    start = time.monotonic()
+    scheme = load_region_scheme(args.model)
+    model = load_body_model(args.model)
+    render_regions(model.neutral_vertices(), model.faces, scheme, Path(args.out), level=args.level,
+                   height=args.size)
+    print(f"wrote {args.out} ({time.monotonic() - start:.1f} s)")
+    return 0
+
+
+def render_regions(vertices: np.ndarray, faces: np.ndarray, scheme, out: Path, *, level: str = "75",
+                   height: int = 900) -> None:
+    """Front and back views side by side, each face in its region's colour."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista as pv
+
+    from contactlab.io.atomic import atomic_path
+
+    coarse = scheme.levels[level].fine_to_coarse[scheme.face_region]
+    mesh = pv.PolyData(np.asarray(vertices, dtype=np.float64),
+                       np.hstack([np.full((len(faces), 1), 3), faces]).ravel())
+    mesh.cell_data["colour"] = scheme.region_colors(level)[coarse]
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    distance = 2.2 * float(np.ptp(vertices[:, 1]))
+    plotter = pv.Plotter(off_screen=True, shape=(1, 2), window_size=(int(height * 1.2), height), border=False)
+    for column, (label, direction) in enumerate((("front", 1.0), ("back", -1.0))):
+        plotter.subplot(0, column)
+        plotter.set_background("white")
+        plotter.add_mesh(mesh, scalars="colour", rgb=True, smooth_shading=False, ambient=0.35, diffuse=0.7)
+        plotter.camera_position = [tuple(centre + [0.0, 0.0, direction * distance]), tuple(centre), (0, 1, 0)]
+        plotter.camera.view_angle = 30
+        plotter.add_text(f"{label} ({scheme.levels[level].num_regions} regions)", font_size=10, color="black")
+    with atomic_path(out) as tmp:
+        plotter.screenshot(str(tmp.with_suffix(".png")))
+        os.replace(tmp.with_suffix(".png"), tmp)
+    plotter.close()
