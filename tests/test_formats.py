@@ -192,3 +192,37 @@ def test_contact_maps_descriptions_summary(tmp_path):
 def test_export_rejects_unknown_format(tmp_path):
     Project.create(tmp_path / "p").close()
     assert main(["export", str(tmp_path / "p"), str(tmp_path / "o"), "--format", "flickrci3d,bogus"]) == 1
+
+
+def test_fits_and_meshes_export(tmp_path, anny):
+    import trimesh
+
+    from contactlab.body.params import BodyParams
+
+    params = anny.neutral_params(2)
+    params = params.replace(transl=params.transl + torch_tensor([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]))
+    with Project.create(tmp_path / "p") as project:
+        item = project.add_item("img")
+        for _ in range(3):
+            project.add_person(item)
+        pair = project.add_pair(item, PairAnnotation(2, 0))
+        first = project.add_fit(pair, {2: params.select(0), 0: params.select(1)}, {"pcc": 0.8})
+        project.add_fit(pair, {2: params.select(1), 0: params.select(1)}, {"pcc": 0.1})
+        project.add_fit(pair, {2: params.select(1), 0: params.select(1)}, kind="reference")
+        project.set_fit_accepted(first)
+    assert main(["export", str(tmp_path / "p"), str(tmp_path / "out"), "--format", "fits,meshes,summary"]) == 0
+    fitted = BodyParams.load_npz(tmp_path / "out" / "fits" / "img" / "pair_2_0.npz")
+    assert fitted.transl.tolist() == [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]
+    listing = json.loads((tmp_path / "out" / "fits" / "fits.jsonl").read_text())
+    assert listing["fit_id"] == first and listing["metrics"] == {"pcc": 0.8}
+    folder = tmp_path / "out" / "meshes" / "img" / "pair_2_0"
+    a = trimesh.load(folder / "person_2.ply", process=False)
+    b = trimesh.load(folder / "person_0.ply", process=False)
+    assert a.faces.tolist() == anny.faces.tolist() and len(a.vertices) == anny.num_vertices
+    assert np.allclose(b.vertices - a.vertices, [0.5, 0.0, 0.0], atol=1e-5)
+
+
+def torch_tensor(values):
+    import torch
+
+    return torch.tensor(values)

@@ -50,3 +50,18 @@ def test_dict_round_trip_and_validation():
 
 def test_swap_roles_leaves_the_article_alone():
     assert swap_roles("A man and person B.") == "A man and person A."
+
+
+def test_mirrored_with_the_anny_scheme_is_an_involution():
+    from contactlab.annotate.regions import load_region_scheme
+
+    scheme = load_region_scheme("anny")
+    face = 1234
+    region = int(scheme.face_region[face])
+    corr = Correspondence(region, 7, face, None, int(scheme.vertex_mirror[5]), None)
+    a = PairAnnotation(0, 1, correspondences=(corr,))
+    m = a.mirrored(scheme)
+    assert m.correspondences[0].region_a == scheme.mirror[region]
+    assert m.correspondences[0].face_a == scheme.face_mirror[face]
+    assert scheme.face_region[m.correspondences[0].face_a] == m.correspondences[0].region_a
+    assert m.mirrored(scheme) == a

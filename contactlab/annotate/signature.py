@@ -11,13 +11,14 @@ facet level (face and nearest vertex on each body).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
 from contactlab.errors import ContactLabError
 
-NUM_REGIONS = 75
 CONTACT_CLASSES = {0: "no contact", 1: "uncertain", 2: "contact"}
 
 # Face and vertex counts of the known topologies, used when no region scheme
@@ -32,14 +33,13 @@ class MirrorScheme(Protocol):
     face_mirror: np.ndarray  # (F,) face id of the mirror face
 
 
+@functools.lru_cache(maxsize=16)
 def topology_size(topology: str) -> tuple[int, int] | None:
-    """(faces, vertices) of ``topology``, from its region scheme when one loads."""
+    """(faces, vertices) of ``topology``, from its region scheme when one loads; None if unknown."""
     try:
-        from contactlab.annotate.regions import load_region_scheme
-
         scheme = load_region_scheme(topology)
         return int(scheme.num_faces), int(scheme.num_vertices)
-    except (ImportError, ContactLabError, ValueError, KeyError, FileNotFoundError):
+    except ContactLabError:
         return TOPOLOGY_SIZES.get(topology)
 
 
