@@ -183,7 +183,9 @@ def test_regions_sit_on_their_body_areas(scheme, body_data, geometry):
     assert centre(59)[1] > centre(61)[1] > centre(0)[1] > centre(74)[1]  # chest above belly
     assert centre(59)[2] > centre(41)[2]  # chest in front of the back
     assert centre(71)[1] < centre(48)[1] < centre(35)[1]  # butt below lower and middle back
-    assert centre(72)[0] > joints["wrist.L"][0] and centre(23)[0] < joints["wrist.R"][0]  # palms past the wrists
+    for palm, side in ((72, "L"), (23, "R")):  # palms at the hands, not the forearms
+        wrist, elbow = joints[f"wrist.{side}"], joints[f"lowerarm01.{side}"]
+        assert np.linalg.norm(centre(palm) - wrist) < 0.3 * np.linalg.norm(elbow - wrist)
     assert centre(64)[2] > centre(30)[2]  # front knee in front of the back knee
     assert abs(centre(64)[1] - joints["lowerleg01.L"][1]) < 0.08
     assert centre(67)[1] < centre(1)[1]  # sole below the top of the foot

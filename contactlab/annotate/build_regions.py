@@ -52,11 +52,15 @@ def L(area: str) -> int:
 # Neck collar: y < a + b z under the jaw, y > a + b z above the shoulders, and
 # within NECK_RADIUS (metres) of the neck's axis; fitted to Anny's neutral body.
 NECK_TOP = (0.598, -0.33)
-NECK_BOTTOM = (0.45, 0.15)
-NECK_RADIUS = 0.085
-SOLE_NORMAL_Y = -0.1
+NECK_BOTTOM = (0.45, 0.3)
+NECK_RADIUS = 0.095
+SOLE_NORMAL_Y = 0.0
 # Faces whose smoothed finger-bone weight exceeds this are fingers.
 PHALANX_WEIGHT = 0.35
+# The front pelvis: front torso below the hips, within this fraction of the hip joints' spread.
+PELVIS_WIDTH = 0.7
+# The hand begins this far (metres) before the wrist joint, along the forearm.
+WRIST_MARGIN = 0.025
 
 PARTS = ("head", "neck", "torso", "arm", "hand", "leg", "foot")
 
@@ -236,15 +240,50 @@ def split_by_area(values: np.ndarray, areas: np.ndarray, fractions: list[float])
     return band
 
 
-def above_area_median(values: np.ndarray, areas: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """True where ``values`` exceed their area-weighted median (over ``mask``)."""
+def above_area_median(
+    values: np.ndarray, areas: np.ndarray, mask: np.ndarray | None = None, extra_above: float = 0.0
+) -> np.ndarray:
+    """True where ``values`` exceed their area-weighted median (over ``mask``).
+
+    ``extra_above`` is area the upper side gets anyway (it moves the cut up).
+    """
     mask = np.ones(len(values), dtype=bool) if mask is None else mask
     if not mask.any():
         return np.zeros(len(values), dtype=bool)
     order = np.argsort(values[mask], kind="stable")
     cumulative = np.cumsum(areas[mask][order])
-    median = values[mask][order][np.searchsorted(cumulative, cumulative[-1] / 2)]
+    half = min((cumulative[-1] + extra_above) / 2, cumulative[-1])
+    median = values[mask][order][min(np.searchsorted(cumulative, half), len(order) - 1)]
     return values > median
+
+
+def balanced_back_piece(geometry: MeshGeometry, ids: np.ndarray, depth: np.ndarray, extra_front: float) -> np.ndarray:
+    """Faces ``ids`` behind a plane ``depth < cut``, keeping only the piece holding the back-most face.
+
+    The cut is chosen (by bisection) so the back piece has half the area,
+    counting ``extra_front`` on the front side. Pieces cut off behind the
+    plane (the inside of the mouth) stay in front.
+    """
+    areas = geometry.areas[ids]
+    target = (areas.sum() + extra_front) / 2
+    local = np.full(len(geometry.faces), -1)
+    local[ids] = np.arange(len(ids))
+    edges = geometry.edges[(local[geometry.edges[:, 0]] >= 0) & (local[geometry.edges[:, 1]] >= 0)]
+    edges = local[edges]
+    anchor = int(np.argmin(depth))
+    low, high = float(depth.min()), float(depth.max())
+    back = np.zeros(len(ids), dtype=bool)
+    for _ in range(40):
+        cut = (low + high) / 2
+        behind = depth < cut
+        kept = edges[behind[edges[:, 0]] & behind[edges[:, 1]]]
+        _, piece = connected_components(_graph(kept, len(ids)), directed=False)
+        back = behind & (piece == piece[anchor])
+        if areas[back].sum() < target:
+            low = cut
+        else:
+            high = cut
+    return back
 
 
 def project_on_polyline(points: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -287,6 +326,7 @@ class LeftHalfLabeller:
         self.data, self.geo, self.left = data, geometry, left
         self.labels = np.full(len(data.faces), -1, dtype=np.int64)
         self.part, self.phalanx = self._parts()
+        self._extend_hand()
         self.z_mid = self._mid_depth()
 
     # -- parts from skinning ---------------------------------------------------
@@ -309,6 +349,15 @@ class LeftHalfLabeller:
         phalanx_weight = self._smoothed_vertex_field(self.data.weights @ np.array([is_phalanx(b) for b in bones], float))
         phalanx = phalanx_weight[self.data.faces].mean(axis=1) > PHALANX_WEIGHT
         return part, phalanx
+
+    def _extend_hand(self) -> None:
+        """The hand starts WRIST_MARGIN before the wrist joint (more area for the small hand regions)."""
+        arm = np.flatnonzero(self.part == PARTS.index("arm"))
+        elbow, wrist = self.joint("lowerarm01.L"), self.joint("wrist.L")
+        axis = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+        mirrored = self.geo.centroids[arm] * np.where(self.left[arm], 1.0, -1.0)[:, None]
+        past = (mirrored - wrist) @ axis > -WRIST_MARGIN
+        self.part[arm[past]] = PARTS.index("hand")
 
     def _mid_depth(self):
         """z half-way between the front and the back midline at each height."""
@@ -357,9 +406,13 @@ class LeftHalfLabeller:
         radius = np.hypot(c[:, 0], depth)
         neck = (c[:, 1] < top) & (c[:, 1] > bottom) & (radius < NECK_RADIUS)
         head = c[:, 1] >= top
-        for mask, (front, back) in ((neck, ("front neck", "back neck")), (head, ("front skull", "back skull"))):
-            is_front = above_area_median(depth[mask], self.geo.areas[ids[mask]])
-            self.labels[ids[mask]] = np.where(is_front, L(front), L(back))
+        # The skull splits at a vertical plane (through the ears), the neck at its mid-depth.
+        is_front = above_area_median(depth[neck], self.geo.areas[ids[neck]])
+        self.labels[ids[neck]] = np.where(is_front, L("front neck"), L("back neck"))
+        # The eyes and the inside of the mouth (inner meshes) join the front skull.
+        inner_area = self.geo.areas[self.left & ~self.geo.main].sum()
+        back = balanced_back_piece(self.geo, ids[head], c[head, 2], inner_area)
+        self.labels[ids[head]] = np.where(back, L("back skull"), L("front skull"))
         self.torso_faces = ids[~neck & ~head]
 
     def _label_torso(self) -> None:
@@ -368,7 +421,7 @@ class LeftHalfLabeller:
         areas = self.geo.areas[ids]
         front = self._front(ids)
         hip = self.joint("upperleg01.L")
-        pelvis = front & (c[:, 1] < hip[1] - 0.02) & (c[:, 0] < 0.6 * hip[0])
+        pelvis = front & (c[:, 1] < hip[1] - 0.02) & (c[:, 0] < PELVIS_WIDTH * hip[0])
         front_ids = front & ~pelvis
         band = split_by_area(c[front_ids, 1], areas[front_ids], [1, 1, 1, 1])
         names = ["lower belly", "upper belly", "lower chest", "upper chest"]
@@ -466,6 +519,23 @@ class LeftHalfLabeller:
 # -- clean-up ----------------------------------------------------------------------
 
 
+def smooth_borders(geometry: MeshGeometry, labels: np.ndarray, scope: np.ndarray, iterations: int = 3) -> None:
+    """A face whose edge neighbours (in ``scope``) share one other region takes it; evens saw-tooth borders."""
+    a, b = geometry.edges[:, 0], geometry.edges[:, 1]
+    inside = scope[a] & scope[b]
+    a, b = a[inside], b[inside]
+    for _ in range(iterations):
+        votes = sparse.coo_matrix(
+            (np.ones(2 * len(a)), (np.concatenate([a, b]), labels[np.concatenate([b, a])])),
+            shape=(len(labels), rg.NUM_REGIONS),
+        ).toarray()
+        best = votes.argmax(axis=1)
+        switch = scope & (votes.max(axis=1) >= 2) & (best != labels) & (labels != rg.MIDLINE_REGION)
+        if not switch.any():
+            return
+        labels[switch] = best[switch]
+
+
 def join_pieces(geometry: MeshGeometry, labels: np.ndarray, region: int, allowed: np.ndarray) -> None:
     """Connect the pieces of ``region`` by shortest paths through ``allowed`` faces."""
     allowed_ids = np.flatnonzero(allowed)
@@ -539,6 +609,7 @@ def build_scheme(data: BodyData, model: str = "anny") -> rg.RegionScheme:
     labeller = LeftHalfLabeller(data, geometry, left)
     labels = labeller.label()
     scope = left & geometry.main
+    smooth_borders(geometry, labels, scope)
     hand = np.zeros(len(labels), dtype=bool)
     hand[labeller.hand_faces] = True
     for area in ("back of fingers", "palm side of fingers"):
