@@ -132,3 +132,101 @@ def gmof(residual: torch.Tensor, sigma: float) -> torch.Tensor:
     """Geman-McClure robust penalty ``sigma^2 r^2 / (sigma^2 + r^2)`` (SMPLify's)."""
     squared = residual**2
     return sigma**2 * squared / (sigma**2 + squared)
+
+
+def keypoint_loss(projected: torch.Tensor, target: torch.Tensor, box_size: torch.Tensor, box_pixels: float, sigma: float) -> torch.Tensor:
+    """Robust reprojection loss of (P, K, 2) projections against (P, K, 3) targets.
+
+    Residuals are rescaled so each person's keypoint box is ``box_pixels``
+    wide (box_size is (P,)), passed through Geman-McClure with ``sigma``,
+    confidence-weighted and averaged over keypoints, divided by sigma^2 (so a
+    residual r much below sigma costs about (r / sigma)^2), then averaged
+    over people.
+    """
+    confidence = target[..., 2]
+    scale = (box_pixels / box_size)[:, None]
+    residual = (projected - target[..., :2]).norm(dim=-1) * scale
+    per_person = (confidence * gmof(residual, sigma)).sum(-1) / confidence.sum(-1).clamp_min(1e-9)
+    return per_person.mean() / sigma**2
+
+
+def nearest_distance(points: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """(N,) distance of each of (N, 3) points to its nearest of (M, 3) targets."""
+    if points.shape[0] == 0 or targets.shape[0] == 0:
+        return points.new_zeros(points.shape[0])
+    return torch.cdist(points, targets).min(dim=1).values
+
+
+def penetration_candidates(points: torch.Tensor, other: torch.Tensor, radius: float) -> torch.Tensor:
+    """Indices of (N, 3) points within ``radius`` of a vertex of (M, 3) ``other`` and inside its box."""
+    with torch.no_grad():
+        low = other.amin(0) - 1e-6
+        high = other.amax(0) + 1e-6
+        in_box = ((points >= low) & (points <= high)).all(-1)
+        index = in_box.nonzero().squeeze(1)
+        if index.numel() == 0:
+            return index
+        close = nearest_distance(points[index], other) < radius
+        return index[close]
+
+
+def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(..., V, 3) unit area-weighted vertex normals of a (..., V, 3) mesh."""
+    a, b, c = (vertices[..., faces[:, k], :] for k in range(3))
+    face_normals = torch.cross(b - a, c - a, dim=-1)
+    normals = torch.zeros_like(vertices)
+    for k in range(3):
+        normals = normals.index_add(-2, faces[:, k], face_normals)
+    return normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+def inside_by_normals(points: torch.Tensor, other: torch.Tensor, other_normals: torch.Tensor) -> torch.Tensor:
+    """(N,) bool: points behind the normal of their nearest vertex of ``other``.
+
+    A cheap inside test that agrees with the winding number for points near
+    the surface (within its local thickness), which is what a fit that starts
+    from touching bodies meets; :func:`contactlab.body.proxy.inside` is the
+    exact test (used by the metrics).
+    """
+    nearest = torch.cdist(points, other).argmin(dim=1)
+    return ((points - other[nearest]) * other_normals[nearest]).sum(-1) < 0
+
+
+def penetration_loss(
+    proxy_a: torch.Tensor,
+    proxy_b: torch.Tensor,
+    proxy_faces: torch.Tensor,
+    radius: float,
+    winding_inside=None,
+) -> tuple[torch.Tensor, int]:
+    """Interpenetration of two posed proxies (P, 3), in both directions.
+
+    Every proxy vertex of one body within ``radius`` of the other and inside
+    it is pulled to the nearest proxy vertex of the other body: the loss is
+    the sum of those distances (metres); the count of inside vertices is
+    returned too. Inside means behind the nearest vertex's normal
+    (:func:`inside_by_normals`) or, given ``winding_inside`` (such as
+    :func:`contactlab.body.proxy.inside`), a winding number of at least 0.99.
+    """
+    total = proxy_a.new_zeros(())
+    count = 0
+    for points, other in ((proxy_a, proxy_b), (proxy_b, proxy_a)):
+        candidates = penetration_candidates(points, other, radius)
+        if candidates.numel() == 0:
+            continue
+        with torch.no_grad():
+            if winding_inside is None:
+                inside = inside_by_normals(points[candidates], other, vertex_normals(other, proxy_faces))
+            else:
+                inside = winding_inside(points[candidates][None], other[None], proxy_faces)[0]
+        index = candidates[inside]
+        count += int(index.numel())
+        if index.numel():
+            total = total + nearest_distance(points[index], other).sum()
+    return total, count
+
+
+def ground_loss(vertices: torch.Tensor, normal: torch.Tensor, offset: float) -> torch.Tensor:
+    """Mean over people of the summed squared depth (m^2) of vertices below the plane."""
+    signed = vertices @ normal + offset
+    return (torch.relu(-signed) ** 2).sum(-1).mean()

@@ -1,0 +1,90 @@
+"""Term weights and the two-stage schedule of the fit.
+
+Modelled on the published two-stage schedule (formats.md): stage 1 fits
+translation, shape and pose with region contact; stage 2 fixes the shape and
+adds interpenetration. Departures, tuned so a pair converges in about 200
+steps instead of up to 2000: global orientation is optimised in both
+stages, learning rates are 0.03 / 0.01 instead of 0.01 / 0.001, each stage
+stops early when the relative slope of the last 20 losses is small, and the
+weights below are for this module's own term normalisation (see
+docs/fitting.md), not the published ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+TERMS = ("keypoints", "pose_prior", "init_pose", "shape", "contact", "facets", "penetration", "ground")
+
+
+@dataclasses.dataclass
+class StageConfig:
+    """One stage: which parameters move, how fast, for how long, and term weights."""
+
+    name: str
+    params: tuple[str, ...]
+    lr: float
+    max_steps: int
+    min_steps: int
+    weights: dict[str, float]
+
+
+def default_stages() -> list[StageConfig]:
+    return [
+        StageConfig(
+            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=150, min_steps=40,
+            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 1.0,
+                     "facets": 1.0, "penetration": 0.0, "ground": 1.0},
+        ),
+        StageConfig(
+            "stage2", ("global_orient", "transl", "body_pose"), lr=0.01, max_steps=80, min_steps=20,
+            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 1.0,
+                     "facets": 1.0, "penetration": 0.2, "ground": 1.0},
+        ),
+    ]
+
+
+@dataclasses.dataclass
+class FitConfig:
+    """Schedule and options of a fit.
+
+    Attributes:
+        stages: the stages, run in order.
+        window: number of last losses the early-stop slope is fitted on.
+        rel_tol: a stage stops when |slope| * window < rel_tol * mean loss.
+        keypoint_sigma: Geman-McClure scale of the reprojection residual, in
+            pixels of a person box rescaled to ``box_pixels``.
+        box_pixels: the size keypoint residuals are rescaled to (published: 512).
+        region_subset: vertices per region in the contact term (published: 40).
+        penetration: False turns the interpenetration term off in every stage.
+        penetration_radius: only vertices of A closer than this (m) to a vertex of B
+            are tested for being inside B.
+        penetration_test: ``"normals"`` (behind the nearest vertex's normal, fast)
+            or ``"winding"`` (winding number >= 0.99 on the proxy, exact but
+            about 10x slower per step on this machine).
+    """
+
+    stages: list[StageConfig] = dataclasses.field(default_factory=default_stages)
+    window: int = 20
+    rel_tol: float = 2e-3
+    keypoint_sigma: float = 100.0
+    box_pixels: float = 512.0
+    region_subset: int | None = 40
+    penetration: bool = True
+    penetration_radius: float = 0.1
+    penetration_test: str = "normals"
+
+    def stage_weights(self, stage: StageConfig, overrides: dict[str, float]) -> dict[str, float]:
+        """The stage's weights with ``{"term": w}`` and ``{"stageN.term": w}`` overrides applied."""
+        weights = dict(stage.weights)
+        for key, value in overrides.items():
+            scope, _, term = key.rpartition(".")
+            if term not in TERMS:
+                from contactlab.errors import ContactLabError
+
+                raise ContactLabError(f"unknown term {term!r} (known: {', '.join(TERMS)})", field="weights")
+            if scope in ("", stage.name):
+                weights[term] = float(value)
+        if not self.penetration:
+            weights["penetration"] = 0.0
+        return weights

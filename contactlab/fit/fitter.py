@@ -1,0 +1,341 @@
+"""The streaming two-person fitter: step by step, cancellable, restartable.
+
+``Fitter(model, problem, config)`` owns the parameters of both people and an
+Adam optimizer per stage. :meth:`Fitter.step` makes one optimisation step;
+:meth:`Fitter.run` steps until every stage has converged (or was cancelled)
+and calls ``callback(ProgressEvent)`` every ``every_n`` steps. :meth:`cancel`
+and :meth:`restart` may be called from another thread; they take effect
+before the next step. The fitter knows nothing of widgets, threads or the
+store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from contactlab.body.params import FIELDS, BodyParams
+from contactlab.fit import terms
+from contactlab.fit.config import FitConfig, StageConfig
+from contactlab.fit.init import initial_params
+from contactlab.fit.priors import PosePrior, shape_prior
+from contactlab.fit.problem import FitProblem
+
+
+@dataclasses.dataclass
+class ProgressEvent:
+    """What a fit reports while it runs.
+
+    Attributes:
+        iteration: steps made so far (over all stages).
+        stage: name of the current stage.
+        losses: each active term's unweighted value, plus ``"total"`` (weighted sum).
+        vertices: (2, V, 3) float32 vertices at this step (camera frame).
+        params: the parameters at this step (detached copy).
+        done: True on the last event of a run.
+        reason: why the run ended (``converged``, ``max_steps``, ``cancelled``,
+            ``diverged``), empty while running.
+    """
+
+    iteration: int
+    stage: str
+    losses: dict[str, float]
+    vertices: np.ndarray
+    params: BodyParams
+    done: bool = False
+    reason: str = ""
+
+
+@dataclasses.dataclass
+class FitResult:
+    """A finished (or stopped) fit: parameters, loss history and quick metrics."""
+
+    params: BodyParams
+    history: list[dict[str, float]]
+    metrics: dict
+    iterations: int
+    reason: str
+    seconds: float
+
+
+ProgressCallback = Callable[[ProgressEvent], None]
+
+
+class Fitter:
+    """Fit two bodies of ``model`` to a :class:`FitProblem` (see module docstring)."""
+
+    def __init__(
+        self,
+        model,
+        problem: FitProblem,
+        config: FitConfig | None = None,
+        *,
+        region_vertices: Sequence[np.ndarray] | None = None,
+        proxy=None,
+    ) -> None:
+        self.model = model
+        self.config = config or FitConfig()
+        self._region_vertices = region_vertices
+        self._proxy = proxy
+        self._faces = torch.as_tensor(model.faces, device=model.device)
+        self._pose_prior = PosePrior(model.pose_joint_names, model.device, model.dtype)
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self._pending: FitProblem | None = None
+        self._start_time = time.monotonic()
+        self._reset(problem, warm=None)
+
+    # -- public ----------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self._reason != ""
+
+    @property
+    def params(self) -> BodyParams:
+        return self._current_params().detach()
+
+    def cancel(self) -> None:
+        """Stop the running fit before its next step (thread-safe)."""
+        self._cancel.set()
+
+    def restart(self, problem: FitProblem) -> None:
+        """Start over on ``problem`` (new correspondences...), warm-started from the
+        current parameters unless the problem has its own ``init_params``.
+        Thread-safe: a running :meth:`run` picks it up before its next step.
+        """
+        checked = problem.checked(self._num_regions_for(problem), len(self.model.faces))
+        with self._lock:
+            self._pending = checked
+        self._cancel.clear()
+
+    def step(self) -> ProgressEvent | None:
+        """One optimisation step; None when the fit has already finished."""
+        self._apply_pending()
+        if self._cancel.is_set():
+            self._reason = "cancelled"
+        if self.done:
+            return None
+        stage = self.config.stages[self._stage_index]
+        self._optimizer.zero_grad(set_to_none=True)
+        params = self._current_params()
+        out = self.model.forward(params)
+        losses, total = self._losses(out.vertices, params, stage)
+        if not torch.isfinite(total):
+            self._reason = "diverged"
+            return self._event(out.vertices, losses, params)
+        total.backward()
+        self._optimizer.step()
+        self._project_shape()
+        self.iteration += 1
+        self._stage_steps += 1
+        self.history.append({"iteration": self.iteration, "stage": self._stage_index, **losses})
+        self._advance_stage(losses["total"])
+        return self._event(out.vertices, losses, params)
+
+    def run(self, callback: ProgressCallback | None = None, every_n: int = 1, min_interval: float = 0.0) -> FitResult:
+        """Step until done, calling ``callback`` on the first step, then every
+        ``every_n`` steps (and no more often than ``min_interval`` seconds), and
+        on the last step."""
+        last_emit = -np.inf
+        last_event = None
+        steps_here = 0
+        while True:
+            event = self.step()
+            if event is None:
+                break
+            last_event = event
+            steps_here += 1
+            now = time.monotonic()
+            due = steps_here == 1 or (steps_here % max(1, every_n) == 0 and now - last_emit >= min_interval)
+            if callback is not None and (due or event.done):
+                callback(event)
+                last_emit = now
+            if event.done:
+                break
+        if callback is not None and last_event is not None and not last_event.done:
+            callback(self._final_event())
+        return self.result()
+
+    def result(self) -> FitResult:
+        from contactlab.fit.metrics import fit_summary
+
+        params = self.params
+        with torch.no_grad():
+            vertices = self.model.forward(params).vertices
+        metrics = fit_summary(self.model, vertices, self.problem, self._region_vertices_or_none())
+        return FitResult(params, list(self.history), metrics, self.iteration, self._reason or "running",
+                         time.monotonic() - self._start_time)
+
+    # -- setup -----------------------------------------------------------
+    def _num_regions_for(self, problem: FitProblem) -> int:
+        if len(problem.region_pairs) == 0:
+            return 1 << 30
+        return len(self._regions())
+
+    def _regions(self) -> Sequence[np.ndarray]:
+        if self._region_vertices is None:
+            from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
+
+            scheme = load_region_scheme(self.model.name)
+            self._region_vertices = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
+        return self._region_vertices
+
+    def _region_vertices_or_none(self) -> Sequence[np.ndarray] | None:
+        return self._region_vertices if len(self.problem.region_pairs) else None
+
+    def _proxy_mesh(self):
+        if self._proxy is None:
+            from contactlab.body.proxy import load_proxy
+
+            self._proxy = load_proxy(self.model)
+        return self._proxy
+
+    def _reset(self, problem: FitProblem, warm: BodyParams | None) -> None:
+        problem = problem.checked(self._num_regions_for(problem), len(self.model.faces))
+        self.problem = problem
+        torch.manual_seed(problem.seed)
+        start = problem.init_params or warm
+        if start is None:
+            start = initial_params(self.model, list(problem.keypoints), problem.layouts, problem.camera)
+        start = start.to(device=self.model.device, dtype=self.model.dtype).detach()
+        self._init_pose = start.body_pose.clone()
+        self._tensors = {name: getattr(start, name).clone().requires_grad_(True) for name in FIELDS}
+        self._template = start
+        self._prepare_targets(problem)
+        self.iteration = 0
+        self.history: list[dict[str, float]] = []
+        self._reason = ""
+        self._last_losses: dict[str, float] = {}
+        self._enter_stage(0)
+
+    def _prepare_targets(self, problem: FitProblem) -> None:
+        kw = dict(device=self.model.device, dtype=self.model.dtype)
+        self._targets = [torch.as_tensor(k, **kw) for k in problem.keypoints]
+        self._box_sizes = torch.stack([_box_size(t) for t in self._targets])
+        self._region_pairs = torch.as_tensor(problem.region_pairs, dtype=torch.long)
+        self._facet_pairs = torch.as_tensor(problem.facet_pairs, dtype=torch.long)
+        self._sets = None
+        if len(problem.region_pairs):
+            self._sets = terms.RegionSets(self._regions(), self.config.region_subset, problem.seed)
+        self._ground = None
+        if problem.ground is not None:
+            self._ground = (torch.as_tensor(problem.ground.normal, **kw), float(problem.ground.offset))
+
+    def _enter_stage(self, index: int) -> None:
+        self._stage_index = index
+        self._stage_steps = 0
+        self._stage_losses: list[float] = []
+        stage = self.config.stages[index]
+        self._weights = self.config.stage_weights(stage, self.problem.weights)
+        for name, tensor in self._tensors.items():
+            tensor.requires_grad_(name in stage.params)
+        self._optimizer = torch.optim.Adam([self._tensors[n] for n in stage.params], lr=stage.lr)
+
+    def _apply_pending(self) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is not None:
+            self._reset(pending, warm=self.params)
+
+    # -- one step --------------------------------------------------------
+    def _current_params(self) -> BodyParams:
+        return self._template.replace(**self._tensors)
+
+    def _losses(self, vertices: torch.Tensor, params: BodyParams, stage: StageConfig) -> tuple[dict[str, float], torch.Tensor]:
+        values = self._term_values(vertices, params)
+        total = sum(self._weights[name] * value for name, value in values.items())
+        losses = {name: float(value.detach()) for name, value in values.items()}
+        losses["total"] = float(total.detach())
+        return losses, total
+
+    def _term_values(self, vertices: torch.Tensor, params: BodyParams) -> dict[str, torch.Tensor]:
+        w, cfg, values = self._weights, self.config, {}
+        if w.get("keypoints"):
+            values["keypoints"] = self._keypoint_term(vertices)
+        if w.get("pose_prior"):
+            values["pose_prior"] = self._pose_prior(params.body_pose)
+        if w.get("init_pose"):
+            values["init_pose"] = ((params.body_pose - self._init_pose) ** 2).sum((-1, -2)).mean()
+        if w.get("shape"):
+            values["shape"] = shape_prior(params.shape)
+        if w.get("contact") and self._sets is not None:
+            values["contact"] = terms.region_pairs_distance(vertices[0], vertices[1], self._region_pairs, self._sets).mean()
+        if w.get("facets") and len(self._facet_pairs):
+            values["facets"] = terms.facet_distance(vertices[0], self._faces, vertices[1], self._faces, self._facet_pairs).mean()
+        if w.get("penetration"):
+            proxy = self._proxy_mesh()
+            posed = proxy.posed(vertices)
+            winding = None
+            if cfg.penetration_test == "winding":
+                from contactlab.body.proxy import inside as winding
+            values["penetration"], _ = terms.penetration_loss(posed[0], posed[1], proxy.faces_tensor(vertices.device),
+                                                              cfg.penetration_radius, winding)
+        if w.get("ground") and self._ground is not None:
+            values["ground"] = terms.ground_loss(vertices, *self._ground)
+        return values
+
+    def _keypoint_term(self, vertices: torch.Tensor) -> torch.Tensor:
+        camera, cfg = self.problem.camera, self.config
+        layouts = self.problem.layouts
+        if layouts[0] == layouts[1]:
+            projected = camera.project(self.model.keypoints(vertices, layouts[0]))
+            target = torch.stack(self._targets)
+        else:
+            parts = [camera.project(self.model.keypoints(vertices[p:p + 1], layouts[p]))[0] for p in range(2)]
+            return sum(terms.keypoint_loss(parts[p][None], self._targets[p][None], self._box_sizes[p:p + 1],
+                                           cfg.box_pixels, cfg.keypoint_sigma) for p in range(2)) / 2
+        return terms.keypoint_loss(projected, target, self._box_sizes, cfg.box_pixels, cfg.keypoint_sigma)
+
+    def _project_shape(self) -> None:
+        with torch.no_grad():
+            self._tensors["shape"].clamp_(0.0, 1.0)
+
+    def _advance_stage(self, total: float) -> None:
+        stage = self.config.stages[self._stage_index]
+        self._stage_losses.append(total)
+        converged = self._stage_steps >= stage.min_steps and _flat(self._stage_losses, self.config.window, self.config.rel_tol)
+        if not converged and self._stage_steps < stage.max_steps:
+            return
+        if self._stage_index + 1 < len(self.config.stages):
+            self._enter_stage(self._stage_index + 1)
+        else:
+            self._reason = "converged" if converged else "max_steps"
+
+    def _event(self, vertices: torch.Tensor, losses: dict[str, float], params: BodyParams) -> ProgressEvent:
+        self._last_losses = losses
+        return ProgressEvent(
+            iteration=self.iteration,
+            stage=self.config.stages[self._stage_index].name,
+            losses=losses,
+            vertices=vertices.detach().cpu().numpy().astype(np.float32),
+            params=params.detach(),
+            done=self.done,
+            reason=self._reason,
+        )
+
+    def _final_event(self) -> ProgressEvent:
+        params = self.params
+        with torch.no_grad():
+            vertices = self.model.forward(params).vertices
+        return self._event(vertices, self._last_losses, params)
+
+
+def _box_size(keypoints: torch.Tensor) -> torch.Tensor:
+    """Larger side of the box of a person's confident keypoints (at least 32 px)."""
+    visible = keypoints[keypoints[:, 2] > 0, :2]
+    extent = (visible.amax(0) - visible.amin(0)).max()
+    return extent.clamp_min(32.0)
+
+
+def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
+    """True when a line fitted to the last ``window`` losses is nearly flat (relative)."""
+    if len(losses) < window:
+        return False
+    recent = np.asarray(losses[-window:])
+    slope = np.polyfit(np.arange(window), recent, 1)[0]
+    return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)

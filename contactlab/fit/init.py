@@ -1,0 +1,106 @@
+"""Start parameters from 2D keypoints: where each body stands and which way it faces.
+
+Depth comes from body size and focal length (the 2D torso and shoulder
+lengths against the neutral body's), facing from the left-right order of
+shoulders and hips (and the nose's side when the body is turned), the
+position from the torso keypoints. Pose stays at rest, shape at the average.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import roma
+import torch
+
+from contactlab.body.keypoints import BODY25, coco17_to_body25
+from contactlab.body.params import BodyParams
+from contactlab.fit.camera import Camera
+
+CONFIDENCE_MIN = 0.1
+_I = {name: i for i, name in enumerate(BODY25)}
+_TORSO = ["neck", "right_shoulder", "left_shoulder", "mid_hip", "right_hip", "left_hip"]
+
+
+def to_body25(keypoints: np.ndarray, layout: str) -> np.ndarray:
+    """(K, 3) keypoints of ``layout`` as (25, 3) BODY_25 (missing points zero)."""
+    return keypoints if layout == "body25" else coco17_to_body25(keypoints)
+
+
+def _point(kp: np.ndarray, name: str) -> np.ndarray | None:
+    row = kp[_I[name]]
+    return row[:2] if row[2] >= CONFIDENCE_MIN else None
+
+
+def _length(kp: np.ndarray, a: str, b: str) -> float | None:
+    pa, pb = _point(kp, a), _point(kp, b)
+    return None if pa is None or pb is None else float(np.linalg.norm(pa - pb))
+
+
+def _facing_yaw(kp: np.ndarray, width_ratio: float | None) -> float:
+    """Yaw about the body's vertical axis: 0 faces the camera, pi faces away."""
+    cosines = []
+    for left, right in (("left_shoulder", "right_shoulder"), ("left_hip", "right_hip")):
+        pl, pr = _point(kp, left), _point(kp, right)
+        if pl is not None and pr is not None:
+            cosines.append(np.sign(pl[0] - pr[0]) or 1.0)
+    facing = float(np.mean(cosines)) if cosines else 1.0
+    cos_yaw = float(np.clip((width_ratio if width_ratio is not None else 1.0), 0.0, 1.0)) * (1.0 if facing >= 0 else -1.0)
+    nose, neck = _point(kp, "nose"), _point(kp, "neck")
+    side = 1.0 if nose is None or neck is None or nose[0] >= neck[0] else -1.0
+    return math.atan2(side * math.sqrt(max(0.0, 1.0 - cos_yaw**2)), cos_yaw)
+
+
+def orientation_from_yaw(yaw: float) -> torch.Tensor:
+    """Axis-angle of R_x(pi) @ R_y(yaw): upright in the OpenCV camera, turned by ``yaw``."""
+    flip = roma.rotvec_to_rotmat(torch.tensor([math.pi, 0.0, 0.0], dtype=torch.float64))
+    turn = roma.rotvec_to_rotmat(torch.tensor([0.0, yaw, 0.0], dtype=torch.float64))
+    return roma.rotmat_to_rotvec(flip @ turn)
+
+
+def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera) -> BodyParams:
+    """Start parameters for each person from its (K, 3) keypoints (pixels + confidence)."""
+    params = model.neutral_params(len(keypoints))
+    with torch.no_grad():
+        rest = model.keypoints(model.forward(model.neutral_params(1)).vertices, "body25")[0].double().numpy()
+    torso_3d = np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]])
+    shoulders_3d = np.linalg.norm(rest[_I["left_shoulder"]] - rest[_I["right_shoulder"]])
+    focal = (camera.fx + camera.fy) / 2
+    for person, (raw, layout) in enumerate(zip(keypoints, layouts)):
+        kp = to_body25(np.asarray(raw, dtype=np.float64), layout)
+        depth, width_ratio = _depth(kp, torso_3d, shoulders_3d, focal)
+        yaw = _facing_yaw(kp, width_ratio)
+        orient = orientation_from_yaw(yaw)
+        rotated = rest @ roma.rotvec_to_rotmat(orient).numpy().T
+        params.global_orient[person] = orient.to(params.global_orient.dtype)
+        params.transl[person] = torch.as_tensor(_translation(kp, rotated, depth, camera), dtype=params.transl.dtype)
+    return params
+
+
+def _depth(kp: np.ndarray, torso_3d: float, shoulders_3d: float, focal: float) -> tuple[float, float | None]:
+    """Depth from the 2D torso length (or the keypoints' extent), and shoulder width ratio."""
+    neck, mid_hip = _point(kp, "neck"), _point(kp, "mid_hip")
+    if neck is not None and mid_hip is not None:
+        torso_2d = float(np.linalg.norm(neck - mid_hip))
+    else:
+        visible = kp[kp[:, 2] >= CONFIDENCE_MIN, :2]
+        extent = float(np.ptp(visible[:, 1])) if len(visible) >= 2 else 0.0
+        torso_2d = extent / 3.0  # a standing body's keypoints span about three torso lengths
+    if torso_2d <= 1.0:
+        torso_2d = 100.0
+    depth = focal * torso_3d / torso_2d
+    shoulders_2d = _length(kp, "left_shoulder", "right_shoulder")
+    ratio = None if shoulders_2d is None else shoulders_2d / (focal * shoulders_3d / depth)
+    return depth, ratio
+
+
+def _translation(kp: np.ndarray, rotated_rest: np.ndarray, depth: float, camera: Camera) -> np.ndarray:
+    """Translation putting the rest body's torso keypoints over the 2D torso at ``depth``."""
+    rows = [_I[n] for n in _TORSO if kp[_I[n], 2] >= CONFIDENCE_MIN]
+    if not rows:
+        rows = list(np.flatnonzero(kp[:, 2] >= CONFIDENCE_MIN))
+    centre_2d = kp[rows, :2].mean(axis=0)
+    centre_3d = rotated_rest[rows].mean(axis=0)
+    ray = np.array([(centre_2d[0] - camera.cx) / camera.fx, (centre_2d[1] - camera.cy) / camera.fy, 1.0])
+    return ray * depth - centre_3d

@@ -1,0 +1,197 @@
+"""Metrics of two-person fits, as in published work (formats.md), plus a few more.
+
+- :func:`pcc`: fraction of annotated region pairs closer than t, t = 0..0.95 m.
+- :func:`contact_scores`: precision / recall / F1 / IoU over 75x75 region pairs,
+  a pair predicted in contact when its smallest distance is below 13 mm.
+- :func:`interpenetration`: inside-vertex count, deepest point, approximate volume.
+- :func:`reprojection_errors`: pixels per keypoint.
+- :func:`mpjpe`, :func:`pa_mpjpe`, :func:`pair_pa_mpjpe`: in mm, on the COCO-17
+  keypoints regressed from the vertices (Anny has no SMPL joint set).
+Functions take numpy or torch arrays and return plain floats / arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+PCC_THRESHOLDS = np.round(np.arange(0.0, 0.951, 0.05), 2)
+CONTACT_THRESHOLD = 0.013
+
+
+def _np(x) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().double().numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
+# -- contact ------------------------------------------------------------------
+def region_distances(verts_a, verts_b, pairs: np.ndarray, region_vertices: Sequence[np.ndarray]) -> np.ndarray:
+    """(N,) smallest distance (m) between all vertices of each region pair (A, B)."""
+    from scipy.spatial import cKDTree
+
+    a, b = _np(verts_a), _np(verts_b)
+    out = np.empty(len(pairs))
+    for n, (ra, rb) in enumerate(np.asarray(pairs, dtype=np.int64).reshape(-1, 2)):
+        out[n] = cKDTree(b[np.asarray(region_vertices[rb])]).query(a[np.asarray(region_vertices[ra])])[0].min()
+    return out
+
+
+def facet_distances(verts_a, verts_b, faces: np.ndarray, facet_pairs: np.ndarray) -> np.ndarray:
+    """(M,) distance (m) between the centroids of each clicked facet pair."""
+    a, b, f = _np(verts_a), _np(verts_b), np.asarray(faces)
+    pairs = np.asarray(facet_pairs, dtype=np.int64).reshape(-1, 2)
+    return np.linalg.norm(a[f[pairs[:, 0]]].mean(1) - b[f[pairs[:, 1]]].mean(1), axis=-1)
+
+
+def pcc(distances: np.ndarray, thresholds: np.ndarray = PCC_THRESHOLDS) -> np.ndarray:
+    """PCC(t) x 100 for each threshold: percentage of pairs with distance below t."""
+    d = np.asarray(distances, dtype=np.float64)
+    if d.size == 0:
+        return np.full(len(thresholds), np.nan)
+    return 100.0 * (d[None, :] < np.asarray(thresholds)[:, None]).mean(axis=1)
+
+
+def predicted_contact(verts_a, verts_b, vertex_region_a: np.ndarray, vertex_region_b: np.ndarray,
+                      num_regions: int = 75, threshold: float = CONTACT_THRESHOLD) -> np.ndarray:
+    """(R, R) bool: region pairs whose smallest vertex distance is below ``threshold``."""
+    from scipy.spatial import cKDTree
+
+    tree_b = cKDTree(_np(verts_b))
+    pairs = cKDTree(_np(verts_a)).query_ball_tree(tree_b, threshold)
+    matrix = np.zeros((num_regions, num_regions), dtype=bool)
+    for i, near in enumerate(pairs):
+        if near:
+            matrix[vertex_region_a[i], vertex_region_b[np.asarray(near)]] = True
+    return matrix
+
+
+def contact_matrix(region_pairs: np.ndarray, num_regions: int = 75) -> np.ndarray:
+    """(R, R) bool matrix of annotated region pairs."""
+    matrix = np.zeros((num_regions, num_regions), dtype=bool)
+    pairs = np.asarray(region_pairs, dtype=np.int64).reshape(-1, 2)
+    matrix[pairs[:, 0], pairs[:, 1]] = True
+    return matrix
+
+
+def contact_scores(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Precision, recall, F1 and IoU of predicted vs true contact matrices."""
+    tp = float((predicted & truth).sum())
+    fp = float((predicted & ~truth).sum())
+    fn = float((~predicted & truth).sum())
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    iou = tp / (tp + fp + fn) if tp + fp + fn else 1.0
+    return {"precision": precision, "recall": recall, "f1": f1, "iou": iou}
+
+
+# -- interpenetration ---------------------------------------------------------
+def interpenetration(vertices, proxy, voxel: float = 0.01, max_grid: int = 5000, radius: float = 0.08) -> dict[str, float]:
+    """Inside vertices of each body in the other, the deepest one and the shared volume.
+
+    ``vertices`` is (2, V, 3). Counts use every full-mesh vertex within
+    ``radius`` of the other body against the other body's proxy (winding
+    number >= 0.99). The deepest point is the largest distance of an inside
+    vertex to the other body's vertices. The volume (litres) counts points of
+    a grid over the boxes' intersection that are inside both proxies (grid
+    step ``voxel``, coarsened to at most ``max_grid`` points).
+    """
+    from scipy.spatial import cKDTree
+
+    v = torch.as_tensor(_np(vertices), dtype=torch.float32)
+    trees = [cKDTree(v[p].numpy()) for p in range(2)]
+    counts, depth = [], 0.0
+    for a, b in ((0, 1), (1, 0)):
+        inside = _inside_near(v[a].numpy(), v[b], trees[b], proxy, radius)
+        counts.append(int(inside.sum()))
+        if inside.any():
+            depth = max(depth, float(trees[b].query(v[a].numpy()[inside])[0].max()))
+    return {"inside_a_in_b": counts[0], "inside_b_in_a": counts[1], "inside_vertices": counts[0] + counts[1],
+            "deepest_m": depth, "volume_l": _shared_volume(v, trees, proxy, voxel, max_grid, radius)}
+
+
+def _inside_near(points: np.ndarray, body: torch.Tensor, tree, proxy, radius: float) -> np.ndarray:
+    """(N,) bool: points inside ``body``'s proxy, testing only those within ``radius`` of it."""
+    result = np.zeros(len(points), dtype=bool)
+    near = np.flatnonzero(tree.query(points, distance_upper_bound=radius)[0] < radius)
+    if near.size:
+        query = torch.as_tensor(points[near], dtype=torch.float32)[None]
+        result[near] = proxy.inside(query, body[None])[0].numpy()
+    return result
+
+
+def _shared_volume(v: torch.Tensor, trees, proxy, voxel: float, max_grid: int, radius: float) -> float:
+    low = torch.maximum(v[0].amin(0), v[1].amin(0))
+    high = torch.minimum(v[0].amax(0), v[1].amax(0))
+    if (high <= low).any():
+        return 0.0
+    extent = (high - low).numpy()
+    step = max(voxel, float((np.prod(extent) / max_grid) ** (1 / 3)))
+    axes = [np.arange(float(lo) + step / 2, float(hi), step) for lo, hi in zip(low, high)]
+    if any(len(a) == 0 for a in axes):
+        return 0.0
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    both = _inside_near(grid, v[0], trees[0], proxy, radius)
+    if both.any():
+        both[both] = _inside_near(grid[both], v[1], trees[1], proxy, radius)
+    return float(both.sum()) * step**3 * 1000.0
+
+
+# -- keypoints and joints -----------------------------------------------------
+def reprojection_errors(projected, target) -> np.ndarray:
+    """(K,) pixel distance per keypoint; NaN where the target confidence is 0."""
+    p, t = _np(projected), _np(target)
+    err = np.linalg.norm(p[..., :2] - t[..., :2], axis=-1)
+    return np.where(t[..., 2] > 0, err, np.nan)
+
+
+def procrustes_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``source`` (N, 3) after the similarity transform that best fits it to ``target``."""
+    mu_s, mu_t = source.mean(0), target.mean(0)
+    s, t = source - mu_s, target - mu_t
+    u, sigma, vt = np.linalg.svd(s.T @ t)
+    d = np.sign(np.linalg.det(u @ vt))
+    fix = np.diag([1.0, 1.0, d])
+    rotation = u @ fix @ vt
+    scale = (sigma * np.diag(fix)).sum() / max((s**2).sum(), 1e-12)
+    return scale * s @ rotation + mu_t
+
+
+def mpjpe(joints, truth) -> float:
+    """Mean per-joint position error (mm) after aligning the root (mean joint)."""
+    j, t = _np(joints), _np(truth)
+    return float(np.linalg.norm((j - j.mean(0)) - (t - t.mean(0)), axis=-1).mean() * 1000.0)
+
+
+def pa_mpjpe(joints, truth) -> float:
+    """Procrustes-aligned MPJPE (mm) of one person."""
+    j, t = _np(joints), _np(truth)
+    return float(np.linalg.norm(procrustes_align(j, t) - t, axis=-1).mean() * 1000.0)
+
+
+def pair_pa_mpjpe(joints_pair, truth_pair) -> float:
+    """PA-MPJPE (mm) with one Procrustes fit over both people's joints (2, J, 3)."""
+    j, t = _np(joints_pair).reshape(-1, 3), _np(truth_pair).reshape(-1, 3)
+    return float(np.linalg.norm(procrustes_align(j, t) - t, axis=-1).mean() * 1000.0)
+
+
+# -- summaries ----------------------------------------------------------------
+def fit_summary(model, vertices: torch.Tensor, problem, region_vertices: Sequence[np.ndarray] | None) -> dict:
+    """Cheap metrics of a fit: contact residuals, PCC and reprojection error."""
+    out: dict = {}
+    if region_vertices is not None and len(problem.region_pairs):
+        distances = region_distances(vertices[0], vertices[1], problem.region_pairs, region_vertices)
+        out["region_distances_m"] = distances.tolist()
+        out["pcc"] = dict(zip(PCC_THRESHOLDS.tolist(), pcc(distances).tolist()))
+    if len(problem.facet_pairs):
+        out["facet_distances_m"] = facet_distances(vertices[0], vertices[1], model.faces, problem.facet_pairs).tolist()
+    errors = []
+    with torch.no_grad():
+        for p, (target, layout) in enumerate(zip(problem.keypoints, problem.layouts)):
+            projected = problem.camera.project(model.keypoints(vertices[p:p + 1], layout))[0]
+            errors.append(reprojection_errors(projected, target))
+    out["reprojection_px"] = [float(np.nanmean(e)) for e in errors]
+    return out

@@ -1,0 +1,128 @@
+"""Loss terms, priors and problem validation of contactlab.fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from contactlab.errors import ContactLabError
+from contactlab.fit import terms
+from contactlab.fit.camera import Camera
+from contactlab.fit.priors import PosePrior, joint_limits
+from contactlab.fit.problem import FitProblem
+
+
+def test_region_pair_distance_is_the_brute_force_minimum():
+    gen = torch.Generator().manual_seed(0)
+    a, b = torch.randn(2, 60, 3, generator=gen), torch.randn(2, 60, 3, generator=gen) + 1.0
+    ia, ib = np.arange(10, 40), np.arange(5, 55)
+    got = terms.region_pair_distance(a, b, ia, ib)
+    want = torch.cdist(a[:, ia], b[:, ib]).flatten(1).min(1).values
+    assert torch.allclose(got, want, atol=1e-6)
+    sets = terms.RegionSets([ia, ib], max_vertices=None)
+    batched = terms.region_pairs_distance(a[0], b[0], torch.tensor([[0, 1]]), sets)
+    assert torch.allclose(batched[0], want[0], atol=1e-6)
+
+
+def test_region_subset_is_seeded_and_bounded():
+    idx = np.arange(500)
+    one, two = terms.subset_vertices(idx, 40, seed=3), terms.subset_vertices(idx, 40, seed=3)
+    assert len(one) == 40 and np.array_equal(one, two)
+    assert not np.array_equal(one, terms.subset_vertices(idx, 40, seed=4))
+
+
+def _gradient_step(anny, params, loss_fn, lr=0.01):
+    params.transl.requires_grad_(True)
+    loss = loss_fn(anny.forward(params).vertices)
+    loss.backward()
+    return params.transl.detach() - lr * params.transl.grad
+
+
+def test_contact_gradient_pulls_regions_together(anny):
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 1.2  # B 1.2 m to the right of A
+    hand_a = np.array([int(np.argmax(anny.neutral_vertices()[:, 0]))])  # A's left-most vertex (+x)
+    side_b = np.array([int(np.argmin(anny.neutral_vertices()[:, 0]))])
+    before = terms.region_pair_distance(anny.forward(params).vertices[0], anny.forward(params).vertices[1], hand_a, side_b)
+    moved = _gradient_step(anny, params, lambda v: terms.region_pair_distance(v[0], v[1], hand_a, side_b), lr=0.05)
+    after_params = params.replace(transl=moved)
+    with torch.no_grad():
+        v = anny.forward(after_params).vertices
+    assert terms.region_pair_distance(v[0], v[1], hand_a, side_b) < before - 0.05
+    assert moved[1, 0] < 1.2 and moved[0, 0] > 0.0
+
+
+def test_penetration_gradient_pushes_bodies_apart(anny):
+    from contactlab.body.proxy import load_proxy
+
+    proxy = load_proxy(anny)
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 0.25  # B overlaps A's left side
+    faces = proxy.faces_tensor()
+
+    def loss(vertices):
+        posed = proxy.posed(vertices)
+        value, count = terms.penetration_loss(posed[0], posed[1], faces, 0.1)
+        assert count > 0
+        return value
+
+    moved = _gradient_step(anny, params, loss, lr=0.01)
+    assert moved[1, 0] - moved[0, 0] > 0.25 + 0.015
+
+
+def test_facet_distance_is_zero_on_the_same_face():
+    verts = torch.rand(10, 3)
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    d = terms.facet_distance(verts, faces, verts, faces, [[0, 0], [0, 1]])
+    assert d[0] < 1e-5 and d[1] > 0
+
+
+def test_pose_prior_limits(anny):
+    prior = PosePrior(anny.pose_joint_names)
+    low, high = joint_limits(anny.pose_joint_names)
+    assert (low < high).all()
+    inside = torch.zeros(1, 33, 3)
+    assert prior.limits(inside) == 0
+    knee = anny.pose_joint_names.index("lowerleg01.L")
+    bent_backwards = inside.clone()
+    bent_backwards[0, knee, 0] = -1.0  # hyper-extension
+    assert prior.limits(bent_backwards) > 0.5
+    flexed = inside.clone()
+    flexed[0, knee, 0] = 1.5
+    assert prior.limits(flexed) == 0
+
+
+def _problem(**changes):
+    kp = np.zeros((25, 3))
+    kp[:, :2] = np.random.default_rng(0).uniform(100, 500, (25, 2))
+    kp[:, 2] = 1.0
+    base = dict(keypoints=[kp, kp.copy()], camera=Camera.default(640, 480), region_pairs=[[1, 2]])
+    base.update(changes)
+    return FitProblem(**base)
+
+
+@pytest.mark.parametrize(
+    "changes, field, text",
+    [
+        (dict(keypoints=[np.zeros((25, 3)), np.ones((25, 3))]), "keypoints[0]", "no detected keypoints"),
+        (dict(keypoints=[np.full((25, 3), np.nan), np.ones((25, 3))]), "keypoints[0]", "NaN"),
+        (dict(keypoints=[np.ones((17, 3)), np.ones((25, 3))]), "keypoints[0]", "expected (25, 3)"),
+        (dict(region_pairs=[[3, 75]]), "region_pairs", "unknown region id 75"),
+        (dict(facet_pairs=[[-1, 2]]), "facet_pairs", "unknown face id -1"),
+        (dict(layout="body18"), "layout", "unknown keypoint layout"),
+        (dict(keypoints=[np.ones((25, 3))]), "keypoints", "exactly 2 people"),
+    ],
+)
+def test_bad_inputs_raise_clear_errors(changes, field, text):
+    with pytest.raises(ContactLabError) as info:
+        _problem(**changes).checked(75, 27420)
+    assert info.value.field == field and text in str(info.value)
+
+
+def test_default_camera():
+    cam = Camera.default(1000, 500)
+    assert cam.cx == 500 and cam.cy == 250
+    assert cam.fx == pytest.approx(1000 / (2 * np.tan(np.radians(30))))
+    point = torch.tensor([[0.5, -0.25, 2.0]])
+    assert torch.allclose(cam.project(point), torch.tensor([[500 + cam.fx * 0.25, 250 - cam.fy * 0.125]]))
