@@ -263,6 +263,14 @@ def test_contact_regions_json_loader(tmp_path):
     assert scheme.vertex_mirror.tolist() == [1, 0, 2, 3, 4, 5]
 
 
+def test_asymmetric_vertices_give_no_mirror_and_a_note(tmp_path):
+    path = _write_json(tmp_path / "cr.json", {"0": list(range(8))})
+    skewed = OCTA_VERTICES + [0.3, 0.0, 0.0]
+    scheme = RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES, vertices=skewed)
+    assert not scheme.has_mirror
+    assert any("not left/right symmetric" in note for note in scheme.notes)
+
+
 def test_contact_regions_json_ghum_block_and_no_vertices(tmp_path):
     path = _write_json(tmp_path / "cr.json", {str(r): [r % 8] for r in range(8)}, topology="ghum")
     scheme = RegionScheme.from_contact_regions_json(path, "ghum", faces=OCTA_FACES)
@@ -368,3 +376,31 @@ def test_flickrci3d_sample_region_ids_are_in_range(scheme):
                     seen.update((a, b))
     assert seen and min(seen) >= 0 and max(seen) < NUM_REGIONS
     assert all(scheme.names[r] for r in seen)
+
+
+def test_cli_stats_reports_ratio_and_connectivity(capsys, body_data):
+    from contactlab.cli import main
+
+    assert main(["regions", "stats"]) == 0
+    out = capsys.readouterr().out
+    assert "every region is one connected patch" in out
+    ratio = float(out.split("max/min area ratio ")[1].split()[0])
+    assert 1.0 < ratio < MAX_AREA_RATIO
+    assert out.count("\n") >= 77  # header, 75 regions, summary lines
+
+
+def test_cli_render_draws_both_views_in_region_colours(tmp_path, body_data):
+    from PIL import Image
+
+    from contactlab.cli import main
+
+    out = tmp_path / "regions.png"
+    assert main(["regions", "render", str(out), "--size", "300", "--no-labels"]) == 0
+    image = np.asarray(Image.open(out).convert("RGB"))
+    assert image.shape[0] == 300 and image.shape[1] > image.shape[0]
+    # Shading changes each colour a little, so count coarse colour bins: each
+    # view (front, back) must show many regions' colours, not one body colour.
+    half = image.shape[1] // 2
+    for part in (image[:, :half], image[:, half:]):
+        distinct = np.unique(part.reshape(-1, 3) // 32, axis=0)
+        assert len(distinct) > 30

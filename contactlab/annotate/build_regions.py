@@ -44,7 +44,7 @@ from contactlab.errors import ContactLabError
 _AREA = {area: (left, right) for left, right, area in rg.SIDED_PAIRS}
 
 
-def L(area: str) -> int:
+def left_id(area: str) -> int:
     """Left region id of a body area (``"front skull"`` -> 66)."""
     return _AREA[area][0]
 
@@ -408,11 +408,11 @@ class LeftHalfLabeller:
         head = c[:, 1] >= top
         # The skull splits at a vertical plane (through the ears), the neck at its mid-depth.
         is_front = above_area_median(depth[neck], self.geo.areas[ids[neck]])
-        self.labels[ids[neck]] = np.where(is_front, L("front neck"), L("back neck"))
+        self.labels[ids[neck]] = np.where(is_front, left_id("front neck"), left_id("back neck"))
         # The eyes and the inside of the mouth (inner meshes) join the front skull.
         inner_area = self.geo.areas[self.left & ~self.geo.main].sum()
         back = balanced_back_piece(self.geo, ids[head], c[head, 2], inner_area)
-        self.labels[ids[head]] = np.where(back, L("back skull"), L("front skull"))
+        self.labels[ids[head]] = np.where(back, left_id("back skull"), left_id("front skull"))
         self.torso_faces = ids[~neck & ~head]
 
     def _label_torso(self) -> None:
@@ -425,15 +425,15 @@ class LeftHalfLabeller:
         front_ids = front & ~pelvis
         band = split_by_area(c[front_ids, 1], areas[front_ids], [1, 1, 1, 1])
         names = ["lower belly", "upper belly", "lower chest", "upper chest"]
-        self.labels[ids[front_ids]] = [L(names[b]) for b in band]
+        self.labels[ids[front_ids]] = [left_id(names[b]) for b in band]
         self.labels[ids[pelvis]] = rg.MIDLINE_REGION
         back = ~front
         band = split_by_area(c[back, 1], areas[back], [1, 1, 1, 2])
         names = ["butt", "lower back", "middle back", "upper back"]
         upper = band == 3
         inner = split_by_area(c[back, 0][upper], areas[back][upper], [1, 1]) == 0
-        region = np.array([L(names[b]) if b < 3 else 0 for b in band])
-        region[np.flatnonzero(upper)] = np.where(inner, L("inner upper back"), L("outer upper back"))
+        region = np.array([left_id(names[b]) if b < 3 else 0 for b in band])
+        region[np.flatnonzero(upper)] = np.where(inner, left_id("inner upper back"), left_id("outer upper back"))
         self.labels[ids[back]] = region
 
     def _limb_front(self, ids: np.ndarray, nodes: np.ndarray, fronts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -485,11 +485,11 @@ class LeftHalfLabeller:
         width = distance[order][min(np.searchsorted(cumulative, joint_share), len(order) - 1)]
         at_joint = distance <= width
         is_front = above_area_median(frontness, areas, at_joint)
-        region = np.where(is_front, L(joint_names[0]), L(joint_names[1]))
+        region = np.where(is_front, left_id(joint_names[0]), left_id(joint_names[1]))
         for mask, bands in ((~at_joint & (arc < joint_arc), above), (~at_joint & (arc > joint_arc), below)):
             band = split_by_area(arc[mask], areas[mask], [1] * len(bands))
-            front_ids = np.array([L(b[0]) for b in bands])[band]
-            back_ids = np.array([L(b[1]) for b in bands])[band]
+            front_ids = np.array([left_id(b[0]) for b in bands])[band]
+            back_ids = np.array([left_id(b[1]) for b in bands])[band]
             for b in range(len(bands)):
                 in_band = np.flatnonzero(mask)[band == b]
                 is_front[in_band] = above_area_median(frontness[in_band], areas[in_band])
@@ -505,15 +505,15 @@ class LeftHalfLabeller:
         fingers = self.phalanx[ids]
         self.labels[ids] = np.where(
             fingers,
-            np.where(dorsal, L("back of fingers"), L("palm side of fingers")),
-            np.where(dorsal, L("back of hand"), L("palm")),
+            np.where(dorsal, left_id("back of fingers"), left_id("palm side of fingers")),
+            np.where(dorsal, left_id("back of hand"), left_id("palm")),
         )
         self.hand_faces = ids
 
     def _label_foot(self) -> None:
         ids = self.faces_of("foot")
         sole = self.geo.normals[ids, 1] < SOLE_NORMAL_Y
-        self.labels[ids] = np.where(sole, L("sole"), L("top of foot"))
+        self.labels[ids] = np.where(sole, left_id("sole"), left_id("top of foot"))
 
 
 # -- clean-up ----------------------------------------------------------------------
@@ -613,7 +613,7 @@ def build_scheme(data: BodyData, model: str = "anny") -> rg.RegionScheme:
     hand = np.zeros(len(labels), dtype=bool)
     hand[labeller.hand_faces] = True
     for area in ("back of fingers", "palm side of fingers"):
-        join_pieces(geometry, labels, L(area), hand)
+        join_pieces(geometry, labels, left_id(area), hand)
     absorb_islands(geometry, labels, scope)
     inner_left = left & ~geometry.main
     labels[inner_left] = labels[geometry.bridge[inner_left]]

@@ -465,7 +465,7 @@ class RegionScheme:
         face_region, notes = _assign(mapping, len(faces), path, field, what="face")
         num_vertices = int(faces.max()) + 1 if vertices is None else len(vertices)
         vertex_region = vertex_regions_from_faces(faces, face_region, num_vertices)
-        face_mirror, vertex_mirror = _mirrors(faces, vertices)
+        face_mirror, vertex_mirror = _mirrors(faces, vertices, notes)
         return cls(topology, face_region, vertex_region, face_mirror, vertex_mirror, source=path, notes=notes)
 
     @classmethod
@@ -500,7 +500,7 @@ class RegionScheme:
         unlabelled = vertex_region < 0
         if unlabelled.any():
             vertex_region[unlabelled] = vertex_regions_from_faces(faces, face_region, num_vertices)[unlabelled]
-        face_mirror, vertex_mirror = _mirrors(faces, vertices)
+        face_mirror, vertex_mirror = _mirrors(faces, vertices, notes)
         return cls(topology, face_region, vertex_region, face_mirror, vertex_mirror, source=path, notes=notes)
 
     # -- helpers -----------------------------------------------------------
@@ -625,11 +625,18 @@ def _assign(
     return labels, notes
 
 
-def _mirrors(faces: np.ndarray, vertices: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _mirrors(
+    faces: np.ndarray, vertices: np.ndarray | None, notes: list[str]
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Geometric mirror maps when vertices are given and the mesh is symmetric (else a note)."""
     if vertices is None:
         return None, None
-    vertex_mirror = geometric_vertex_mirror(vertices)
-    return face_mirror_from_vertex_mirror(faces, vertex_mirror, vertices), vertex_mirror
+    try:
+        vertex_mirror = geometric_vertex_mirror(vertices)
+        return face_mirror_from_vertex_mirror(faces, vertex_mirror, vertices), vertex_mirror
+    except ContactLabError as exc:
+        notes.append(f"no mirror maps: {exc}")
+        return None, None
 
 
 # -- committed tables ------------------------------------------------------------

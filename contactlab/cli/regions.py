@@ -30,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--model", default="anny", choices=MODELS)
     render.add_argument("--level", default="75", choices=("75", "37", "17", "9"))
     render.add_argument("--size", type=int, default=900, help="height of the picture in pixels")
+    render.add_argument("--no-labels", action="store_true", help="do not print region ids on the picture")
     render.set_defaults(func=run_render)
 
     stats = sub.add_parser("stats", help="print each region's area, the area ratio and connectivity")
@@ -83,20 +84,39 @@ def run_render(args: argparse.Namespace) -> int:
     scheme = load_region_scheme(args.model)
     model = load_body_model(args.model)
     render_regions(model.neutral_vertices(), model.faces, scheme, Path(args.out), level=args.level,
-                   height=args.size)
+                   height=args.size, labels=not args.no_labels)
     print(f"wrote {args.out} ({time.monotonic() - start:.1f} s)")
     return 0
 
 
+def label_anchors(vertices: np.ndarray, faces: np.ndarray, region: np.ndarray, count: int):
+    """For each region: a point of its surface near its centre, and its mean normal."""
+    corners = vertices[faces]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    areas = np.linalg.norm(cross, axis=1) / 2
+    centroids = corners.mean(axis=1)
+    points, normals = np.zeros((count, 3)), np.zeros((count, 3))
+    for r in range(count):
+        ids = np.flatnonzero(region == r)
+        centre = np.average(centroids[ids], axis=0, weights=areas[ids])
+        points[r] = centroids[ids[np.argmin(np.linalg.norm(centroids[ids] - centre, axis=1))]]
+        mean = cross[ids].sum(axis=0)
+        normals[r] = mean / max(np.linalg.norm(mean), 1e-12)
+    return points, normals
+
+
 def render_regions(vertices: np.ndarray, faces: np.ndarray, scheme, out: Path, *, level: str = "75",
-                   height: int = 900) -> None:
-    """Front and back views side by side, each face in its region's colour."""
+                   height: int = 900, labels: bool = True) -> None:
+    """Front and back views side by side, each face in its region's colour, ids on the regions facing the camera."""
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
     from contactlab.io.atomic import atomic_path
 
+    vertices = np.asarray(vertices, dtype=np.float64)
+    count = scheme.levels[level].num_regions
     coarse = scheme.levels[level].fine_to_coarse[scheme.face_region]
+    anchors, normals = label_anchors(vertices, faces, coarse, count)
     mesh = pv.PolyData(np.asarray(vertices, dtype=np.float64),
                        np.hstack([np.full((len(faces), 1), 3), faces]).ravel())
     mesh.cell_data["colour"] = scheme.region_colors(level)[coarse]
@@ -109,7 +129,12 @@ def render_regions(vertices: np.ndarray, faces: np.ndarray, scheme, out: Path, *
         plotter.add_mesh(mesh, scalars="colour", rgb=True, smooth_shading=False, ambient=0.35, diffuse=0.7)
         plotter.camera_position = [tuple(centre + [0.0, 0.0, direction * distance]), tuple(centre), (0, 1, 0)]
         plotter.camera.view_angle = 30
-        plotter.add_text(f"{label} ({scheme.levels[level].num_regions} regions)", font_size=10, color="black")
+        plotter.add_text(f"{label} ({count} regions)", font_size=10, color="black")
+        facing = np.flatnonzero(normals[:, 2] * direction > 0.2)
+        if labels and len(facing):
+            plotter.add_point_labels(anchors[facing] + [0.0, 0.0, direction * 0.03], [str(r) for r in facing],
+                                     font_size=max(8, height // 80), point_size=1, show_points=False,
+                                     shape_opacity=0.55, always_visible=True, text_color="black", shape_color="white")
     with atomic_path(out) as tmp:
         plotter.screenshot(str(tmp.with_suffix(".png")))
         os.replace(tmp.with_suffix(".png"), tmp)
