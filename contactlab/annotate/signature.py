@@ -44,13 +44,22 @@ def topology_size(topology: str) -> tuple[int, int] | None:
 
 
 def _optional_int(value: Any, field: str) -> int | None:
-    if value is None:
-        return None
+    if value is None or type(value) is int:
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         if isinstance(value, float) and value.is_integer():
             return int(value)
         raise ContactLabError(f"must be an integer or null, got {value!r}", field=field)
     return int(value)
+
+
+def _plain(c: "Correspondence") -> bool:
+    """Fast check that a correspondence is already valid (plain ints in range, or None)."""
+    if type(c.region_a) is not int or type(c.region_b) is not int:
+        return False
+    if not (0 <= c.region_a < NUM_REGIONS and 0 <= c.region_b < NUM_REGIONS):
+        return False
+    return all(v is None or (type(v) is int and v >= 0) for v in (c.face_a, c.face_b, c.vertex_a, c.vertex_b))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +80,8 @@ class Correspondence:
     vertex_b: int | None = None
 
     def __post_init__(self) -> None:
+        if _plain(self):
+            return
         for name in ("region_a", "region_b"):
             value = _optional_int(getattr(self, name), name)
             if value is None or not 0 <= value < NUM_REGIONS:

@@ -29,6 +29,7 @@ import numpy as np
 from contactlab.annotate.signature import NUM_REGIONS, swap_roles
 from contactlab.errors import ContactLabError
 from contactlab.io.atomic import atomic_path, write_json_atomic, write_text_atomic
+from contactlab.io.formats.common import paused_gc
 from contactlab.io.formats.flickrci3d import CLASSIFICATION_FILE, SIGNATURE_FILE, classification_json, signature_json
 from contactlab.io.store import Fit, Pair, Project, Snapshot
 
@@ -55,15 +56,20 @@ def export_project(project: Project, out: str | Path, formats: Iterable[str], *,
     snapshot = project.snapshot()
     progress = progress or (lambda label, total: (lambda n: None))
     written: list[Path] = []
-    for name in formats:
-        writer = _WRITERS.get(name)
-        if writer is None:
-            raise ContactLabError(f"unknown export format {name!r}", field="--format")
-        if name == "meshes":
-            written += export_meshes(snapshot, out, progress, mesh_format=mesh_format, model_path=model_path)
-        else:
-            written += writer(snapshot, out, progress)
+    with paused_gc():
+        for name in formats:
+            written += _export_one(snapshot, out, name, progress, mesh_format, model_path)
     return written
+
+
+def _export_one(snapshot: Snapshot, out: Path, name: str, progress: Progress, mesh_format: str,
+                model_path: str | None) -> list[Path]:
+    writer = _WRITERS.get(name)
+    if writer is None:
+        raise ContactLabError(f"unknown export format {name!r}", field="--format")
+    if name == "meshes":
+        return export_meshes(snapshot, out, progress, mesh_format=mesh_format, model_path=model_path)
+    return writer(snapshot, out, progress)
 
 
 def sample_names(snapshot: Snapshot) -> Iterable[tuple[str, Any, Pair]]:

@@ -13,6 +13,7 @@ from typing import Callable
 from contactlab.errors import ContactLabError
 from contactlab.io.atomic import atomic_path
 from contactlab.io.formats import IMPORT_FORMATS
+from contactlab.io.formats.common import paused_gc
 from contactlab.io.store import ImportBatch, Project
 
 
@@ -30,25 +31,38 @@ def existing_boxes(project: Project) -> dict[str, list[tuple[int, list[float] | 
 def read_source(project: Project, source: str | os.PathLike, fmt: str,
                 images: str | os.PathLike | None = None) -> ImportBatch:
     """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet)."""
-    from contactlab.io.formats import chi3d, coco, flickrci3d, images as image_folder, openpose
+    with paused_gc():
+        return _read_source(project, source, fmt, images)
 
+
+def _read_source(project: Project, source: str | os.PathLike, fmt: str,
+                 images: str | os.PathLike | None) -> ImportBatch:
     if fmt not in IMPORT_FORMATS:
         raise ContactLabError(f"unknown import format {fmt!r}; choose from {', '.join(IMPORT_FORMATS)}",
                               field="--format")
     if not Path(source).exists():
         raise ContactLabError("not found", file=source)
     if fmt == "images":
-        return image_folder.read_images(source)
+        from contactlab.io.formats.images import read_images
+
+        return read_images(source)
     if fmt == "openpose":
-        return openpose.read_openpose(source, images, existing_boxes(project))
+        from contactlab.io.formats.openpose import read_openpose
+
+        return read_openpose(source, images, existing_boxes(project))
     if fmt == "coco":
-        return coco.read_coco(source, images, existing_boxes(project))
+        from contactlab.io.formats.coco import read_coco
+
+        return read_coco(source, images, existing_boxes(project))
+    if fmt == "chi3d":
+        from contactlab.io.formats.chi3d import read_chi3d
+
+        return read_chi3d(source, project.body_model)
+    from contactlab.io.formats import flickrci3d
+
     if fmt == "flickrci3d":
         return flickrci3d.read_signatures(_file_in(source, flickrci3d.SIGNATURE_FILE), project.body_model, images)
-    if fmt == "flickrci3d-classification":
-        return flickrci3d.read_classification(_file_in(source, flickrci3d.CLASSIFICATION_FILE),
-                                              project.body_model, images)
-    return chi3d.read_chi3d(source, project.body_model)
+    return flickrci3d.read_classification(_file_in(source, flickrci3d.CLASSIFICATION_FILE), project.body_model, images)
 
 
 def _file_in(source: str | os.PathLike, name: str) -> Path:

@@ -36,6 +36,7 @@ from typing import Any, Callable, Iterator
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation, topology_size
 from contactlab.errors import ContactLabError
+from contactlab.io.formats.common import paused_gc
 
 DB_NAME = "contactlab.db"
 SCHEMA_VERSION = 2
@@ -444,7 +445,7 @@ class Project:
 
     def snapshot(self) -> Snapshot:
         """Everything but history and references, read in one transaction."""
-        with self._tx(write=False) as cur:
+        with paused_gc(), self._tx(write=False) as cur:
             items = [_item(r) for r in cur.execute(
                 "SELECT id, name, image, width, height, status, extra FROM items ORDER BY id")]
             persons: dict[int, list[Person]] = {}
@@ -691,7 +692,7 @@ class Project:
             if item.image is not None and os.path.isabs(item.image):
                 item.image = self.relative_path(item.image)
         stats = {"items": 0, "persons": 0, "pairs": 0}
-        with self._tx(write=True) as cur:
+        with paused_gc(), self._tx(write=True) as cur:
             for item in batch.items:
                 _merge_item(cur, item, stats)
                 if progress:

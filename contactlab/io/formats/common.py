@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from contactlab.errors import ContactLabError
 
@@ -133,3 +135,19 @@ def list_images(folder: Path) -> list[Path]:
     if not folder.is_dir():
         raise ContactLabError("image folder not found", file=folder)
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+
+
+@contextlib.contextmanager
+def paused_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector while building many small objects (bulk import/export).
+
+    Without it, collections triggered by allocation rescan the whole heap of
+    parsed JSON again and again; reference counting still frees everything.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()

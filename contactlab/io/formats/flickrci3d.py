@@ -57,9 +57,9 @@ def _read(path: Path, body_model: str, images: str | os.PathLike | None, list_ke
         image = find_image(image_dir, name)
         if image is None:
             batch.missing_images.append(name)
-            item.image = str((image_dir / f"{name}.png").resolve())
+            item.image = os.path.abspath(image_dir / f"{name}.png")
         else:
-            item.image = str(image.resolve())
+            item.image = os.path.abspath(image)
             item.width, item.height = image_size(image)
         batch.items.append(item)
     return batch
@@ -133,12 +133,23 @@ def check_block(check: Checker, where: str, topology: str, block: dict) -> dict:
         lengths.add(len(rows))
         high = {"region_id": NUM_REGIONS - 1, "face_id": size and size[0] - 1, "vertex_id": size and size[1] - 1}[name]
         low = 0 if name == "region_id" else -1
-        for k, row in enumerate(rows):
-            for value in check.list(row, where, f"{field}[{k}]", 2):
-                check.int(value, where, f"{field}[{k}]", low, high)
+        if not _rows_fit(rows, low, high):
+            for k, row in enumerate(rows):  # the slow way, to name the faulty element
+                for value in check.list(row, where, f"{field}[{k}]", 2):
+                    check.int(value, where, f"{field}[{k}]", low, high)
     if len(lengths) > 1:
         check.fail(f"face_id, vertex_id and region_id have different lengths {sorted(lengths)}", where, topology)
     return block
+
+
+def _rows_fit(rows: list, low: int, high: int | None) -> bool:
+    """True when ``rows`` is a list of integer pairs within [low, high] (fast check)."""
+    if not rows:
+        return True
+    if not all(type(row) is list and len(row) == 2 and type(row[0]) is int and type(row[1]) is int for row in rows):
+        return False
+    flat = [value for row in rows for value in row]
+    return min(flat) >= low and (high is None or max(flat) <= high)
 
 
 def _correspondences(check: Checker, where: str, blocks: dict[str, dict], body_model: str) -> tuple:
