@@ -404,3 +404,15 @@ def test_cli_render_draws_both_views_in_region_colours(tmp_path, body_data):
     for part in (image[:, :half], image[:, half:]):
         distinct = np.unique(part.reshape(-1, 3) // 32, axis=0)
         assert len(distinct) > 30
+
+
+def test_face_mirror_falls_back_to_the_nearest_mirrored_centroid():
+    # Two quads either side of x = 0, both cut along the same diagonal direction,
+    # so no triangle has a mirrored vertex set.
+    vertices = np.array([[-1, 0, 0], [0, 0, 0], [1, 0, 0], [-1, 2, 0], [0, 2, 0], [1, 2, 0]], dtype=float)
+    faces = np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]])
+    vertex_mirror = rg.geometric_vertex_mirror(vertices)
+    assert vertex_mirror.tolist() == [2, 1, 0, 5, 4, 3]
+    assert rg.face_mirror_from_vertex_mirror(faces, vertex_mirror, vertices).tolist() == [2, 3, 0, 1]
+    with pytest.raises(ContactLabError, match="no mirrored face"):
+        rg.face_mirror_from_vertex_mirror(faces, vertex_mirror)

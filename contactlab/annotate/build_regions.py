@@ -352,11 +352,10 @@ class LeftHalfLabeller:
 
     def _extend_hand(self) -> None:
         """The hand starts WRIST_MARGIN before the wrist joint (more area for the small hand regions)."""
-        arm = np.flatnonzero(self.part == PARTS.index("arm"))
+        arm = self.faces_of("arm")
         elbow, wrist = self.joint("lowerarm01.L"), self.joint("wrist.L")
         axis = (wrist - elbow) / np.linalg.norm(wrist - elbow)
-        mirrored = self.geo.centroids[arm] * np.where(self.left[arm], 1.0, -1.0)[:, None]
-        past = (mirrored - wrist) @ axis > -WRIST_MARGIN
+        past = (self.geo.centroids[arm] - wrist) @ axis > -WRIST_MARGIN
         self.part[arm[past]] = PARTS.index("hand")
 
     def _mid_depth(self):
@@ -406,7 +405,7 @@ class LeftHalfLabeller:
         radius = np.hypot(c[:, 0], depth)
         neck = (c[:, 1] < top) & (c[:, 1] > bottom) & (radius < NECK_RADIUS)
         head = c[:, 1] >= top
-        # The skull splits at a vertical plane (through the ears), the neck at its mid-depth.
+        # The neck splits at its mid-depth, the skull at a vertical (coronal) plane.
         is_front = above_area_median(depth[neck], self.geo.areas[ids[neck]])
         self.labels[ids[neck]] = np.where(is_front, left_id("front neck"), left_id("back neck"))
         # The eyes and the inside of the mouth (inner meshes) join the front skull.
@@ -437,7 +436,7 @@ class LeftHalfLabeller:
         self.labels[ids[back]] = region
 
     def _limb_front(self, ids: np.ndarray, nodes: np.ndarray, fronts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length along the limb axis and front side of each face."""
+        """Arc length along the limb axis, and how far in front of the axis each face is."""
         c = self.geo.centroids[ids]
         arc, foot, segment = project_on_polyline(c, nodes)
         front_dir = np.stack(fronts)[segment]
