@@ -65,6 +65,7 @@ class MainWindow(QMainWindow):
         self.level = str(self._state("level", "75"))
         self.bodies: dict[int, np.ndarray] = {}
         self._box_clicks: list[int] = []
+        self._bodies_key: tuple | None = None
         self.controller = AnnotationController(ProjectPairStore(project), parent=self)
         self.controller.set_pair_switch_hook(self._open_pair_anywhere)
         self.setWindowTitle(f"ContactLab - {project.folder}")
@@ -293,6 +294,7 @@ class MainWindow(QMainWindow):
         if pair_id is not None and self.controller.pair_key != pair_id:
             self.description_panel.commit_text()
         self._set_state("pair", pair_id)
+        self._bodies_key = None
         self._load_bodies(pair_id)
         self.controller.open_pair(pair_id)
         self.scene_view.reset_camera()
@@ -379,9 +381,12 @@ class MainWindow(QMainWindow):
             self._draw_persons(roles)
         self.title_a.setText(f"Person A (#{ann.person_a})" if ann else "Person A")
         self.title_b.setText(f"Person B (#{ann.person_b})" if ann else "Person B")
-        self._update_scene_bodies()
+        bodies_key = (self.controller.pair_key, ann.person_a, ann.person_b) if ann else None
+        if bodies_key != self._bodies_key:  # posed bodies and overlay change with the pair and its roles
+            self._bodies_key = bodies_key
+            self._update_scene_bodies()
+            self.refresh_overlay()
         self.refresh_marks()
-        self.refresh_overlay()
 
     def _draw_persons(self, roles: dict[int, str]) -> None:
         overlays = []

@@ -182,8 +182,11 @@ class ImageView(QGraphicsView):
         self._press = None
 
     def _click(self, point: QPointF) -> None:
-        """Emit the smallest box containing ``point`` (the front-most person, usually)."""
-        inside = [(rect.width() * rect.height(), index) for index, rect in enumerate(self._boxes) if rect.contains(point)]
+        """Emit the person whose box contains ``point`` and whose centre is nearest to it."""
+        inside = [
+            ((rect.center().x() - point.x()) ** 2 + (rect.center().y() - point.y()) ** 2, index)
+            for index, rect in enumerate(self._boxes) if rect.contains(point)
+        ]
         if inside:
             self.person_clicked.emit(min(inside)[1])
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6.QtCore import QPoint
+from PySide6.QtCore import QPoint, QTimer
 from PySide6.QtGui import QCloseEvent
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
@@ -47,8 +47,12 @@ class MeshView(QWidget):
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0)
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0, lighting="none")
+        self.plotter.add_light(pv.Light(light_type="headlight"))  # one light: cheaper in software GL
         self.plotter.set_background(BACKGROUND)
+        self._render_timer = QTimer(self, singleShot=True, interval=0)
+        self._render_timer.timeout.connect(self.flush_render)
+        self._dirty = False
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.plotter)
@@ -103,7 +107,20 @@ class MeshView(QWidget):
 
     # -- drawing -----------------------------------------------------------
     def render(self) -> None:  # type: ignore[override]
+        """Draw now."""
+        self._dirty = False
+        self._render_timer.stop()
         self.plotter.render()
+
+    def request_render(self) -> None:
+        """Draw once the event loop is free; many requests make one frame."""
+        self._dirty = True
+        self._render_timer.start()
+
+    def flush_render(self) -> None:
+        """Draw now if a frame was requested."""
+        if self._dirty:
+            self.render()
 
     def world_to_widget(self, point: np.ndarray) -> QPoint:
         """Where a 3D point appears, in this widget's Qt (y-down) pixel coordinates."""

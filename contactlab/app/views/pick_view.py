@@ -4,7 +4,8 @@ A click (press and release within a few pixels, so camera drags do not pick)
 runs a ``vtkCellPicker`` at that screen position (about 2 ms) and emits
 ``picked(face, vertex, region)``; moving the mouse emits ``hovered(region)``
 when the region under it changes (-1 off the body). Highlights are drawn by
-rewriting the face-colour array in place: the mesh is added once.
+rewriting the face-colour array in place: the mesh is added once. Redraws
+are coalesced (one frame per event-loop turn); the clicked view draws first.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class PickView(MeshView):
             return
         self._mesh.cell_data[COLORS][:] = face_colors
         self._mesh.GetCellData().GetArray(COLORS).Modified()
-        self.render()
+        self.request_render()
 
     @property
     def face_colors(self) -> np.ndarray:
@@ -119,6 +120,7 @@ class PickView(MeshView):
         pick = self.pick_at(pos)
         if pick is not None:
             self.picked.emit(pick.face, pick.vertex, pick.region)
+            self.flush_render()  # the clicked view shows its highlight before the others
 
     def _hover(self, pos: QPoint) -> None:
         pick = self.pick_at(pos)

@@ -24,6 +24,7 @@ class SceneView(MeshView):
         self._meshes: list[pv.PolyData | None] = [None, None]
         self._actors: list = [None, None]
         self._lines_actor = None
+        self._lines: pv.PolyData | None = None
 
     def set_bodies(self, bodies: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
         """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies)."""
@@ -44,7 +45,7 @@ class SceneView(MeshView):
             return
         mesh.cell_data[COLORS][:] = colors
         mesh.GetCellData().GetArray(COLORS).Modified()
-        self.render()
+        self.request_render()
 
     def set_vertices(self, index: int, vertices: np.ndarray) -> None:
         """Move body ``index`` to new vertex positions (a re-fit), in place."""
@@ -53,13 +54,13 @@ class SceneView(MeshView):
             return
         mesh.points[:] = vertices
         mesh.GetPoints().Modified()
-        self.render()
+        self.request_render()
 
     def set_opacity(self, index: int, opacity: float) -> None:
         actor = self._actors[index]
         if actor is not None:
             actor.GetProperty().SetOpacity(float(opacity))
-            self.render()
+            self.request_render()
 
     def body_vertices(self, index: int) -> np.ndarray | None:
         mesh = self._meshes[index]
@@ -67,15 +68,22 @@ class SceneView(MeshView):
 
     def set_links(self, starts: np.ndarray, ends: np.ndarray, colors: np.ndarray) -> None:
         """Lines from ``starts[i]`` to ``ends[i]`` (N, 3), coloured ``colors`` (N, 3) uint8."""
-        if self._lines_actor is not None:
-            self.plotter.remove_actor(self._lines_actor, render=False)
-            self._lines_actor = None
-        if len(starts):
+        count = len(starts)
+        if count:
             points = np.concatenate([starts, ends]).astype(np.float32)
-            count = len(starts)
             cells = np.column_stack([np.full(count, 2), np.arange(count), np.arange(count) + count]).ravel()
             lines = pv.PolyData(points, lines=cells)
             lines.cell_data[LINE_COLORS] = np.asarray(colors, dtype=np.uint8)
-            self._lines_actor = self.plotter.add_mesh(lines, scalars=LINE_COLORS, rgb=True, line_width=3,
-                                                      show_scalar_bar=False, reset_camera=False, lighting=False)
-        self.render()
+            if self._lines_actor is None:
+                self._lines = lines
+                self._lines_actor = self.plotter.add_mesh(lines, scalars=LINE_COLORS, rgb=True, line_width=3,
+                                                          show_scalar_bar=False, reset_camera=False, lighting=False)
+            else:
+                self._lines.shallow_copy(lines)
+        if self._lines_actor is not None:
+            self._lines_actor.SetVisibility(bool(count))
+        self.request_render()
+
+    @property
+    def num_links(self) -> int:
+        return 0 if self._lines_actor is None or not self._lines_actor.GetVisibility() else self._lines.n_cells
