@@ -125,3 +125,20 @@ def test_bad_file_after_good_entries_leaves_no_half_import(tmp_path):
         with pytest.raises(ContactLabError, match="'bad ci_sign\\[0\\]'.*both 0"):
             import_source(project, source, "flickrci3d")
         assert project.counts()["items"] == 0 and project.history() == []
+
+
+def test_failed_first_import_leaves_no_project(tmp_path):
+    source = tmp_path / "bad.json"
+    source.write_text("{")
+    assert main(["import", str(tmp_path / "new"), str(source), "--format", "flickrci3d"]) == 1
+    assert not (tmp_path / "new").exists()
+
+
+def test_reimport_keeps_a_reviewed_status(tmp_path):
+    source = _write(tmp_path, SAMPLE)
+    with Project.create(tmp_path / "p") as project:
+        import_source(project, source, "flickrci3d")
+        item = project.items()[0]
+        project.set_item_status(item.id, "reviewed")
+        import_source(project, source, "flickrci3d")
+        assert project.items()[0].status == "reviewed" and len(project.pairs()) == 1

@@ -146,6 +146,15 @@ class Correspondence:
         return dataclasses.asdict(self)
 
     @classmethod
+    def trusted(cls, region_a: int, region_b: int, face_a: int | None, face_b: int | None,
+                vertex_a: int | None, vertex_b: int | None) -> "Correspondence":
+        """Build without checks: only for values the store validated when it wrote them."""
+        corr = object.__new__(cls)
+        corr.__dict__.update(region_a=region_a, region_b=region_b, face_a=face_a, face_b=face_b,
+                             vertex_a=vertex_a, vertex_b=vertex_b)
+        return corr
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Correspondence":
         if not isinstance(data, dict):
             raise ContactLabError("a correspondence must be an object")

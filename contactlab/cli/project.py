@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from pathlib import Path
 from typing import Callable
+
+from contactlab.errors import ContactLabError
 
 from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
 from contactlab.io.formats import IMPORT_FORMATS
+from contactlab.io.store import DB_NAME
 
 MAX_LISTED = 10
 
@@ -59,16 +64,32 @@ def run_import(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
     bars = _Bars()
-    with Project.open_or_create(args.project, body_model=args.body_model) as project:
+    is_new = not (Path(args.project) / DB_NAME).exists()
+    project = Project.open_or_create(args.project, body_model=args.body_model)
+    try:
         batch = read_source(project, args.source, args.format, args.images)
         if args.copy_images:
             copy_images(project, batch, bars("copy images", len(batch.items)))
         stats = project.import_batch(batch, bars("import", len(batch.items)))
-        bars.close()
-        print(f"imported {args.source} ({args.format}) into {args.project}: {stats['items']} new items, "
-              f"{stats['persons']} persons, {stats['pairs']} pairs")
-        _report_missing(batch.missing_images)
+    except ContactLabError:
+        project.close()
+        if is_new:
+            _remove_new_project(Path(args.project))
+        raise
+    bars.close()
+    project.close()
+    print(f"imported {args.source} ({args.format}) into {args.project}: {stats['items']} new items, "
+          f"{stats['persons']} persons, {stats['pairs']} pairs")
+    _report_missing(batch.missing_images)
     return 0
+
+
+def _remove_new_project(folder: Path) -> None:
+    """Undo the creation of a project whose first import failed (only the files it made)."""
+    for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
+        (folder / name).unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        folder.rmdir()  # only when empty: it was made for this project
 
 
 def _report_missing(missing: list[str]) -> None:

@@ -801,7 +801,7 @@ def _read_pairs(cur: sqlite3.Cursor, item_id: int | None, pair_id: int | None = 
         f"SELECT pair_id, region_a, region_b, face_a, face_b, vertex_a, vertex_b FROM correspondences{corr_where}"
         " ORDER BY pair_id, ord", args
     ):
-        corrs.setdefault(row[0], []).append(Correspondence(*row[1:]))
+        corrs.setdefault(row[0], []).append(Correspondence.trusted(*row[1:]))
     return [_pair(row, corrs.get(row[0], [])) for row in rows]
 
 
@@ -962,7 +962,8 @@ def _merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> Non
         item_id = row[0]
         cur.execute(
             "UPDATE items SET image = COALESCE(?, image), width = COALESCE(?, width), height = COALESCE(?, height),"
-            " status = COALESCE(?, status), extra = ?, updated = ? WHERE id = ?",
+            " status = CASE WHEN status = 'todo' THEN COALESCE(?, status) ELSE status END, extra = ?, updated = ?"
+            " WHERE id = ?",
             (item.image, item.width, item.height, item.status, _dumps(_loads(row[1]) | item.extra), now, item_id),
         )
     for person in item.persons:
