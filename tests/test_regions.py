@@ -263,6 +263,23 @@ def test_contact_regions_json_loader(tmp_path):
     assert scheme.vertex_mirror.tolist() == [1, 0, 2, 3, 4, 5]
 
 
+def test_contact_regions_json_as_lists_indexed_by_region(tmp_path):
+    fids = [[] for _ in range(75)]
+    fids[66], fids[51], fids[50] = [0, 1, 2, 3], [4, 5, 6], [7]
+    path = tmp_path / "contact_regions.json"
+    path.write_text(json.dumps({"rid_to_smplx_fids": fids, "rid_to_color": [[0, 0, 0]] * 75}))
+    scheme = RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES)
+    assert scheme.face_region.tolist() == [66, 66, 66, 66, 51, 51, 51, 50]
+    fids[74] = [8]
+    path.write_text(json.dumps({"rid_to_smplx_fids": fids}))
+    with pytest.raises(ContactLabError, match="region 74: facet id 8 out of range"):
+        RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES)
+    fids[74] = []
+    path.write_text(json.dumps({"rid_to_smplx_fids": fids + [[0]]}))
+    with pytest.raises(ContactLabError, match="region id 75 out of range"):
+        RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES)
+
+
 def test_asymmetric_vertices_give_no_mirror_and_a_note(tmp_path):
     path = _write_json(tmp_path / "cr.json", {"0": list(range(8))})
     skewed = OCTA_VERTICES + [0.3, 0.0, 0.0]
@@ -331,7 +348,7 @@ def test_vertex_pickle_loader_majority_vote(tmp_path):
         ({80: [0, 1, 2, 3, 4, 5]}, "region id 80 out of range"),
         ({3: [0, 1, 2, 3, 4, 9]}, "region 3: vertex id 9 out of range"),
         ({3: [0]}, "4 of 8 faces have no vertex in any region"),
-        ([1, 2, 3], "must map region ids"),
+        ("not a mapping", "must map region ids"),
     ],
 )
 def test_vertex_pickle_errors_name_the_file(tmp_path, mapping, message):

@@ -451,6 +451,8 @@ class RegionScheme:
     ) -> "RegionScheme":
         """The dataset's ``contact_regions.json`` (``rid_to_<topology>_fids``).
 
+        The field is a list indexed by region id (or an object keyed by it)
+        of facet id lists.
         ``faces`` (F, 3) is the topology's triangle list; with ``vertices``
         (V, 3, in a frame where x = 0 is the body's plane of symmetry) the
         mirror maps are computed too.
@@ -571,7 +573,13 @@ def _check_faces(faces: np.ndarray, path: Path) -> np.ndarray:
 def _parse_region_map(
     data: Any, size: int, path: Path, field: str | None, *, what: str
 ) -> dict[int, np.ndarray]:
-    """Region id -> element ids, checked: ids 0..74, elements within 0..size-1."""
+    """Region id -> element ids, checked: ids 0..74, elements within 0..size-1.
+
+    ``data`` maps region ids to id lists, or is a list indexed by region id
+    (the dataset's ``contact_regions.json`` stores lists).
+    """
+    if isinstance(data, (list, tuple)):
+        data = dict(enumerate(data))
     if not isinstance(data, Mapping):
         raise ContactLabError(f"must map region ids to lists of {what} ids", file=path, field=field)
     mapping: dict[int, np.ndarray] = {}
