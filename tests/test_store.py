@@ -151,3 +151,27 @@ def test_newer_schema_is_refused(tmp_path):
     connection.close()
     with pytest.raises(ContactLabError, match="newer ContactLab"):
         Project.open(tmp_path / "p")
+
+
+def test_one_project_shared_by_threads(project):
+    import threading
+
+    pair_id = _pair(project)
+    errors = []
+
+    def edit(region: int) -> None:
+        try:
+            for k in range(30):
+                project.add_correspondence(pair_id, Correspondence(region, k))
+                project.items()
+                project.history(pair_id)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=edit, args=(r,)) for r in (1, 2, 3)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    assert len(project.annotation(pair_id).correspondences) == 90

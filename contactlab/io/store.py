@@ -325,7 +325,7 @@ class Project:
 
     @property
     def schema_version(self) -> int:
-        return int(self._db.execute("PRAGMA user_version").fetchone()[0])
+        return int(self._run("PRAGMA user_version").fetchone()[0])
 
     @property
     def db_path(self) -> Path:
@@ -360,8 +360,13 @@ class Project:
             finally:
                 self._depth = 0
 
+    def _run(self, sql: str, args: tuple | list = ()) -> "_Rows":
+        """One read statement under the connection lock (safe from several threads)."""
+        with self._lock:
+            return _Rows(self._db.execute(sql, args).fetchall())
+
     def _meta(self, key: str) -> str | None:
-        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]
 
     def _log(self, cur: sqlite3.Cursor, action: str, entity: str, entity_id: int | None,
@@ -388,12 +393,12 @@ class Project:
     def items(self, status: str | None = None) -> list[Item]:
         """All items in import order (or those with ``status``)."""
         sql = "SELECT id, name, image, width, height, status, extra FROM items"
-        rows = self._db.execute(sql + (" WHERE status = ?" if status else "") + " ORDER BY id",
+        rows = self._run(sql + (" WHERE status = ?" if status else "") + " ORDER BY id",
                                 (status,) if status else ()).fetchall()
         return [_item(row) for row in rows]
 
     def item(self, item_id: int) -> Item:
-        row = self._db.execute(
+        row = self._run(
             "SELECT id, name, image, width, height, status, extra FROM items WHERE id = ?", (item_id,)
         ).fetchone()
         if row is None:
@@ -401,7 +406,7 @@ class Project:
         return _item(row)
 
     def item_by_name(self, name: str) -> Item | None:
-        row = self._db.execute(
+        row = self._run(
             "SELECT id, name, image, width, height, status, extra FROM items WHERE name = ?", (name,)
         ).fetchone()
         return None if row is None else _item(row)
@@ -422,7 +427,7 @@ class Project:
         return [item for item in self.items() if item.image is None or not self.image_path(item).is_file()]
 
     def persons(self, item_id: int) -> list[Person]:
-        rows = self._db.execute(
+        rows = self._run(
             "SELECT id, item_id, idx, box, keypoints, layout, source, extra FROM persons WHERE item_id = ? ORDER BY idx",
             (item_id,),
         ).fetchall()
@@ -465,34 +470,33 @@ class Project:
     def fits(self, pair_id: int, kind: str | None = None) -> list[Fit]:
         """The pair's fits, oldest first; ``kind`` "fit" or "reference" filters."""
         sql = "SELECT * FROM fits WHERE pair_id = ?" + (" AND kind = ?" if kind else "") + " ORDER BY id"
-        rows = self._db.execute(sql, (pair_id, kind) if kind else (pair_id,)).fetchall()
+        rows = self._run(sql, (pair_id, kind) if kind else (pair_id,)).fetchall()
         return [_fit(row) for row in rows]
 
     def all_fits(self, kind: str = "fit") -> list[Fit]:
-        rows = self._db.execute("SELECT * FROM fits WHERE kind = ? ORDER BY id", (kind,)).fetchall()
+        rows = self._run("SELECT * FROM fits WHERE kind = ? ORDER BY id", (kind,)).fetchall()
         return [_fit(row) for row in rows]
 
     def reviews(self, pair_id: int) -> list[Review]:
-        rows = self._db.execute(
+        rows = self._run(
             "SELECT id, pair_id, status, comment, reviewer, time FROM reviews WHERE pair_id = ? ORDER BY id", (pair_id,)
         ).fetchall()
         return [Review(*row) for row in rows]
 
     def counts(self) -> dict[str, Any]:
         """Counts for ``contactlab status``: items by status, pairs by review status, totals."""
-        db = self._db
         return {
-            "items": db.execute("SELECT COUNT(*) FROM items").fetchone()[0],
-            "persons": db.execute("SELECT COUNT(*) FROM persons").fetchone()[0],
-            "pairs": db.execute("SELECT COUNT(*) FROM pairs").fetchone()[0],
-            "correspondences": db.execute("SELECT COUNT(*) FROM correspondences").fetchone()[0],
-            "fits": db.execute("SELECT COUNT(*) FROM fits WHERE kind = 'fit'").fetchone()[0],
-            "items_by_status": dict(db.execute("SELECT status, COUNT(*) FROM items GROUP BY status ORDER BY status")),
+            "items": self._run("SELECT COUNT(*) FROM items").fetchone()[0],
+            "persons": self._run("SELECT COUNT(*) FROM persons").fetchone()[0],
+            "pairs": self._run("SELECT COUNT(*) FROM pairs").fetchone()[0],
+            "correspondences": self._run("SELECT COUNT(*) FROM correspondences").fetchone()[0],
+            "fits": self._run("SELECT COUNT(*) FROM fits WHERE kind = 'fit'").fetchone()[0],
+            "items_by_status": dict(self._run("SELECT status, COUNT(*) FROM items GROUP BY status ORDER BY status")),
             "pairs_by_review": dict(
-                db.execute("SELECT review_status, COUNT(*) FROM pairs GROUP BY review_status ORDER BY review_status")
+                self._run("SELECT review_status, COUNT(*) FROM pairs GROUP BY review_status ORDER BY review_status")
             ),
             "pairs_by_class": dict(
-                db.execute("SELECT contact_class, COUNT(*) FROM pairs GROUP BY contact_class ORDER BY contact_class")
+                self._run("SELECT contact_class, COUNT(*) FROM pairs GROUP BY contact_class ORDER BY contact_class")
             ),
         }
 
@@ -506,7 +510,7 @@ class Project:
             sql, args = sql + " AND entity = ?", args + [entity]
         if entity_id is not None:
             sql, args = sql + " AND entity_id = ?", args + [entity_id]
-        rows = self._db.execute(sql + " ORDER BY id", args).fetchall()
+        rows = self._run(sql + " ORDER BY id", args).fetchall()
         return [HistoryEntry(r[0], r[1], r[2], r[3], r[4], r[5], _loads(r[6]), _loads(r[7]), r[8]) for r in rows]
 
     def undo_stack(self, pair_id: int) -> tuple[list[HistoryEntry], list[HistoryEntry]]:
@@ -704,6 +708,17 @@ class Project:
 
 
 # ---------------------------------------------------------------- helpers
+
+
+class _Rows(list):
+    """Fetched rows with the cursor methods the readers use."""
+
+    def fetchall(self) -> "_Rows":
+        return self
+
+    def fetchone(self) -> tuple | None:
+        return self[0] if self else None
+
 
 
 def _default_actor() -> str:
