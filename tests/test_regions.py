@@ -280,6 +280,17 @@ def test_contact_regions_json_as_lists_indexed_by_region(tmp_path):
         RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES)
 
 
+def test_contact_regions_json_fill_missing_faces_from_neighbours(tmp_path):
+    path = _write_json(tmp_path / "cr.json", {"17": [0, 1, 2, 3], "27": [4, 5]})  # faces 6, 7 unlisted
+    with pytest.raises(ContactLabError, match="2 of 8 faces belong to no region.*fill_missing"):
+        RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES)
+    scheme = RegionScheme.from_contact_regions_json(path, faces=OCTA_FACES, fill_missing=True)
+    # Face 6 {1, 5, 3} touches faces 2 (17), 5 (27), 7 (none): a tie, lowest id wins; face 7 then follows.
+    assert scheme.face_region.tolist()[:6] == [17, 17, 17, 17, 27, 27]
+    assert scheme.face_region[6] == 17 and scheme.face_region[7] in (17, 27)
+    assert any("in no region" in note for note in scheme.notes)
+
+
 def test_asymmetric_vertices_give_no_mirror_and_a_note(tmp_path):
     path = _write_json(tmp_path / "cr.json", {"0": list(range(8))})
     skewed = OCTA_VERTICES + [0.3, 0.0, 0.0]

@@ -175,7 +175,7 @@ class MeshGeometry:
         cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         doubled = np.linalg.norm(cross, axis=1)
         normals = cross / np.maximum(doubled, 1e-20)[:, None]
-        edges = face_adjacency(faces)
+        edges = rg.face_adjacency(faces)
         _, piece = connected_components(_graph(edges, len(faces)), directed=False)
         areas = doubled / 2
         piece_area = np.bincount(piece, weights=areas)
@@ -187,17 +187,6 @@ class MeshGeometry:
             _, nearest = cKDTree(centroids[main]).query(centroids[~main])
             bridge[~main] = main_ids[nearest]
         return cls(faces, np.asarray(vertices, dtype=np.float64), centroids, normals, areas, edges, main, bridge)
-
-
-def face_adjacency(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) pairs of faces that share an edge."""
-    corner_pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    keys = np.sort(corner_pairs, axis=1)
-    owner = np.tile(np.arange(len(faces)), 3)
-    order = np.lexsort((keys[:, 1], keys[:, 0]))
-    keys, owner = keys[order], owner[order]
-    same = (keys[1:] == keys[:-1]).all(axis=1)
-    return np.stack([owner[:-1][same], owner[1:][same]], axis=1)
 
 
 def _graph(edges: np.ndarray, size: int) -> sparse.csr_matrix:

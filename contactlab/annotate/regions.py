@@ -303,6 +303,35 @@ def vertex_regions_from_faces(
     return votes.argmax(axis=1)
 
 
+def face_adjacency(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) pairs of faces that share an edge."""
+    faces = np.asarray(faces, dtype=np.int64)
+    corner_pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    keys = np.sort(corner_pairs, axis=1)
+    owner = np.tile(np.arange(len(faces)), 3)
+    order = np.lexsort((keys[:, 1], keys[:, 0]))
+    keys, owner = keys[order], owner[order]
+    same = (keys[1:] == keys[:-1]).all(axis=1)
+    return np.stack([owner[:-1][same], owner[1:][same]], axis=1)
+
+
+def fill_from_neighbours(faces: np.ndarray, face_region: np.ndarray, source: str | os.PathLike | None = None):
+    """Faces without a region (-1) take the most frequent region of their edge neighbours, repeatedly."""
+    face_region = face_region.copy()
+    edges = face_adjacency(faces)
+    edges = np.concatenate([edges, edges[:, ::-1]])
+    while (face_region < 0).any():
+        open_edges = edges[(face_region[edges[:, 0]] < 0) & (face_region[edges[:, 1]] >= 0)]
+        if not len(open_edges):
+            missing = int(np.flatnonzero(face_region < 0)[0])
+            raise ContactLabError(f"face {missing} has no region and no neighbour with one", file=source)
+        votes = np.zeros((len(face_region), NUM_REGIONS), dtype=np.int64)
+        np.add.at(votes, (open_edges[:, 0], face_region[open_edges[:, 1]]), 1)
+        filled = votes.sum(axis=1) > 0
+        face_region[filled] = votes[filled].argmax(axis=1)
+    return face_region
+
+
 def face_regions_from_vertices(faces: np.ndarray, vertex_region: np.ndarray) -> np.ndarray:
     """Region of each face: the region of the majority of its vertices.
 
@@ -448,14 +477,16 @@ class RegionScheme:
         *,
         faces: np.ndarray,
         vertices: np.ndarray | None = None,
+        fill_missing: bool = False,
     ) -> "RegionScheme":
         """The dataset's ``contact_regions.json`` (``rid_to_<topology>_fids``).
 
         The field is a list indexed by region id (or an object keyed by it)
-        of facet id lists.
-        ``faces`` (F, 3) is the topology's triangle list; with ``vertices``
-        (V, 3, in a frame where x = 0 is the body's plane of symmetry) the
-        mirror maps are computed too.
+        of facet id lists. ``faces`` (F, 3) is the topology's triangle list;
+        with ``vertices`` (V, 3, in a frame where x = 0 is the body's plane
+        of symmetry) the mirror maps are computed too. Faces of no region are
+        an error, unless ``fill_missing``: then they take the region of their
+        neighbours (noted in ``notes``).
         """
         path = Path(path)
         data = _read_json(path)
@@ -464,7 +495,9 @@ class RegionScheme:
             raise ContactLabError("missing field", file=path, field=field)
         faces = _check_faces(faces, path)
         mapping = _parse_region_map(data[field], len(faces), path, field, what="facet")
-        face_region, notes = _assign(mapping, len(faces), path, field, what="face")
+        face_region, notes = _assign(mapping, len(faces), path, field, what="face", allow_missing=fill_missing)
+        if fill_missing:
+            face_region = fill_from_neighbours(faces, face_region, path)
         num_vertices = int(faces.max()) + 1 if vertices is None else len(vertices)
         vertex_region = vertex_regions_from_faces(faces, face_region, num_vertices)
         face_mirror, vertex_mirror = _mirrors(faces, vertices, notes)
@@ -620,10 +653,12 @@ def _assign(
         notes.append(f"{int((counts > 1).sum())} {plural} are listed in several regions; each kept its lowest id")
     missing = np.flatnonzero(labels < 0)
     if len(missing) and allow_missing:
-        notes.append(f"{len(missing)} {plural} are in no region; they take the region of their faces")
+        fix = "their faces' region" if what == "vertex" else "their neighbours' region"
+        notes.append(f"{len(missing)} {plural} are in no region; they take {fix}")
     elif len(missing):
+        hint = " (fill_missing=True gives them their neighbours' region)" if what == "face" else ""
         raise ContactLabError(
-            f"{len(missing)} of {size} {plural} belong to no region (first: {what} {int(missing[0])})",
+            f"{len(missing)} of {size} {plural} belong to no region (first: {what} {int(missing[0])}){hint}",
             file=path,
             field=field,
         )
