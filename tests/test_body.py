@@ -18,7 +18,9 @@ from contactlab.body.proxy import (
     inside,
     load_proxy,
     proxy_cache_path,
+    tree_layout,
     winding_number,
+    winding_number_exact,
 )
 from contactlab.errors import ContactLabError
 
@@ -160,33 +162,48 @@ def sphere(subdivisions: int = 3) -> trimesh.Trimesh:
     return trimesh.creation.icosphere(subdivisions=subdivisions)
 
 
-def test_winding_number_of_a_sphere():
+@pytest.mark.parametrize("ordered", [True, False])
+def test_winding_number_of_a_sphere(ordered):
     mesh = sphere()
     vertices = torch.tensor(mesh.vertices, dtype=torch.float32)[None]
-    faces = torch.tensor(mesh.faces)
+    faces = tree_layout(np.asarray(mesh.vertices), np.asarray(mesh.faces)) if ordered else mesh.faces
+    faces = torch.tensor(faces)
     points = torch.tensor([[[0.0, 0.0, 0.0], [0.5, 0.3, -0.2], [1.5, 0.0, 0.0], [0.0, -3.0, 1.0]]])
-    w = winding_number(points, vertices, faces)[0]
-    torch.testing.assert_close(w, torch.tensor([1.0, 1.0, 0.0, 0.0]), atol=1e-4, rtol=0)
-    # reversed orientation flips the sign
-    torch.testing.assert_close(winding_number(points, vertices, faces[:, [0, 2, 1]])[0], -w, atol=1e-4, rtol=0)
+    expected = torch.tensor([1.0, 1.0, 0.0, 0.0])
+    for fn, tolerance in ((winding_number_exact, 1e-4), (winding_number, 5e-3)):
+        w = fn(points, vertices, faces)[0]
+        torch.testing.assert_close(w, expected, atol=tolerance, rtol=0)
+        # reversed orientation flips the sign
+        torch.testing.assert_close(fn(points, vertices, faces[:, [0, 2, 1]])[0], -w, atol=1e-4, rtol=0)
 
 
-def test_winding_number_chunks_agree_and_gradients_flow(monkeypatch):
+def test_tree_layout_pads_with_degenerate_faces_only():
+    mesh = sphere(3)
+    layout = tree_layout(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    assert len(layout) % 8 == 0 and len(layout) >= len(mesh.faces)
+    real = layout[(layout[:, 0] != layout[:, 1]) | (layout[:, 1] != layout[:, 2])]
+    assert sorted(map(tuple, real)) == sorted(map(tuple, np.asarray(mesh.faces)))
+
+
+def test_winding_number_tree_matches_exact_in_chunks_with_gradients(monkeypatch):
     import contactlab.body.proxy as proxy_module
 
-    mesh = sphere(2)
+    mesh = sphere(3)
+    faces = torch.tensor(tree_layout(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
     vertices = torch.tensor(mesh.vertices, dtype=torch.float32)[None].requires_grad_(True)
-    faces = torch.tensor(mesh.faces)
-    points = (torch.rand(1, 300, 3, generator=torch.Generator().manual_seed(1)) * 2.4 - 1.2).requires_grad_(True)
-    whole = winding_number(points, vertices, faces)
-    monkeypatch.setattr(proxy_module, "_CHUNK_ELEMENTS", 7 * len(mesh.faces))
-    chunked = winding_number(points, vertices, faces)
-    torch.testing.assert_close(chunked, whole)
+    points = (torch.rand(1, 400, 3, generator=torch.Generator().manual_seed(1)) * 2.4 - 1.2).requires_grad_(True)
+    exact = winding_number_exact(points, vertices, faces)
+    monkeypatch.setattr(proxy_module, "_CHUNK_ELEMENTS", 7 * len(faces))
+    torch.testing.assert_close(winding_number_exact(points, vertices, faces), exact)
+    tree = winding_number(points, vertices, faces)
+    monkeypatch.setattr(proxy_module, "_TREE_POINT_CHUNK", 37)
+    torch.testing.assert_close(winding_number(points, vertices, faces), tree)
+    assert (tree - exact).abs().max() < 0.01
     expected = (points.norm(dim=-1) < 0.99).float()
-    assert ((whole > 0.5).float() == expected).float().mean() > 0.97
-    chunked.sum().backward()
+    assert ((exact > 0.5).float() == expected).float().mean() > 0.97
+    tree.sum().backward()
     assert torch.isfinite(points.grad).all() and points.grad.abs().sum() > 0
-    assert torch.isfinite(vertices.grad).all()
+    assert torch.isfinite(vertices.grad).all() and vertices.grad.abs().sum() > 0
 
 
 def test_inside_uses_threshold_and_box():
@@ -204,6 +221,7 @@ def test_proxy_of_a_mesh_is_deterministic_and_refers_to_full_vertices():
     b = build_proxy_from_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), 500)
     assert np.array_equal(a.vertex_index, b.vertex_index) and np.array_equal(a.faces, b.faces)
     assert 400 <= a.num_faces <= 500 and a.vertex_index.max() < len(mesh.vertices)
+    assert np.array_equal(a.tree_faces, b.tree_faces) and a.tree_faces.max() < len(a.vertex_index)
     assert trimesh.Trimesh(mesh.vertices[a.vertex_index], a.faces, process=False).is_watertight
 
 
@@ -235,7 +253,7 @@ def test_anny_proxy_inside_and_outside(anny, anny_proxy):
     posed, faces = anny_proxy.posed(vertices), anny_proxy.faces_tensor()
     w_in = winding_number(vertices[:, trunk] - 0.03 * normals[:, trunk], posed, faces)
     w_out = winding_number(vertices[:, trunk] + 0.03 * normals[:, trunk], posed, faces)
-    assert (w_in > 0.99).float().mean() > 0.95 and w_in.median() > 0.999
+    assert (w_in > 0.99).float().mean() > 0.95 and w_in.median() > 0.995
     assert (w_out.abs() < 0.01).float().mean() > 0.95
     far = vertices + torch.tensor([2.0, 0.0, 0.0])
     assert not anny_proxy.inside(far, vertices).any()
@@ -255,6 +273,7 @@ def test_load_proxy_caches_on_disk(anny, anny_proxy, tmp_path, monkeypatch):
     monkeypatch.setattr(proxy_module, "build_proxy", lambda *a, **k: pytest.fail("rebuilt despite the cache"))
     again = load_proxy(anny)
     assert np.array_equal(again.vertex_index, anny_proxy.vertex_index)
+    assert np.array_equal(again.tree_faces, anny_proxy.tree_faces)
 
 
 # -- SMPL-X with a fake model file ------------------------------------------

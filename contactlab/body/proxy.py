@@ -33,6 +33,15 @@ INSIDE_THRESHOLD = 0.99
 DEFAULT_TARGET_FACES = 2000
 # Elements (points x faces) handled per chunk: bounds memory to ~10 tensors of this size.
 _CHUNK_ELEMENTS = 1 << 18
+# Bumped when the way proxies are built changes (face order, snapping).
+_CACHE_FORMAT = "t1"
+# Cluster tree of winding_number: faces per leaf cluster, children per cluster,
+# and the distance (in cluster radii) beyond which a cluster counts as a dipole.
+_LEAF_FACES = 8
+_BRANCHING = 8
+_FAR_RATIO = 2.0
+# Points handled together by the tree walk (bounds the pair lists' memory).
+_TREE_POINT_CHUNK = 4096
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,10 +51,14 @@ class ProxyMesh:
     Attributes:
         vertex_index: (P,) int64, full-mesh vertex of each proxy vertex.
         faces: (G, 3) int64, triangles over proxy vertices.
+        tree_faces: (G', 3) int64, the same faces ordered into compact clusters
+            and padded with degenerate faces (:func:`tree_layout`): what
+            :meth:`faces_tensor` gives to :func:`winding_number`.
     """
 
     vertex_index: np.ndarray
     faces: np.ndarray
+    tree_faces: np.ndarray
 
     @property
     def num_faces(self) -> int:
@@ -57,7 +70,8 @@ class ProxyMesh:
         return vertices.index_select(1, index)
 
     def faces_tensor(self, device: torch.device | str = "cpu") -> torch.Tensor:
-        return torch.as_tensor(self.faces, device=device)
+        """Faces for :func:`winding_number` / :func:`inside`: ``tree_faces`` (clustered, padded)."""
+        return torch.as_tensor(self.tree_faces, device=device)
 
     def inside(self, points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
         """(B, N) bool: points inside the body posed as full ``vertices`` (B, V, 3)."""
@@ -84,11 +98,44 @@ def build_proxy_from_mesh(vertices: np.ndarray, faces: np.ndarray, target_faces:
     low_faces = np.asarray(low.triangles, dtype=np.int64)
     _, nearest = cKDTree(vertices).query(low_vertices)
     snapped_faces = np.asarray(nearest, dtype=np.int64)[low_faces]
-    return _compact(snapped_faces)
+    vertex_index, proxy_faces = _compact(snapped_faces)
+    return ProxyMesh(vertex_index, proxy_faces, tree_layout(vertices[vertex_index], proxy_faces))
 
 
-def _compact(full_index_faces: np.ndarray) -> ProxyMesh:
-    """Drop degenerate/duplicate faces and renumber vertices compactly."""
+def tree_layout(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Faces reordered into the cluster tree of :func:`winding_number`, padded.
+
+    A recursive median split of face centroids (longest axis first) whose
+    halves are whole leaves; each leaf holds ``_LEAF_FACES`` consecutive faces,
+    padded with degenerate faces (which add nothing to a winding number).
+    Consecutive faces are then spatially close: clusters are compact, which
+    is what the tree walk relies on for speed (not for correctness).
+    """
+    centroids = vertices[faces].mean(axis=1)
+    top = _cluster_sizes(len(faces))[0]
+    out: list[np.ndarray] = []
+
+    def split(index: np.ndarray, capacity: int) -> None:
+        if capacity <= _LEAF_FACES or len(index) <= 1:
+            filler = np.repeat(faces[index[:1], :1], 3, axis=1)
+            out.append(faces[index])
+            out.append(np.repeat(filler, capacity - len(index), axis=0))
+            return
+        points = centroids[index]
+        axis = int(np.argmax(points.max(axis=0) - points.min(axis=0)))
+        index = index[np.argsort(points[:, axis], kind="stable")]
+        left_capacity = (capacity // _LEAF_FACES // 2) * _LEAF_FACES
+        right_capacity = capacity - left_capacity
+        left = min(left_capacity, max(len(index) - right_capacity, round(len(index) * left_capacity / capacity)))
+        split(index[:left], left_capacity)
+        split(index[left:], right_capacity)
+
+    split(np.arange(len(faces)), -(-len(faces) // top) * top)
+    return np.concatenate(out).astype(np.int64)
+
+
+def _compact(full_index_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop degenerate/duplicate faces; (full-mesh index of each vertex, renumbered faces)."""
     f = full_index_faces
     keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     f = f[keep]
@@ -96,7 +143,7 @@ def _compact(full_index_faces: np.ndarray) -> ProxyMesh:
     _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
     f = f[np.sort(first)]
     vertex_index, local = np.unique(f, return_inverse=True)
-    return ProxyMesh(vertex_index=vertex_index.astype(np.int64), faces=local.reshape(-1, 3).astype(np.int64))
+    return vertex_index.astype(np.int64), local.reshape(-1, 3).astype(np.int64)
 
 
 # -- caching -------------------------------------------------------------
@@ -113,7 +160,8 @@ def load_proxy(model, target_faces: int = DEFAULT_TARGET_FACES) -> ProxyMesh:
 
 def proxy_cache_path(model, target_faces: int) -> Path:
     """``<cache>/proxy/<name>-<version>-<target>-<mesh hash>.npz``."""
-    return paths.cache_dir() / "proxy" / f"{model.name}-{model.version}-{target_faces}-{_mesh_key(model)}.npz"
+    key = f"{model.name}-{model.version}-{target_faces}-{_mesh_key(model)}-{_CACHE_FORMAT}"
+    return paths.cache_dir() / "proxy" / f"{key}.npz"
 
 
 def _mesh_key(model) -> str:
@@ -137,10 +185,11 @@ def _load_or_build(model, target_faces: int) -> ProxyMesh:
 def _read_cached(path: Path, num_vertices: int) -> ProxyMesh | None:
     try:
         with np.load(path, allow_pickle=False) as data:
-            proxy = ProxyMesh(vertex_index=data["vertex_index"].astype(np.int64), faces=data["faces"].astype(np.int64))
+            proxy = ProxyMesh(*(data[k].astype(np.int64) for k in ("vertex_index", "faces", "tree_faces")))
     except (OSError, KeyError, ValueError):
         return None
-    valid = proxy.vertex_index.size and proxy.vertex_index.max() < num_vertices and proxy.faces.max() < proxy.vertex_index.size
+    size = proxy.vertex_index.size
+    valid = size and proxy.vertex_index.max() < num_vertices and max(proxy.faces.max(), proxy.tree_faces.max()) < size
     return proxy if valid else None
 
 
@@ -150,7 +199,7 @@ def _write_cached(path: Path, proxy: ProxyMesh) -> None:
     try:
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez(fh, vertex_index=proxy.vertex_index, faces=proxy.faces)
+                np.savez(fh, vertex_index=proxy.vertex_index, faces=proxy.faces, tree_faces=proxy.tree_faces)
     except OSError:
         pass  # a read-only cache only costs a rebuild next time
 
@@ -159,9 +208,144 @@ def _write_cached(path: Path, proxy: ProxyMesh) -> None:
 def winding_number(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     """(B, N) generalised winding number of (B, N, 3) points w.r.t. a (B, P, 3) mesh.
 
+    About 1 inside a closed, outward-oriented surface, 0 outside. Consecutive
+    faces form a cluster tree (leaves of 8 faces, 8 children per cluster;
+    :func:`build_proxy` orders faces so that clusters are compact). A cluster
+    farther than twice its radius from a point contributes its dipole term
+    ``n . (c - p) / (4 pi |c - p|^3)``, nearer leaf clusters their exact van
+    Oosterom-Strackee solid angles (Barill et al. 2018, expansion to order 2).
+    Differentiable in points and vertices; the error against
+    :func:`winding_number_exact` is a few 1e-3 at most.
+    """
+    faces = torch.as_tensor(faces, device=points.device, dtype=torch.long)
+    if faces.shape[0] == 0 or points.shape[1] == 0:
+        return points.new_zeros(points.shape[:2])
+    padded = _pad_faces(faces)
+    rows = []
+    for b in range(points.shape[0]):
+        tree = _ClusterTree(proxy_vertices[b], padded)
+        parts = [tree.winding(points[b, start:start + _TREE_POINT_CHUNK])
+                 for start in range(0, points.shape[1], _TREE_POINT_CHUNK)]
+        rows.append(torch.cat(parts))
+    return torch.stack(rows)
+
+
+def _cluster_sizes(num_faces: int) -> list[int]:
+    """Faces per cluster at each tree level, top first (ends with the leaf size)."""
+    sizes = [_LEAF_FACES]
+    while sizes[-1] * _BRANCHING < num_faces:
+        sizes.append(sizes[-1] * _BRANCHING)
+    return sizes[::-1]
+
+
+def _pad_faces(faces: torch.Tensor) -> torch.Tensor:
+    """Pad with degenerate faces (zero solid angle, zero area) to whole top clusters."""
+    top = _cluster_sizes(faces.shape[0])[0]
+    missing = -faces.shape[0] % top
+    filler = faces[-1:, :1].expand(missing, 3)
+    return torch.cat([faces, filler])
+
+
+class _ClusterTree:
+    """Per-cluster dipoles of one posed mesh, and the tree walk for points."""
+
+    def __init__(self, vertices: torch.Tensor, faces: torch.Tensor) -> None:
+        self.corners = vertices[faces]  # (G, 3, 3)
+        a, b, c = self.corners.unbind(1)
+        self.area_vectors = 0.5 * torch.cross(b - a, c - a, dim=-1)
+        self.centroids = self.corners.mean(dim=1)
+        self.sizes = _cluster_sizes(faces.shape[0])
+        self.levels = [self._level(size) for size in self.sizes]
+
+    def _level(self, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(centre, summed area vector, radius) of each cluster of ``size`` faces."""
+        areas = self.area_vectors.reshape(-1, size, 3)
+        weight = areas.detach().norm(dim=-1)
+        total = weight.sum(dim=1, keepdim=True)
+        weight = torch.where(total > 0, weight / total.clamp_min(1e-30), 1.0 / size)
+        centre = (self.centroids.reshape(-1, size, 3) * weight[..., None]).sum(dim=1)
+        corners = self.corners.detach().reshape(-1, size * 3, 3)
+        radius = (corners - centre.detach()[:, None]).norm(dim=-1).amax(dim=1)
+        spread = self.centroids.reshape(-1, size, 3) - centre[:, None]
+        third = torch.einsum("csi,csj,csk->cijk", spread, spread, areas)
+        moments = (
+            areas.sum(dim=1),
+            torch.einsum("csi,csj->cij", spread, areas),
+            third.reshape(-1, 9, 3),
+            torch.einsum("ckjk->cj", third),
+            torch.einsum("ciik->ck", third),
+        )
+        return centre, moments, radius
+
+    def winding(self, points: torch.Tensor) -> torch.Tensor:
+        """(n,) winding numbers of (n, 3) points."""
+        n = points.shape[0]
+        total = points.new_zeros(n)
+        num_top = self.levels[0][0].shape[0]
+        point_ids = torch.arange(n, device=points.device).repeat_interleave(num_top)
+        cluster_ids = torch.arange(num_top, device=points.device).repeat(n)
+        for depth, (centre, moments, radius) in enumerate(self.levels):
+            offset = centre[cluster_ids] - points[point_ids]
+            distance = offset.norm(dim=-1)
+            far = distance.detach() > _FAR_RATIO * radius[cluster_ids]
+            far_clusters = cluster_ids[far]
+            terms = _far_field(offset[far], distance[far], *(m[far_clusters] for m in moments))
+            total = total.index_add(0, point_ids[far], terms)
+            point_ids, cluster_ids = point_ids[~far], cluster_ids[~far]
+            if depth + 1 < len(self.levels):
+                point_ids = point_ids.repeat_interleave(_BRANCHING)
+                cluster_ids = (cluster_ids[:, None] * _BRANCHING + torch.arange(_BRANCHING, device=points.device)).reshape(-1)
+        return total.index_add(0, *self._leaf_terms(points, point_ids, cluster_ids))
+
+    def _leaf_terms(self, points, point_ids, cluster_ids) -> tuple[torch.Tensor, torch.Tensor]:
+        """Exact solid angles of the faces of the near leaf clusters."""
+        leaf = self.sizes[-1]
+        face_ids = (cluster_ids[:, None] * leaf + torch.arange(leaf, device=points.device)).reshape(-1)
+        point_ids = point_ids.repeat_interleave(leaf)
+        rel = self.corners[face_ids] - points[point_ids][:, None, :]  # (Q, 3, 3)
+        return point_ids, _solid_angle_over_4pi(rel[:, 0], rel[:, 1], rel[:, 2])
+
+
+def _far_field(offset: torch.Tensor, distance: torch.Tensor, normal: torch.Tensor, second: torch.Tensor,
+               third: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Taylor expansion (to second order) of a cluster's winding number, seen from ``offset = c - p``.
+
+    Each face t (area vector a_t, centroid c + d_t) adds f(R + d_t) / 4 pi with
+    f(r) = a . r / |r|^3 and R = c - p. Expanded about R with the cluster's
+    moments n = sum a_t, T = sum d_t (x) a_t, S = sum d_t (x) d_t (x) a_t
+    (``third``, flattened to (9, 3)), u_j = S_kjk, v_k = S_iik:
+    order 0 n . R / |R|^3; order 1 tr T / |R|^3 - 3 R.T.R / |R|^5; order 2
+    (-6 R.u - 3 R.v) / (2 |R|^5) + 15 S(R, R, R) / (2 |R|^7).
+    Order 1 alone is biased on curved clusters (2 % at a sphere's centre).
+    """
+    r2 = distance.square()
+    inv3 = distance.reciprocal() ** 3
+    inv5 = inv3 / r2
+    column = offset[..., None]
+    order0 = (normal * offset).sum(-1) * inv3
+    trace = second.diagonal(dim1=-2, dim2=-1).sum(-1)
+    order1 = trace * inv3 - 3.0 * (column * (second @ column)).sum((-2, -1)) * inv5
+    s_r = (third @ column).reshape(-1, 3, 3)  # S_ijk R_k
+    cubic = (column * (s_r @ column)).sum((-2, -1))
+    order2 = (-3.0 * (offset * u).sum(-1) - 1.5 * (offset * v).sum(-1)) * inv5 + 7.5 * cubic * inv5 / r2
+    return (order0 + order1 + order2) / (4 * math.pi)
+
+
+def _solid_angle_over_4pi(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """Van Oosterom-Strackee solid angle of triangles (a, b, c) seen from the origin, / 4 pi."""
+    la, lb, lc = a.norm(dim=-1), b.norm(dim=-1), c.norm(dim=-1)
+    triple = (a * torch.cross(b, c, dim=-1)).sum(-1)
+    denominator = la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb
+    return torch.atan2(triple, denominator) / (2.0 * math.pi)
+
+
+def winding_number_exact(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(B, N) exact generalised winding number: every point against every face.
+
     Sum of van Oosterom-Strackee solid angles over the (G, 3) ``faces``, over
     4 pi. Differentiable in both points and vertices; chunked over points
-    (recomputed in backward) so memory stays bounded.
+    (recomputed in backward) so memory stays bounded. Costs N x G terms: the
+    reference for :func:`winding_number`.
     """
     faces = torch.as_tensor(faces, device=points.device, dtype=torch.long)
     # Centre the geometry: the expanded dot products below lose precision far from the origin.
