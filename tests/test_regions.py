@@ -304,8 +304,8 @@ def test_contact_regions_json_ghum_block_and_no_vertices(tmp_path):
     scheme = RegionScheme.from_contact_regions_json(path, "ghum", faces=OCTA_FACES)
     assert scheme.face_region.tolist() == list(range(8))
     assert not scheme.has_mirror
-    with pytest.raises(ContactLabError, match="mirror"):
-        scheme.face_mirror
+    assert scheme.face_mirror is None and scheme.vertex_mirror is None
+    assert scheme.to_export_dict()["face_mirror"] is None
     assert any("regions without any face" in note for note in scheme.notes)
 
 

@@ -407,12 +407,14 @@ class RegionScheme:
         return self._vertex_region
 
     @property
-    def face_mirror(self) -> np.ndarray:
-        return self._need_mirror(self._face_mirror)
+    def face_mirror(self) -> np.ndarray | None:
+        """(F,) the mirrored face of each face; None when unknown (loaded without vertices)."""
+        return self._face_mirror
 
     @property
-    def vertex_mirror(self) -> np.ndarray:
-        return self._need_mirror(self._vertex_mirror)
+    def vertex_mirror(self) -> np.ndarray | None:
+        """(V,) the mirrored vertex of each vertex; None when unknown."""
+        return self._vertex_mirror
 
     @property
     def has_mirror(self) -> bool:
@@ -543,14 +545,6 @@ class RegionScheme:
         if not 0 <= int(region) < NUM_REGIONS:
             raise ContactLabError(f"region id {region} is out of range 0..{NUM_REGIONS - 1}")
         return int(region)
-
-    def _need_mirror(self, value: np.ndarray | None) -> np.ndarray:
-        if value is None:
-            raise ContactLabError(
-                f"no mirror map for the {self.model} regions (load them with the body's vertices)",
-                file=self.source,
-            )
-        return value
 
     def _validate(self) -> None:
         for field, values in (("face_region", self._face_region), ("vertex_region", self._vertex_region)):
@@ -704,7 +698,9 @@ def save_table(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> Non
 
 
 def scheme_arrays(scheme: RegionScheme) -> dict[str, np.ndarray]:
-    """The arrays of a committed table, in their stored dtypes."""
+    """The arrays of a committed table, in their stored dtypes (mirror maps required)."""
+    if not scheme.has_mirror:
+        raise ContactLabError(f"the {scheme.model} regions have no mirror maps to store", file=scheme.source)
     return {
         "format": np.array(TABLE_FORMAT, dtype=np.int32),
         "face_region": scheme.face_region.astype(np.int8),
