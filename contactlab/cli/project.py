@@ -19,8 +19,8 @@ MAX_LISTED = 10
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project")
-    imp.add_argument("project", help="project folder (created when it does not exist)")
-    imp.add_argument("source", help="file or folder to import")
+    imp.add_argument("project", metavar="PROJECT", help="project folder (created when it does not exist)")
+    imp.add_argument("source", metavar="SOURCE", help="file or folder to import")
     imp.add_argument("--format", required=True, choices=IMPORT_FORMATS, help="format of SOURCE")
     imp.add_argument("--images", metavar="DIR", help="folder of the images (keypoint and annotation formats)")
     imp.add_argument("--copy-images", action="store_true", help="copy the images into PROJECT/images/")
@@ -28,16 +28,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     imp.set_defaults(func=run_import)
 
     exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes")
-    exp.add_argument("project", help="project folder")
-    exp.add_argument("out", help="output folder")
+    exp.add_argument("project", metavar="PROJECT", help="project folder")
+    exp.add_argument("out", metavar="OUT", help="output folder")
     exp.add_argument("--format", required=True, metavar="F[,F...]",
                      help=f"one or more of {', '.join(EXPORT_FORMATS)}, comma-separated")
-    exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes")
+    exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes (default ply)")
     exp.add_argument("--model-path", help="folder of the SMPL-X model files (for smplx fits)")
     exp.set_defaults(func=run_export)
 
     status = subparsers.add_parser("status", help="count a project's items by status")
-    status.add_argument("project", help="project folder")
+    status.add_argument("project", metavar="PROJECT", help="project folder")
     status.set_defaults(func=run_status)
 
 
