@@ -129,13 +129,14 @@ class Fitter:
             self._reason = "diverged"
             return self._event(out.vertices, losses, params)
         total.backward()
+        snapshot = params.detach()  # the parameters these vertices and losses belong to
         self._optimizer.step()
         self._project_shape()
         self.iteration += 1
         self._stage_steps += 1
         self.history.append({"iteration": self.iteration, "stage": self._stage_index, **losses})
         self._advance_stage(losses["total"])
-        return self._event(out.vertices, losses, params)
+        return self._event(out.vertices, losses, snapshot)
 
     def run(self, callback: ProgressCallback | None = None, every_n: int = 1, min_interval: float = 0.0) -> FitResult:
         """Step until done, calling ``callback`` on the first step, then every
@@ -313,7 +314,7 @@ class Fitter:
             stage=self.config.stages[self._stage_index].name,
             losses=losses,
             vertices=vertices.detach().cpu().numpy().astype(np.float32),
-            params=params.detach(),
+            params=params if not params.transl.requires_grad else params.detach(),
             done=self.done,
             reason=self._reason,
         )

@@ -47,9 +47,21 @@ def _facing_yaw(kp: np.ndarray, width_ratio: float | None) -> float:
             cosines.append(np.sign(pl[0] - pr[0]) or 1.0)
     facing = float(np.mean(cosines)) if cosines else 1.0
     cos_yaw = float(np.clip((width_ratio if width_ratio is not None else 1.0), 0.0, 1.0)) * (1.0 if facing >= 0 else -1.0)
-    nose, neck = _point(kp, "nose"), _point(kp, "neck")
-    side = 1.0 if nose is None or neck is None or nose[0] >= neck[0] else -1.0
+    side = _nose_side(kp)
     return math.atan2(side * math.sqrt(max(0.0, 1.0 - cos_yaw**2)), cos_yaw)
+
+
+def _nose_side(kp: np.ndarray) -> float:
+    """+1 when the nose is right of the ears' (else the neck's) midpoint in the image."""
+    nose = _point(kp, "nose")
+    ears = [_point(kp, "left_ear"), _point(kp, "right_ear")]
+    if nose is None:
+        return 1.0
+    if all(e is not None for e in ears):
+        reference = (ears[0] + ears[1]) / 2
+    else:
+        reference = _point(kp, "neck")
+    return 1.0 if reference is None or nose[0] >= reference[0] else -1.0
 
 
 def orientation_from_yaw(yaw: float) -> torch.Tensor:

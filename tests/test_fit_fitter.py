@@ -1,0 +1,155 @@
+"""The streaming Fitter: progress events, cancellation, restart, determinism, accuracy."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+import roma
+import torch
+
+from contactlab.fit import metrics
+from contactlab.fit.config import FitConfig
+from contactlab.fit.fitter import Fitter
+from contactlab.fit.init import initial_params
+from fit_scene import make_scene, perturbed_problem, stand_in_regions
+
+
+@pytest.fixture(scope="module")
+def regions(anny):
+    return stand_in_regions(anny)
+
+
+@pytest.fixture(scope="module")
+def scene(anny, regions):
+    return make_scene(anny, *regions, seed=1)
+
+
+def _fitter(anny, scene, regions, **problem_changes):
+    problem = perturbed_problem(scene, anny, seed=0)
+    for key, value in problem_changes.items():
+        setattr(problem, key, value)
+    return Fitter(anny, problem, region_vertices=regions[0])
+
+
+def test_events_stream_at_the_chosen_rate(anny, scene, regions):
+    config = FitConfig()
+    for stage in config.stages:
+        stage.max_steps, stage.min_steps = 6, 6
+    fitter = Fitter(anny, perturbed_problem(scene, anny), config, region_vertices=regions[0])
+    events = []
+    result = fitter.run(events.append, every_n=4)
+    assert [e.iteration for e in events] == [1, 4, 8, 12]
+    assert events[-1].done and events[-1].reason == "max_steps" and result.iterations == 12
+    assert events[0].vertices.shape == (2, anny.num_vertices, 3)
+    assert {"keypoints", "contact", "facets", "total"} <= set(events[0].losses)
+    assert "penetration" in events[-1].losses and "penetration" not in events[0].losses  # stage 2 only
+    assert len(result.history) == 12
+
+
+def test_cancel_stops_within_one_step(anny, scene, regions):
+    fitter = _fitter(anny, scene, regions)
+    seen = []
+
+    def callback(event):
+        seen.append(event.iteration)
+        if event.iteration == 3:
+            fitter.cancel()
+
+    result = fitter.run(callback)
+    assert result.reason == "cancelled" and result.iterations == 3
+    assert fitter.step() is None
+
+
+def test_cancel_from_another_thread(anny, scene, regions):
+    fitter = _fitter(anny, scene, regions)
+    started = threading.Event()
+    seen = []
+
+    def callback(event):
+        seen.append(event.iteration)
+        started.set()
+
+    worker = threading.Thread(target=fitter.run, args=(callback,))
+    worker.start()
+    assert started.wait(60)
+    fitter.cancel()
+    at_cancel = fitter.iteration
+    worker.join(30)
+    assert not worker.is_alive()
+    assert fitter.iteration <= at_cancel + 1 and fitter.result().reason == "cancelled"
+
+
+def test_restart_warm_starts_with_new_correspondences(anny, scene, regions):
+    fitter = _fitter(anny, scene, regions)
+    for _ in range(5):
+        fitter.step()
+    current = fitter.params
+    new_problem = perturbed_problem(scene, anny)
+    new_problem.init_params = None
+    new_problem.region_pairs = scene.region_pairs[:1]
+    fitter.restart(new_problem)
+    event = fitter.step()
+    assert event.iteration == 1 and event.stage == "stage1"
+    assert torch.allclose(event.params.transl, current.transl)
+    assert len(fitter.problem.region_pairs) == 1
+
+
+def test_fit_is_deterministic(anny, scene, regions):
+    runs = []
+    for _ in range(2):
+        fitter = _fitter(anny, scene, regions)
+        for _ in range(4):
+            fitter.step()
+        runs.append(fitter.params)
+    for name in ("transl", "body_pose", "shape", "global_orient"):
+        assert torch.equal(getattr(runs[0], name), getattr(runs[1], name))
+
+
+def test_initialisation_from_keypoints(anny, scene):
+    start = initial_params(anny, scene.keypoints, ["body25", "body25"], scene.camera)
+    depth_error = (start.transl[:, 2] - scene.truth.transl[:, 2]).abs() / scene.truth.transl[:, 2]
+    assert (depth_error < 0.15).all(), depth_error
+    relative = roma.rotvec_to_rotmat(start.global_orient).transpose(1, 2) @ roma.rotvec_to_rotmat(scene.truth.global_orient)
+    angle = roma.rotmat_to_rotvec(relative).norm(dim=-1)
+    assert (angle < 1.0).all(), angle  # faces the right way (yaw sign from the nose is approximate)
+    with torch.no_grad():
+        projected = scene.camera.project(anny.keypoints(anny.forward(start).vertices, "body25"))
+    for p in range(2):
+        assert np.nanmean(metrics.reprojection_errors(projected[p], scene.keypoints[p])) < 80
+
+
+def test_initialisation_of_a_body_seen_from_behind(anny):
+    from contactlab.fit.camera import Camera
+    from contactlab.fit.init import orientation_from_yaw
+
+    camera = Camera.default(800, 800)
+    truth = anny.neutral_params(2)
+    truth.global_orient[:] = orientation_from_yaw(np.pi).float()
+    truth.transl[:, 2] = 4.0
+    truth.transl[:, 0] = torch.tensor([-0.5, 0.5])
+    with torch.no_grad():
+        kp = camera.project(anny.keypoints(anny.forward(truth).vertices, "coco17"))
+    keypoints = [np.concatenate([kp[p].numpy(), np.ones((17, 1))], 1) for p in range(2)]
+    start = initial_params(anny, keypoints, ["coco17", "coco17"], camera)
+    relative = roma.rotvec_to_rotmat(start.global_orient).transpose(1, 2) @ roma.rotvec_to_rotmat(truth.global_orient)
+    assert (roma.rotmat_to_rotvec(relative).norm(dim=-1) < 0.3).all()
+    assert torch.allclose(start.transl, truth.transl, atol=0.3)
+
+
+def test_fit_from_perturbed_start_meets_contact_floor(anny, regions):
+    for seed in (2, 3):
+        scene = make_scene(anny, *regions, seed=seed)
+        problem = perturbed_problem(scene, anny, seed=seed)
+        start_error = _reprojection(anny, problem.init_params, scene)
+        result = Fitter(anny, problem, region_vertices=regions[0]).run()
+        distances = np.asarray(result.metrics["region_distances_m"])
+        assert (distances < 0.05).mean() >= 0.8, distances
+        assert np.mean(result.metrics["reprojection_px"]) < min(10.0, start_error / 2)
+
+
+def _reprojection(anny, params, scene) -> float:
+    with torch.no_grad():
+        projected = scene.camera.project(anny.keypoints(anny.forward(params).vertices, "body25"))
+    return float(np.mean([np.nanmean(metrics.reprojection_errors(projected[p], scene.keypoints[p])) for p in range(2)]))
