@@ -175,3 +175,17 @@ def test_one_project_shared_by_threads(project):
         thread.join()
     assert errors == []
     assert len(project.annotation(pair_id).correspondences) == 90
+
+
+def test_history_keeps_only_changed_keys_and_undo_keeps_the_rest(project):
+    pair_id = _pair(project)
+    project.review(pair_id, "accepted")
+    with project._tx(write=True) as cur:  # an imported pair's kept blocks
+        cur.execute("UPDATE pairs SET extra = ? WHERE id = ?", ('{"blocks": {"ghum": {"region_id": [[1, 2]]}}}', pair_id))
+    entry = project.add_correspondence(pair_id, Correspondence(1, 2))
+    assert set(entry.before) == set(entry.after) == {"annotation"}
+    assert project.history(pair_id)[-1].after == entry.after
+    project.revert(entry)
+    pair = project.pair(pair_id)
+    assert pair.annotation.correspondences == () and pair.review_status == "accepted"
+    assert pair.extra == {"blocks": {"ghum": {"region_id": [[1, 2]]}}}

@@ -104,6 +104,25 @@ def _same(a: Any, b: Any) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
+# Keys a history state keeps even when an edit left them unchanged.
+HISTORY_KEEP = {"annotation"}
+
+
+def _trim(before: Any, after: Any) -> tuple[Any, Any]:
+    """Drop the keys an edit did not change (big ``extra`` or ``params``) from both states."""
+    if not (isinstance(before, dict) and isinstance(after, dict)):
+        return before, after
+    same = {k for k in before.keys() & after.keys() if k not in HISTORY_KEEP and _same(before[k], after[k])}
+    return ({k: v for k, v in before.items() if k not in same}, {k: v for k, v in after.items() if k not in same})
+
+
+def _matches(current: Any, expected: Any) -> bool:
+    """True when ``current`` agrees with every key of a (possibly trimmed) history state."""
+    if isinstance(current, dict) and isinstance(expected, dict):
+        return all(k in current and _same(current[k], v) for k, v in expected.items())
+    return _same(current, expected)
+
+
 @dataclasses.dataclass(frozen=True)
 class Item:
     """One image of the project (``image`` is relative to the project folder, or absolute)."""
@@ -185,6 +204,9 @@ class Review:
 @dataclasses.dataclass(frozen=True)
 class HistoryEntry:
     """One row of the append-only history: an entity's state before and after an edit.
+
+    States hold the keys the edit changed (a pair's ``annotation`` always); a
+    creation's ``after`` and a deletion's ``before`` hold the whole entity.
 
     ``action`` is e.g. ``pair.add_correspondence``; undo and redo rows are
     ``undo`` / ``redo`` with ``ref`` the id of the entry they revert or re-apply.
@@ -386,7 +408,7 @@ class Project:
             before = None if entity_id is None else reader(self, cur, entity_id)
             after = change(before)
             entity_id = writer(self, cur, entity_id, after)
-            return self._log(cur, action, entity, entity_id, before, after, ref)
+            return self._log(cur, action, entity, entity_id, *_trim(before, after), ref=ref)
 
     # ------------------------------------------------------------ reading
 
@@ -553,11 +575,13 @@ class Project:
             raise ContactLabError(f"a {entry.action!r} entry cannot be undone or redone", entry=entry.id)
 
         def change(current: Any) -> Any:
-            if not force and not _same(current, expected):
+            if not force and not _matches(current, expected):
                 raise ContactLabError(
                     f"{entry.entity} {entry.entity_id} changed since this edit; undo the later edits first",
                     entry=entry.id,
                 )
+            if isinstance(current, dict) and isinstance(target, dict):
+                return current | target  # history rows hold only the keys an edit changed
             return target
 
         return self._edit(action, entry.entity, entry.entity_id, change, ref=entry.id)
