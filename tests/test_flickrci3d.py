@@ -142,3 +142,16 @@ def test_reimport_keeps_a_reviewed_status(tmp_path):
         project.set_item_status(item.id, "reviewed")
         import_source(project, source, "flickrci3d")
         assert project.items()[0].status == "reviewed" and len(project.pairs()) == 1
+
+
+def test_images_beside_the_file_are_found_with_their_size(tmp_path):
+    from PIL import Image
+
+    (tmp_path / "images").mkdir()
+    Image.new("RGB", (80, 60)).save(tmp_path / "images" / "img_a.jpg")
+    source = _write(tmp_path, SAMPLE)
+    assert main(["import", str(tmp_path / "proj"), str(source), "--format", "flickrci3d"]) == 0
+    with Project.open(tmp_path / "proj") as project:
+        item = project.items()[0]
+        assert (item.image, item.width, item.height) == ("../images/img_a.jpg", 80, 60)
+        assert project.missing_images() == []
