@@ -222,3 +222,30 @@ def test_killed_app_loses_no_edit(project, tmp_path):
         ann = reopened.annotation(pair)
     assert len(ann.correspondences) == 1
     assert ann.contact_class == 0
+
+
+def test_hover_shows_the_region_name(qtbot, window, anny):
+    face = visible_chest_face(anny.neutral_vertices(), anny.faces)
+    view = window.pick_a
+    with qtbot.waitSignal(view.hovered, timeout=3000) as blocker:
+        qtbot.mouseMove(view.plotter, view.widget_position_of_face(face))
+    region = blocker.args[0]
+    assert region == window.scheme.face_region[face]
+    assert window.hover_label.text() == f"A: {window.scheme.names[region]}"
+    window.set_level("9")
+    level = window.scheme.levels["9"]
+    window._hovered("A", region)
+    assert window.hover_label.text() == f"A: {level.names[int(level.fine_to_coarse[region])]}"
+
+
+def test_shortcuts_come_from_settings_and_show_in_tooltips(qtbot, project, tmp_path):
+    from PySide6.QtCore import QSettings
+
+    settings_path = tmp_path / "settings.ini"
+    settings = QSettings(str(settings_path), QSettings.Format.IniFormat)
+    settings.setValue("shortcuts/next_item", "Ctrl+J")
+    settings.sync()
+    window = open_window(qtbot, project, settings_path)
+    assert window.actions["next_item"].shortcut().toString() == "Ctrl+J"
+    assert "Ctrl+J" in window.actions["next_item"].toolTip()
+    assert window.actions["undo"].shortcut().toString() == "Ctrl+Z"

@@ -13,7 +13,7 @@ import numpy as np
 
 from contactlab.annotate.signature import Correspondence
 
-PATCH_RADIUS_M = 0.025
+PATCH_RADIUS_M = 0.04
 PENDING_COLOR = np.array([255, 255, 255], dtype=np.uint8)
 # Distinct, saturated colours for correspondences 1, 2, 3, ... (cycled).
 PALETTE = np.array([
@@ -30,7 +30,7 @@ def base_face_colors(scheme, level: str) -> np.ndarray:
     """(F, 3) uint8: every face in its region's colour at ``level``, muted so marks stand out."""
     coarse = scheme.levels[level].fine_to_coarse[scheme.face_region]
     colors = scheme.region_colors(level)[coarse].astype(np.float32)
-    return (colors * 0.55 + 60).astype(np.uint8)
+    return (colors * 0.45 + 75).astype(np.uint8)
 
 
 def coarse_face_region(scheme, level: str) -> np.ndarray:

@@ -86,10 +86,12 @@ def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
 
 
 def camera_matrix(item: Item, image_shape: tuple[int, ...] | None = None) -> np.ndarray | None:
-    """The item's 3x3 intrinsics: ``extra["camera"]`` (fx, fy, cx, cy), else the fitter's default."""
+    """The item's 3x3 intrinsics: ``extra["camera"]`` or a synthetic scene's camera
+    (fx, fy, cx, cy), else the fitter's default for the image size."""
     from contactlab.fit.camera import Camera
 
-    camera: Any = item.extra.get("camera") if isinstance(item.extra, dict) else None
+    extra = item.extra if isinstance(item.extra, dict) else {}
+    camera: Any = extra.get("camera", (extra.get("synthetic") or {}).get("camera"))
     if isinstance(camera, dict):
         return Camera.from_dict(camera).matrix
     width, height = item.width, item.height

@@ -18,7 +18,6 @@ pv.global_theme.anti_aliasing = None
 pv.global_theme.smooth_shading = False
 
 BACKGROUND = "#2b2d31"
-PRESET_ZOOM = 1.3  # VTK's reset leaves wide margins
 
 # name -> (direction from the focal point to the camera, view-up); world is y up, facing +z, left +x.
 CAMERA_PRESETS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
@@ -44,6 +43,8 @@ def triangle_mesh(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
 
 class MeshView(QWidget):
     """A widget holding one 3D renderer; subclasses add meshes."""
+
+    preset_zoom = 1.0  # camera zoom after framing the scene (VTK's reset leaves wide margins)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -73,7 +74,7 @@ class MeshView(QWidget):
         camera.SetPosition(*(center + np.array(direction) * 4.0))
         camera.SetViewUp(*up)
         self.plotter.renderer.ResetCamera()
-        camera.Zoom(PRESET_ZOOM)
+        camera.Zoom(self.preset_zoom)
         self.plotter.renderer.ResetCameraClippingRange()
         self.render()
 

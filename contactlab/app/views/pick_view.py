@@ -38,6 +38,7 @@ class PickView(MeshView):
 
     picked = Signal(int, int, int)
     hovered = Signal(int)
+    preset_zoom = 1.3
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
