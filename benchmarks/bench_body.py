@@ -2,6 +2,7 @@
 
     python benchmarks/bench_body.py          # warm figures (~1 min)
     python benchmarks/bench_body.py --cold   # also a cold Anny cache build (~75 s more)
+    python benchmarks/bench_body.py --threads 1   # when other jobs share the cores
 
 Prints figures only; nothing here asserts on timing.
 """
@@ -83,7 +84,7 @@ def bench_forward(model) -> None:
 
 
 def bench_proxy(model) -> None:
-    from contactlab.body.proxy import build_proxy, load_proxy, winding_number
+    from contactlab.body.proxy import build_proxy, inside, load_proxy, winding_number, winding_number_tree
 
     start = time.perf_counter()
     proxy = build_proxy(model)
@@ -103,18 +104,23 @@ def bench_proxy(model) -> None:
     body_a, proxy_b = vertices[:1], proxy.posed(vertices[1:])
     with torch.no_grad():
         report(f"winding number, all {body_a.shape[1]} vertices of A vs B's proxy, fwd",
-               median_ms(lambda: winding_number(body_a, proxy_b, faces), repeats=5, warmup=1))
+               median_ms(lambda: winding_number(body_a, proxy_b, faces), repeats=3, warmup=1))
+        report("  same, cluster tree (winding_number_tree), fwd",
+               median_ms(lambda: winding_number_tree(body_a, proxy_b, faces), repeats=3, warmup=1))
+        error = (winding_number_tree(body_a, proxy_b, faces) - winding_number(body_a, proxy_b, faces)).abs().max()
+        print(f"  largest |tree - exact|: {float(error):.4f}")
     points = body_a.clone().requires_grad_(True)
     target = proxy_b.clone().requires_grad_(True)
-    report("  same, fwd + bwd", median_ms(lambda: winding_number(points, target, faces).sum().backward(),
-                                          repeats=3, warmup=1))
-    from contactlab.body.proxy import inside
-
+    report("winding number, all vertices, fwd + bwd",
+           median_ms(lambda: winding_number(points, target, faces).sum().backward(), repeats=3, warmup=1))
+    proxy_a = proxy.posed(body_a)
+    leaves = proxy_a.clone().requires_grad_(True)
+    report(f"winding number, A's {proxy_a.shape[1]} proxy vertices, fwd + bwd",
+           median_ms(lambda: winding_number(leaves, target, faces).sum().backward(), repeats=5, warmup=1))
     low, high = proxy_b.amin(dim=1), proxy_b.amax(dim=1)
     in_box = int(((body_a >= low) & (body_a <= high)).all(-1).sum())
     report(f"inside(), A's vertices vs B's proxy ({in_box} in B's box)",
            median_ms(lambda: inside(body_a, proxy_b, faces), repeats=5, warmup=1))
-    proxy_a = proxy.posed(body_a)
     report(f"inside(), A's {proxy_a.shape[1]} proxy vertices vs B's proxy",
            median_ms(lambda: inside(proxy_a, proxy_b, faces), repeats=10, warmup=1))
     print(f"  ({int(inside(body_a, proxy_b, faces).sum())} of A's vertices inside B)")
@@ -123,7 +129,10 @@ def bench_proxy(model) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cold", action="store_true", help="also time a cold Anny cache build (~75 s)")
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     bench_load(args.cold)
     from contactlab.body import load_body_model

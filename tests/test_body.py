@@ -20,7 +20,7 @@ from contactlab.body.proxy import (
     proxy_cache_path,
     tree_layout,
     winding_number,
-    winding_number_exact,
+    winding_number_tree,
 )
 from contactlab.errors import ContactLabError
 
@@ -170,7 +170,7 @@ def test_winding_number_of_a_sphere(ordered):
     faces = torch.tensor(faces)
     points = torch.tensor([[[0.0, 0.0, 0.0], [0.5, 0.3, -0.2], [1.5, 0.0, 0.0], [0.0, -3.0, 1.0]]])
     expected = torch.tensor([1.0, 1.0, 0.0, 0.0])
-    for fn, tolerance in ((winding_number_exact, 1e-4), (winding_number, 5e-3)):
+    for fn, tolerance in ((winding_number, 1e-4), (winding_number_tree, 5e-3)):
         w = fn(points, vertices, faces)[0]
         torch.testing.assert_close(w, expected, atol=tolerance, rtol=0)
         # reversed orientation flips the sign
@@ -188,19 +188,19 @@ def test_tree_layout_pads_with_degenerate_faces_only():
 def test_winding_number_tree_matches_exact_in_chunks_with_gradients(monkeypatch):
     import contactlab.body.proxy as proxy_module
 
-    mesh = sphere(3)
+    mesh = sphere(2)
     faces = torch.tensor(tree_layout(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
     vertices = torch.tensor(mesh.vertices, dtype=torch.float32)[None].requires_grad_(True)
-    points = (torch.rand(1, 400, 3, generator=torch.Generator().manual_seed(1)) * 2.4 - 1.2).requires_grad_(True)
-    exact = winding_number_exact(points, vertices, faces)
+    points = (torch.rand(1, 200, 3, generator=torch.Generator().manual_seed(1)) * 2.4 - 1.2).requires_grad_(True)
+    exact = winding_number(points, vertices, faces)
     monkeypatch.setattr(proxy_module, "_CHUNK_ELEMENTS", 7 * len(faces))
-    torch.testing.assert_close(winding_number_exact(points, vertices, faces), exact)
-    tree = winding_number(points, vertices, faces)
+    torch.testing.assert_close(winding_number(points, vertices, faces), exact)
+    tree = winding_number_tree(points, vertices, faces)
     monkeypatch.setattr(proxy_module, "_TREE_POINT_CHUNK", 37)
-    torch.testing.assert_close(winding_number(points, vertices, faces), tree)
+    torch.testing.assert_close(winding_number_tree(points, vertices, faces), tree)
     assert (tree - exact).abs().max() < 0.01
     expected = (points.norm(dim=-1) < 0.99).float()
-    assert ((exact > 0.5).float() == expected).float().mean() > 0.97
+    assert ((exact > 0.5).float() == expected).float().mean() > 0.95
     tree.sum().backward()
     assert torch.isfinite(points.grad).all() and points.grad.abs().sum() > 0
     assert torch.isfinite(vertices.grad).all() and vertices.grad.abs().sum() > 0

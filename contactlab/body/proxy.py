@@ -9,7 +9,11 @@ own faces: the posed proxy of any pose is ``vertices[:, vertex_index]``
 Inside tests use the generalised winding number (van Oosterom-Strackee solid
 angles): about 1 inside a closed surface, 0 outside. A point is *inside* when
 its winding number is at least :data:`INSIDE_THRESHOLD` (0.99, the
-convention of formats.md).
+convention of formats.md). :func:`winding_number` is the exact sum (torch,
+differentiable, chunked); :func:`winding_number_tree` a cluster-tree
+approximation (error a few 1e-3) for larger meshes; :func:`inside` tests
+only the points within the mesh's bounding box. Pass
+:meth:`ProxyMesh.faces_tensor` (the clustered, padded ``tree_faces``) to them.
 
 Use :func:`load_proxy(model) <load_proxy>`: it memoises per model object and
 caches the proxy on disk in ``<cache>/proxy/`` (atomic write).
@@ -38,7 +42,7 @@ _CACHE_FORMAT = "t1"
 # Cluster tree of winding_number: faces per leaf cluster, children per cluster,
 # and the distance (in cluster radii) beyond which a cluster counts as a dipole.
 _LEAF_FACES = 8
-_BRANCHING = 8
+_BRANCHING = 4
 _FAR_RATIO = 2.0
 # Points handled together by the tree walk (bounds the pair lists' memory).
 _TREE_POINT_CHUNK = 4096
@@ -205,17 +209,19 @@ def _write_cached(path: Path, proxy: ProxyMesh) -> None:
 
 
 # -- winding numbers -----------------------------------------------------
-def winding_number(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
-    """(B, N) generalised winding number of (B, N, 3) points w.r.t. a (B, P, 3) mesh.
+def winding_number_tree(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(B, N) winding numbers like :func:`winding_number`, by a cluster tree (approximate).
 
-    About 1 inside a closed, outward-oriented surface, 0 outside. Consecutive
+    Consecutive
     faces form a cluster tree (leaves of 8 faces, 8 children per cluster;
     :func:`build_proxy` orders faces so that clusters are compact). A cluster
     farther than twice its radius from a point contributes its dipole term
     ``n . (c - p) / (4 pi |c - p|^3)``, nearer leaf clusters their exact van
     Oosterom-Strackee solid angles (Barill et al. 2018, expansion to order 2).
     Differentiable in points and vertices; the error against
-    :func:`winding_number_exact` is a few 1e-3 at most.
+    :func:`winding_number` is a few 1e-3 at most. Work grows as log G
+    instead of G, but in eager PyTorch its gathers cost as much as the exact
+    matmuls at G = 2000 faces: use it for much larger meshes.
     """
     faces = torch.as_tensor(faces, device=points.device, dtype=torch.long)
     if faces.shape[0] == 0 or points.shape[1] == 0:
@@ -339,13 +345,14 @@ def _solid_angle_over_4pi(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> 
     return torch.atan2(triple, denominator) / (2.0 * math.pi)
 
 
-def winding_number_exact(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
-    """(B, N) exact generalised winding number: every point against every face.
+def winding_number(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(B, N) generalised winding number of (B, N, 3) points w.r.t. a (B, P, 3) mesh.
 
-    Sum of van Oosterom-Strackee solid angles over the (G, 3) ``faces``, over
-    4 pi. Differentiable in both points and vertices; chunked over points
-    (recomputed in backward) so memory stays bounded. Costs N x G terms: the
-    reference for :func:`winding_number`.
+    About 1 inside a closed, outward-oriented surface, 0 outside. Exact sum
+    of van Oosterom-Strackee solid angles over the (G, 3) ``faces``, over
+    4 pi, every point against every face (N x G terms, as matmuls).
+    Differentiable in both points and vertices; chunked over points
+    (recomputed in backward) so memory stays bounded.
     """
     faces = torch.as_tensor(faces, device=points.device, dtype=torch.long)
     # Centre the geometry: the expanded dot products below lose precision far from the origin.
