@@ -26,7 +26,7 @@ LAUNCH_SCRIPT = textwrap.dedent("""
     import time
     start = time.perf_counter()
     import sys
-    from PySide6.QtCore import QSettings
+    from PySide6.QtCore import QSettings, QTimer
     from PySide6.QtWidgets import QApplication
     from contactlab.app.main_window import MainWindow
     from contactlab.io.store import Project
@@ -35,6 +35,7 @@ LAUNCH_SCRIPT = textwrap.dedent("""
     window.item_shown.connect(lambda _i: (print(f"{time.perf_counter() - start:.2f}", flush=True), app.quit()))
     window.load_failed.connect(lambda m: (print("failed", m, flush=True), app.quit()))
     window.show()
+    QTimer.singleShot(0, lambda: print(f"{time.perf_counter() - start:.2f}", flush=True))  # event loop runs
     app.exec()
     window.close()
 """)
@@ -48,13 +49,16 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def bench_launch(folder: Path, settings: Path, runs: int = 3) -> list[float]:
-    times = []
+def bench_launch(folder: Path, settings: Path, runs: int = 3) -> tuple[list[float], list[float]]:
+    """Seconds from process start to (the window responding, the first item fully drawn)."""
+    responsive, drawn = [], []
     for _ in range(runs):
         out = subprocess.run([sys.executable, "-c", LAUNCH_SCRIPT, str(folder), str(settings)],
                              capture_output=True, text=True, env=os.environ.copy(), check=True)
-        times.append(float(out.stdout.strip().splitlines()[-1]))
-    return times
+        first, last = out.stdout.strip().splitlines()[-2:]
+        responsive.append(float(first))
+        drawn.append(float(last))
+    return responsive, drawn
 
 
 def visible_faces(window, count: int) -> list[int]:
@@ -98,9 +102,10 @@ def main() -> int:
         folder, settings = Path(tmp) / "project", Path(tmp) / "settings.ini"
         model = load_body_model("anny")
         project = build_project(folder, model, num_items=200, persons_per_item=2)
-        launch = bench_launch(folder, settings)
-        print(f"launch to interactive window (warm cache): median {statistics.median(launch):.2f} s "
-              f"(runs: {', '.join(f'{t:.2f}' for t in launch)}; target < 5 s)")
+        responsive, drawn = bench_launch(folder, settings)
+        print(f"launch (warm cache): window responding after median {statistics.median(responsive):.2f} s, "
+              f"first item fully drawn after median {statistics.median(drawn):.2f} s "
+              f"(runs: {', '.join(f'{t:.2f}' for t in drawn)}; target < 5 s); load average {os.getloadavg()[0]:.1f}")
         window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
         shown = []
         window.item_shown.connect(shown.append)

@@ -249,3 +249,24 @@ def test_shortcuts_come_from_settings_and_show_in_tooltips(qtbot, project, tmp_p
     assert window.actions["next_item"].shortcut().toString() == "Ctrl+J"
     assert "Ctrl+J" in window.actions["next_item"].toolTip()
     assert window.actions["undo"].shortcut().toString() == "Ctrl+Z"
+
+
+def test_ctrl_click_selects_a_correspondence_and_a_pick_edits_it(qtbot, window, project, anny):
+    from PySide6.QtCore import Qt
+
+    neutral = anny.neutral_vertices()
+    face_a, face_b = visible_chest_face(neutral, anny.faces), visible_belly_face(neutral, anny.faces)
+    click_face(qtbot, window.pick_a, face_a)
+    click_face(qtbot, window.pick_b, face_b)
+    view = window.pick_a
+    with qtbot.waitSignal(view.ctrl_clicked, timeout=3000):
+        qtbot.mouseClick(view.plotter, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.ControlModifier,
+                         view.widget_position_of_face(face_a))
+    assert window.controller.selected == 0
+    assert window.corr_panel.list.currentRow() == 0
+    click_face(qtbot, window.pick_a, face_b)  # the belly face of A now
+    (corr,) = project.annotation(window.controller.pair_key).correspondences
+    assert (corr.face_a, corr.face_b) == (face_b, face_b)
+    window.actions["undo"].trigger()
+    (corr,) = project.annotation(window.controller.pair_key).correspondences
+    assert corr.face_a == face_a

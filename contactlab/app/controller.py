@@ -114,7 +114,9 @@ class AnnotationController(QObject):
             return
         point = PickedPoint(region, face, vertex) if self.mode == "facet" else PickedPoint(region, None, None)
         if self.selected is not None:
-            self._replace_side(self.selected, side, point)
+            index, self.selected = self.selected, None
+            self._replace_side(index, side, point)
+            self.pending_changed.emit()
             return
         self.pending[side] = point
         if self.pending["a"] is not None and self.pending["b"] is not None:

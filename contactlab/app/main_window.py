@@ -213,6 +213,8 @@ class MainWindow(QMainWindow):
         c.mode_changed.connect(self._mode_changed)
         self.pick_a.picked.connect(lambda f, v, r: c.pick("a", f, v, r))
         self.pick_b.picked.connect(lambda f, v, r: c.pick("b", f, v, r))
+        self.pick_a.ctrl_clicked.connect(lambda f: self.select_at("a", f))
+        self.pick_b.ctrl_clicked.connect(lambda f: self.select_at("b", f))
         self.pick_a.hovered.connect(lambda r: self._hovered("A", r))
         self.pick_b.hovered.connect(lambda r: self._hovered("B", r))
         self.image_view.person_clicked.connect(self.box_clicked)
@@ -481,6 +483,19 @@ class MainWindow(QMainWindow):
         else:
             self.pick_a.unlink_cameras()
 
+    def select_at(self, side: str, face: int) -> None:
+        """Ctrl+click: select the newest correspondence drawn on ``face`` (then picks edit it)."""
+        ann = self.controller.annotation
+        if ann is None or self.painter_a is None:
+            return
+        for index in reversed(range(len(ann.correspondences))):
+            corr = ann.correspondences[index]
+            own_face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
+            if face in self.painter_a.patch(own_face, region):
+                self.controller.select(index)
+                self.corr_panel.set_correspondences(ann.correspondences, self.scheme.names, index)
+                return
+
     def _cancel_pick(self) -> None:
         self.controller.select(None)
         self.controller.pending = {"a": None, "b": None}
@@ -495,7 +510,7 @@ class MainWindow(QMainWindow):
         c = self.controller
         waiting = [s.upper() for s in ("a", "b") if c.pending[s] is not None]
         step = "editing the selected correspondence" if c.selected is not None else (
-            f"picked {waiting[0]}, now pick {'B' if waiting[0] == 'A' else 'A'}" if waiting else "pick A then B")
+            f"picked {waiting[0]}, now pick {'B' if waiting[0] == 'A' else 'A'}" if waiting else "pick A then B; Ctrl+click a mark to edit it")
         self.mode_label.setText(f"  {c.mode} mode | level {self.level} | {step}  ")
 
     def _hovered(self, who: str, region: int) -> None:

@@ -11,10 +11,8 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-import torch
 
 from contactlab.annotate.signature import PairAnnotation
-from contactlab.body.params import BodyParams
 from contactlab.io.store import Fit, Item, Pair, Person, Project
 
 PERSON_COLORS = [(255, 120, 60), (70, 170, 255), (120, 220, 90), (230, 90, 220), (240, 210, 60), (90, 230, 220)]
@@ -78,6 +76,10 @@ def current_fit(project: Project, pair_id: int) -> Fit | None:
 
 def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
     """Vertices (V, 3) of each person of ``fit``, keyed by person id in the image."""
+    import torch  # imported late: the window shows before torch has loaded
+
+    from contactlab.body.params import BodyParams
+
     ids = sorted(fit.params, key=int)
     params = BodyParams.cat([BodyParams.from_dict(fit.params[i], expect=model.spec) for i in ids])
     with torch.no_grad():

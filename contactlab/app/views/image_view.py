@@ -16,8 +16,6 @@ from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QImage, QMouseEvent, QPainter, QPen, QPixmap, QWheelEvent
 from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
 
-from contactlab.body.keypoints import EDGES
-
 ZOOM_STEP = 1.25
 KEYPOINT_MIN_CONFIDENCE = 0.1
 
@@ -136,6 +134,8 @@ class ImageView(QGraphicsView):
             self._draw_skeleton(np.asarray(person.keypoints, dtype=float), person.layout, color)
 
     def _draw_skeleton(self, keypoints: np.ndarray, layout: str, color: QColor) -> None:
+        from contactlab.body.keypoints import EDGES  # the body package imports torch: not at start-up
+
         pen = QPen(color, 2.5)
         pen.setCosmetic(True)
         visible = keypoints[:, 2] > KEYPOINT_MIN_CONFIDENCE if keypoints.shape[1] > 2 else np.ones(len(keypoints), bool)

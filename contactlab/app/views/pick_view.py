@@ -38,6 +38,7 @@ class PickView(MeshView):
 
     picked = Signal(int, int, int)
     hovered = Signal(int)
+    ctrl_clicked = Signal(int)  # a face clicked with Ctrl held: select what is drawn there
     preset_zoom = 1.3
 
     def __init__(self, parent: QWidget | None = None) -> None:
@@ -107,19 +108,22 @@ class PickView(MeshView):
         if kind == QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
             self._press = event.position().toPoint()
         elif kind == QEvent.Type.MouseButtonRelease and event.button() == Qt.MouseButton.LeftButton:
-            self._release(event.position().toPoint())
+            ctrl = bool(event.modifiers() & Qt.KeyboardModifier.ControlModifier)
+            self._release(event.position().toPoint(), ctrl)
         elif kind == QEvent.Type.MouseMove and event.buttons() == Qt.MouseButton.NoButton:
             self._hover(event.position().toPoint())
         elif kind == QEvent.Type.Leave:
             self._set_hovered(-1)
         return False
 
-    def _release(self, pos: QPoint) -> None:
+    def _release(self, pos: QPoint, ctrl: bool = False) -> None:
         press, self._press = self._press, None
         if press is None or (pos - press).manhattanLength() > CLICK_SLOP_PX:
             return
         pick = self.pick_at(pos)
-        if pick is not None:
+        if pick is not None and ctrl:
+            self.ctrl_clicked.emit(pick.face)
+        elif pick is not None:
             self.picked.emit(pick.face, pick.vertex, pick.region)
             self.flush_render()  # the clicked view shows its highlight before the others
 
