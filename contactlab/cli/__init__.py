@@ -16,7 +16,7 @@ from contactlab import __version__
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
-COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "fit", "app"]
+COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app"]
 
 
 def build_parser() -> argparse.ArgumentParser:
