@@ -270,3 +270,20 @@ def test_ctrl_click_selects_a_correspondence_and_a_pick_edits_it(qtbot, window, 
     window.actions["undo"].trigger()
     (corr,) = project.annotation(window.controller.pair_key).correspondences
     assert corr.face_a == face_a
+
+
+def test_mirror_and_description_are_stored(qtbot, window, project, anny):
+    neutral = anny.neutral_vertices()
+    face_a, face_b = visible_chest_face(neutral, anny.faces), visible_belly_face(neutral, anny.faces)
+    click_face(qtbot, window.pick_a, face_a)
+    click_face(qtbot, window.pick_b, face_b)
+    pair = window.controller.pair_key
+    window.actions["mirror"].trigger()
+    (corr,) = project.annotation(pair).correspondences
+    scheme = window.scheme
+    assert corr.face_a == scheme.face_mirror[face_a] and corr.face_b == scheme.face_mirror[face_b]
+    assert corr.region_b == scheme.mirror[scheme.face_region[face_b]]
+    window.description_panel.description.setPlainText("Person A touches person B")
+    qtbot.waitUntil(lambda: project.annotation(pair).description == "Person A touches person B", timeout=3000)
+    window.actions["undo"].trigger()
+    assert project.annotation(pair).description == ""
