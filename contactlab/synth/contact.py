@@ -25,7 +25,7 @@ from contactlab.body.params import BodyParams
 from contactlab.fit.terms import region_pair_distance, subset_vertices
 from contactlab.synth.parts import part_vertices
 
-STEPS = 30
+STEPS = 50
 POSE_LR = 0.02
 TRANSL_LR = 0.02
 PRIOR_WEIGHT = 0.02
