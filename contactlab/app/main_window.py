@@ -66,6 +66,7 @@ class MainWindow(QMainWindow):
         self.bodies: dict[int, np.ndarray] = {}
         self._box_clicks: list[int] = []
         self._bodies_key: tuple | None = None
+        self._links_key: tuple | None = None
         self.controller = AnnotationController(ProjectPairStore(project), parent=self)
         self.controller.set_pair_switch_hook(self._open_pair_anywhere)
         self.setWindowTitle(f"ContactLab - {project.folder}")
@@ -439,6 +440,10 @@ class MainWindow(QMainWindow):
 
     def _draw_links(self, corrs) -> None:
         verts = [self.scene_view.body_vertices(0), self.scene_view.body_vertices(1)]
+        key = (corrs, self._bodies_key)
+        if key == self._links_key:
+            return
+        self._links_key = key
         if verts[0] is None or not corrs:
             self.scene_view.set_links(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
             return

@@ -45,18 +45,30 @@ class BodyPainter:
         self.scheme = scheme
         self.faces = np.asarray(faces)
         self._centers = np.asarray(vertices)[self.faces].mean(axis=1)
+        self._base: dict[str, np.ndarray] = {}
+        self._patches: dict[tuple[int | None, int], np.ndarray] = {}
 
     def patch(self, face: int | None, region: int) -> np.ndarray:
-        """Faces marked for one side of a correspondence."""
-        if face is None:
-            return np.flatnonzero(self.scheme.face_region == region)
-        return np.flatnonzero(np.linalg.norm(self._centers - self._centers[face], axis=1) < PATCH_RADIUS_M)
+        """Faces marked for one side of a correspondence (cached: picks repaint often)."""
+        key = (face, region)
+        if key not in self._patches:
+            if face is None:
+                faces = np.flatnonzero(self.scheme.face_region == region)
+            else:
+                faces = np.flatnonzero(np.linalg.norm(self._centers - self._centers[face], axis=1) < PATCH_RADIUS_M)
+            self._patches[key] = faces
+        return self._patches[key]
+
+    def base(self, level: str) -> np.ndarray:
+        if level not in self._base:
+            self._base[level] = base_face_colors(self.scheme, level)
+        return self._base[level]
 
     def colors(self, level: str, side: str, correspondences: tuple[Correspondence, ...],
                selected_region: int | None = None, pending: tuple[int | None, int] | None = None,
                selected_correspondence: int | None = None) -> np.ndarray:
         """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` is at ``level``."""
-        colors = base_face_colors(self.scheme, level)
+        colors = self.base(level).copy()
         if selected_region is not None and selected_region >= 0:
             mask = coarse_face_region(self.scheme, level) == selected_region
             colors[mask] = (colors[mask].astype(np.uint16) + 255) // 2

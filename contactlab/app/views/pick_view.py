@@ -71,7 +71,7 @@ class PickView(MeshView):
 
     def set_face_colors(self, face_colors: np.ndarray) -> None:
         """Recolour every face (``(F, 3)`` uint8), in place, and redraw."""
-        if self._mesh is None:
+        if self._mesh is None or np.array_equal(self._mesh.cell_data[COLORS], face_colors):
             return
         self._mesh.cell_data[COLORS][:] = face_colors
         self._mesh.GetCellData().GetArray(COLORS).Modified()

@@ -41,7 +41,7 @@ class SceneView(MeshView):
 
     def set_face_colors(self, index: int, colors: np.ndarray) -> None:
         mesh = self._meshes[index]
-        if mesh is None:
+        if mesh is None or np.array_equal(mesh.cell_data[COLORS], colors):
             return
         mesh.cell_data[COLORS][:] = colors
         mesh.GetCellData().GetArray(COLORS).Modified()
