@@ -44,7 +44,8 @@ def test_events_stream_at_the_chosen_rate(anny, scene, regions):
     assert events[-1].done and events[-1].reason == "max_steps" and result.iterations == 12
     assert events[0].vertices.shape == (2, anny.num_vertices, 3)
     assert {"keypoints", "contact", "facets", "total"} <= set(events[0].losses)
-    assert "penetration" in events[-1].losses and "penetration" not in events[0].losses  # stage 2 only
+    assert "init_pose" in events[-1].losses and "init_pose" not in events[0].losses  # stage 2 only
+    assert "shape" in events[0].losses and "shape" not in events[-1].losses  # stage 1 only
     assert len(result.history) == 12
 
 

@@ -57,9 +57,6 @@ def run_fit(args: argparse.Namespace) -> int:
 
 def _results(jobs, workers: int, run_job, worker_init):
     if workers == 1:
-        import torch
-
-        torch.set_num_threads(max(1, torch.get_num_threads()))
         yield from map(run_job, jobs)
         return
     context = multiprocessing.get_context("spawn")

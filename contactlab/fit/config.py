@@ -2,12 +2,12 @@
 
 Modelled on the published two-stage schedule (formats.md): stage 1 fits
 translation, shape and pose with region contact; stage 2 fixes the shape and
-adds interpenetration. Departures, tuned so a pair converges in about 200
+adds interpenetration. Departures, tuned so a pair converges in at most 180
 steps instead of up to 2000: global orientation is optimised in both
-stages, learning rates are 0.03 / 0.01 instead of 0.01 / 0.001, each stage
-stops early when the relative slope of the last 20 losses is small, and the
-weights below are for this module's own term normalisation (see
-docs/fitting.md), not the published ones.
+stages, learning rates are 0.03 / 0.01 instead of 0.01 / 0.001, stages are
+capped at 120 / 60 steps and stop early when the relative slope of the last
+20 losses is small, and the weights below are for this module's own term
+normalisation (see docs/fitting.md), not the published ones.
 """
 
 from __future__ import annotations
@@ -32,14 +32,14 @@ class StageConfig:
 def default_stages() -> list[StageConfig]:
     return [
         StageConfig(
-            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=150, min_steps=40,
+            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=120, min_steps=30,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 1.0,
                      "facets": 1.0, "penetration": 0.0, "ground": 1.0},
         ),
         StageConfig(
-            "stage2", ("global_orient", "transl", "body_pose"), lr=0.01, max_steps=80, min_steps=20,
+            "stage2", ("global_orient", "transl", "body_pose"), lr=0.01, max_steps=60, min_steps=15,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 1.0,
-                     "facets": 1.0, "penetration": 0.2, "ground": 1.0},
+                     "facets": 1.0, "penetration": 0.5, "ground": 1.0},
         ),
     ]
 
