@@ -32,6 +32,7 @@ class Arrangement:
         b_place: (x, z, yaw) of B in A's frame, metres and radians.
         targets: (part of A, part of B) pairs that must touch.
         free_bones: bones the optimisation may rotate, for A and for B.
+        taller_first: swap the phenotypes when B comes out taller than A.
     """
 
     kind: str
@@ -40,6 +41,7 @@ class Arrangement:
     b_place: tuple[float, float, float]
     targets: list[tuple[str, str]]
     free_bones: tuple[list[str], list[str]]
+    taller_first: bool = False
 
 
 def adult_shape(rng: np.random.Generator) -> np.ndarray:
@@ -89,6 +91,7 @@ def hug(rng: np.random.Generator) -> Arrangement:
         [("hand.L", "upper_back"), ("hand.R", "upper_back"), ("lower_back", "hand.L"),
          ("lower_back", "hand.R")],
         (ARM_L + ARM_R + SPINE, ARM_L + ARM_R + SPINE),
+        taller_first=True,  # the taller one's arms go over the shoulders
     )
 
 

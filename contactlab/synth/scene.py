@@ -92,8 +92,14 @@ def start_params(model, arrangement: Arrangement) -> BodyParams:
     shapes = torch.as_tensor(arrangement.shapes, dtype=params.shape.dtype)
     params = params.replace(shape=shapes)
     with torch.no_grad():
-        rest_joints = model.forward(params).joints.cpu().numpy()
-    parents = list(model._model.bone_parents)
+        rest = model.forward(params)
+    heights = (rest.vertices[..., 1].max(dim=1).values - rest.vertices[..., 1].min(dim=1).values).tolist()
+    if arrangement.taller_first and heights[1] > heights[0]:
+        params = params.replace(shape=shapes.flip(0))
+        with torch.no_grad():
+            rest = model.forward(params)
+    rest_joints = rest.joints.cpu().numpy()
+    parents = bone_parents(model)
     pose = [pose_from_design(design, rest_joints[i], model.bone_labels, parents, model.pose_joint_names)
             for i, design in enumerate(arrangement.designs)]
     x, z, yaw = arrangement.b_place
@@ -103,6 +109,14 @@ def start_params(model, arrangement: Arrangement) -> BodyParams:
                             global_orient=orient, transl=transl)
     with torch.no_grad():
         return place_on_floor(params, model.forward(params).vertices)
+
+
+def bone_parents(model) -> list[int]:
+    """Parent index of each bone of ``model.bone_labels`` (-1 for the root)."""
+    parents = getattr(model, "bone_parents", None)
+    if parents is None:  # AnnyBody keeps the rig on the wrapped Anny model
+        parents = model._model.bone_parents
+    return [int(p) for p in parents]
 
 
 def generate_scene(model, kind: str, seed: int, scheme=None, render: bool = True) -> Scene:
