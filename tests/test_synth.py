@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from contactlab.body.params import BodyParams
 from contactlab.synth import KINDS, generate_scene
 from contactlab.synth.observe import NOISE_SIGMA_MAX
 
@@ -113,7 +114,7 @@ def test_child_is_smaller(anny, scenes):
     assert heights[1] < 0.8 * heights[0]
 
 
-def test_cli_writes_the_project(tmp_path):
+def test_cli_writes_the_project(tmp_path, anny, scheme):
     from PIL import Image
 
     from contactlab.cli import main
@@ -137,6 +138,17 @@ def test_cli_writes_the_project(tmp_path):
             assert all(c.face_a is not None and c.vertex_b is not None for c in pair.annotation.correspondences)
             (fit,) = project.fits(pair.id, kind="reference")
             assert project.fits(pair.id, kind="fit") == []
+        # What was stored is the ground truth of the same scene generated again.
+        handshake = generate_scene(anny, "handshake", 6, scheme=scheme, render=False)
+        (pair,) = project.pairs(items[1].id)
+        (fit,) = project.fits(pair.id, kind="reference")
+        for idx in (0, 1):
+            stored = BodyParams.from_dict(fit.params[str(idx)])
+            np.testing.assert_allclose(stored.body_pose.numpy(), handshake.params.select(idx).body_pose.numpy(), atol=1e-6)
+            np.testing.assert_allclose(stored.transl.numpy(), handshake.params.select(idx).transl.numpy(), atol=1e-6)
+            np.testing.assert_allclose(project.persons(items[1].id)[idx].keypoints, handshake.keypoints[idx], atol=1e-6)
+        stored_pairs = sorted((c.region_a, c.region_b) for c in pair.annotation.correspondences)
+        assert stored_pairs == sorted(map(tuple, handshake.region_pairs.tolist()))
     finally:
         project.close()
     # Re-running adds nothing twice.
