@@ -287,3 +287,14 @@ def test_mirror_and_description_are_stored(qtbot, window, project, anny):
     qtbot.waitUntil(lambda: project.annotation(pair).description == "Person A touches person B", timeout=3000)
     window.actions["undo"].trigger()
     assert project.annotation(pair).description == ""
+
+
+def test_submit_and_next_and_status_filter(window, project):
+    first, second = [i.id for i in project.items()]
+    window.actions["submit_next"].trigger()
+    assert project.item(first).status == "annotated"
+    assert window.item.item.id == second
+    window.items_panel.filter.setCurrentText("annotated")
+    assert [i.id for i in window.items_panel.shown_items] == [first]
+    window.items_panel.filter.setCurrentText("todo")
+    assert [i.id for i in window.items_panel.shown_items] == [second]

@@ -103,6 +103,12 @@ class AnnotationController(QObject):
             self.mode_changed.emit(mode)
             self.pending_changed.emit()
 
+    def cancel(self) -> None:
+        """Forget a waiting pick and the selection."""
+        self.pending = {"a": None, "b": None}
+        self.selected = None
+        self.pending_changed.emit()
+
     def select(self, index: int | None) -> None:
         self.selected = index
         self.pending_changed.emit()

@@ -130,7 +130,7 @@ class MainWindow(QMainWindow):
         undo.setEnabled(False)
         redo.setEnabled(False)
         self._action(edit_menu, "delete", "&Delete correspondence", self.controller.delete_correspondence)
-        self._action(edit_menu, "deselect", "Cancel pick / deselect", self._cancel_pick)
+        self._action(edit_menu, "deselect", "Cancel pick / deselect", self.controller.cancel)
         self._action(edit_menu, "mirror", "&Mirror left-right", self.controller.mirror)
         self._action(edit_menu, "swap", "S&wap persons A and B", self.controller.swap)
         edit_menu.addSeparator()
@@ -311,7 +311,7 @@ class MainWindow(QMainWindow):
             self.open_pair(pair_id)
 
     def step_item(self, step: int) -> None:
-        items = self.items_panel._items or self.project.items()
+        items = self.items_panel.shown_items or self.project.items()
         if not items or self.item is None:
             return
         ids = [i.id for i in items]
@@ -378,9 +378,8 @@ class MainWindow(QMainWindow):
         self.description_panel.set_annotation(ann)
         roles = {ann.person_a: "A", ann.person_b: "B"} if ann else {}
         if self.item is not None:
-            self.persons_panel.set_state(self.item.persons, self.project.pairs(self.item.item.id),
-                                         self.controller.pair_key, roles)
             self.item.pairs = self.project.pairs(self.item.item.id)
+            self.persons_panel.set_state(self.item.persons, self.item.pairs, self.controller.pair_key, roles)
             self._draw_persons(roles)
         self.title_a.setText(f"Person A (#{ann.person_a})" if ann else "Person A")
         self.title_b.setText(f"Person B (#{ann.person_b})" if ann else "Person B")
@@ -500,11 +499,6 @@ class MainWindow(QMainWindow):
                 self.controller.select(index)
                 self.corr_panel.set_correspondences(ann.correspondences, self.scheme.names, index)
                 return
-
-    def _cancel_pick(self) -> None:
-        self.controller.select(None)
-        self.controller.pending = {"a": None, "b": None}
-        self.refresh_marks()
 
     def _mode_changed(self, mode: str) -> None:
         self._set_state("mode", mode)

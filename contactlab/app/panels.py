@@ -41,6 +41,11 @@ class ItemsPanel(QGroupBox):
         self.list.itemClicked.connect(self._chosen)
         self._items: list = []
 
+    @property
+    def shown_items(self) -> list:
+        """The items the list shows (those passing the status filter), in order."""
+        return list(self._items)
+
     def set_items(self, items: list, current_id: int | None) -> None:
         """Show ``items`` (store Items) passing the filter, selecting ``current_id``."""
         wanted = self.filter.currentText()
