@@ -20,6 +20,16 @@ def anny_cache_dir() -> Path:
     return cache_dir() / "anny"
 
 
+def data_dir() -> Path:
+    """User data kept across cache clears (imported region maps): ``$CONTACTLAB_DATA_DIR``,
+    else ``$XDG_DATA_HOME/contactlab``, else ``~/.local/share/contactlab``."""
+    env = os.environ.get("CONTACTLAB_DATA_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(base) / "contactlab"
+
+
 def resources_dir() -> Path:
     """The package's bundled resources (region tables, demo material)."""
     return Path(__file__).resolve().parent / "resources"

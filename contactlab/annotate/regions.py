@@ -680,7 +680,13 @@ def _mirrors(
 
 
 def table_path(model: str) -> Path:
+    """The committed table of a model shipped with ContactLab (Anny)."""
     return paths.resources_dir() / f"regions_{model}.npz"
+
+
+def user_table_path(model: str) -> Path:
+    """Where ``contactlab regions import`` keeps a user's official map (SMPL-X)."""
+    return paths.data_dir() / "regions" / f"regions_{model}.npz"
 
 
 def save_table(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
@@ -712,15 +718,16 @@ def scheme_arrays(scheme: RegionScheme) -> dict[str, np.ndarray]:
 
 @functools.lru_cache(maxsize=8)
 def load_region_scheme(model: str = "anny") -> RegionScheme:
-    """The regions of a body model's topology, from the committed table (cached)."""
-    path = table_path(model)
-    if not path.exists():
-        raise ContactLabError(
-            f"no committed region table for body model {model!r}; load the dataset's contact_regions.json "
-            "with RegionScheme.from_contact_regions_json",
-            file=path,
-        )
-    return RegionScheme.from_table(path, model)
+    """The regions of a body model's topology (cached): the committed table, else
+    the map the user imported with ``contactlab regions import``."""
+    for path in (table_path(model), user_table_path(model)):
+        if path.exists():
+            return RegionScheme.from_table(path, model)
+    raise ContactLabError(
+        f"no region map for body model {model!r}: import the dataset's contact_regions.json "
+        f"with `contactlab regions import FILE --model {model} --model-path DIR`",
+        file=user_table_path(model),
+    )
 
 
 __all__ = [
@@ -739,4 +746,5 @@ __all__ = [
     "distinct_colors",
     "save_table",
     "table_path",
+    "user_table_path",
 ]

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-MODELS = ("anny",)
+from contactlab.errors import ContactLabError
+
+MODELS = ("anny", "smplx")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +35,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.add_argument("--no-labels", action="store_true", help="do not print region ids on the picture")
     render.set_defaults(func=run_render)
 
+    imp = sub.add_parser("import", help="import the official region map of another topology (SMPL-X)")
+    imp.add_argument("source", help="the dataset's contact_regions.json, or a pickle of region id -> vertex ids")
+    imp.add_argument("--model", default="smplx", choices=("smplx",))
+    imp.add_argument("--model-path", required=True, help="folder of your SMPL-X model files")
+    imp.set_defaults(func=run_import)
+
     stats = sub.add_parser("stats", help="print each region's area, the area ratio and connectivity")
     stats.add_argument("--model", default="anny", choices=MODELS)
     stats.set_defaults(func=run_stats)
@@ -45,6 +53,26 @@ def run_export(args: argparse.Namespace) -> int:
     scheme = load_region_scheme(args.model)
     write_json_atomic(args.out, scheme.to_export_dict())
     print(f"wrote {args.out}: {scheme.num_regions} regions on {scheme.num_faces} faces ({scheme.model})")
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from contactlab.annotate.regions import RegionScheme, save_table, scheme_arrays, user_table_path
+    from contactlab.body import load_body_model
+
+    model = load_body_model(args.model, model_path=args.model_path)
+    vertices = model.neutral_vertices()
+    if Path(args.source).suffix.lower() in (".pkl", ".pickle"):
+        scheme = RegionScheme.from_vertex_pickle(args.source, model.faces, topology=args.model, vertices=vertices)
+    else:
+        scheme = RegionScheme.from_contact_regions_json(args.source, args.model, faces=model.faces, vertices=vertices)
+    if not scheme.has_mirror:
+        raise ContactLabError("the model's mesh is not left-right symmetric: no mirror map", file=args.source)
+    out = user_table_path(args.model)
+    save_table(out, scheme_arrays(scheme))
+    print(f"wrote {out}: {scheme.num_regions} regions on {scheme.num_faces} faces ({args.model})")
+    for note in scheme.notes:
+        print(f"note: {note}")
     return 0
 
 
