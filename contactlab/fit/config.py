@@ -2,10 +2,10 @@
 
 Modelled on the published two-stage schedule (formats.md): stage 1 fits
 translation, shape and pose with region contact; stage 2 fixes the shape and
-adds interpenetration. Departures, tuned so a pair converges in at most 180
+adds interpenetration. Departures, tuned so a pair converges in at most 160
 steps instead of up to 2000: global orientation is optimised in both
 stages, learning rates are 0.03 / 0.01 instead of 0.01 / 0.001, stages are
-capped at 120 / 60 steps and stop early when the relative slope of the last
+capped at 100 / 60 steps and stop early when the relative slope of the last
 20 losses is small, and the weights below are for this module's own term
 normalisation (see docs/fitting.md), not the published ones.
 """
@@ -32,7 +32,7 @@ class StageConfig:
 def default_stages() -> list[StageConfig]:
     return [
         StageConfig(
-            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=120, min_steps=30,
+            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=100, min_steps=30,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 1.0,
                      "facets": 1.0, "penetration": 0.0, "ground": 1.0},
         ),
@@ -62,6 +62,10 @@ class FitConfig:
         penetration_test: ``"normals"`` (behind the nearest vertex's normal, fast)
             or ``"winding"`` (winding number >= 0.99 on the proxy, exact but
             about 10x slower per step on this machine).
+        threads: torch threads while :meth:`Fitter.run` runs (restored after);
+            None leaves torch's setting. One thread is the default because a
+            2-thread step was 5-10x slower than a 1-thread one whenever another
+            process used a core (measured on the 2-core machine).
     """
 
     stages: list[StageConfig] = dataclasses.field(default_factory=default_stages)
@@ -73,6 +77,7 @@ class FitConfig:
     penetration: bool = True
     penetration_radius: float = 0.1
     penetration_test: str = "normals"
+    threads: int | None = 1
 
     def stage_weights(self, stage: StageConfig, overrides: dict[str, float]) -> dict[str, float]:
         """The stage's weights with ``{"term": w}`` and ``{"stageN.term": w}`` overrides applied."""

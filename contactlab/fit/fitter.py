@@ -142,6 +142,15 @@ class Fitter:
         """Step until done, calling ``callback`` on the first step, then every
         ``every_n`` steps (and no more often than ``min_interval`` seconds), and
         on the last step."""
+        saved_threads = torch.get_num_threads()
+        if self.config.threads is not None:
+            torch.set_num_threads(self.config.threads)
+        try:
+            return self._run(callback, every_n, min_interval)
+        finally:
+            torch.set_num_threads(saved_threads)
+
+    def _run(self, callback: ProgressCallback | None, every_n: int, min_interval: float) -> FitResult:
         last_emit = -np.inf
         last_event = None
         steps_here = 0
