@@ -38,6 +38,51 @@ class PickedPoint:
     vertex: int | None
 
 
+class FitStore(Protocol):
+    """What keeping a fit needs of the store: add a fit, take it out again, put it back."""
+
+    def add_fit(self, pair_key: int, params: dict, metrics: dict) -> object: ...
+
+    def remove_fit(self, token: object) -> None: ...
+
+    def restore_fit(self, token: object) -> None: ...
+
+
+class KeepFit(QUndoCommand):
+    """Store a finished fit as the pair's accepted fit; undo removes it and offers it again."""
+
+    def __init__(self, controller: "AnnotationController", candidate) -> None:
+        super().__init__(f"keep fit ({candidate.iterations} steps)")
+        self._controller, self._candidate = controller, candidate
+        self.token = None
+
+    def redo(self) -> None:
+        store, c = self._controller.store, self._candidate
+        if self.token is None:
+            self.token = store.add_fit(c.pair_key, c.params_by_person(), c.metrics)
+        else:
+            store.restore_fit(self.token)
+        self._controller._set_candidate(c.pair_key, None)
+
+    def undo(self) -> None:
+        self._controller.store.remove_fit(self.token)
+        self._controller._set_candidate(self._candidate.pair_key, self._candidate)
+
+
+class RevertFit(QUndoCommand):
+    """Drop a finished fit (the stored one stays); undo offers it again."""
+
+    def __init__(self, controller: "AnnotationController", candidate) -> None:
+        super().__init__("revert fit")
+        self._controller, self._candidate = controller, candidate
+
+    def redo(self) -> None:
+        self._controller._set_candidate(self._candidate.pair_key, None)
+
+    def undo(self) -> None:
+        self._controller._set_candidate(self._candidate.pair_key, self._candidate)
+
+
 class PairEdit(QUndoCommand):
     """One edit of one pair: sets ``after`` on redo and ``before`` on undo, saving each."""
 
@@ -62,11 +107,13 @@ class AnnotationController(QObject):
         mode: ``region`` (a pick takes the region) or ``facet`` (face and vertex too).
         pending: the picks waiting for their other side, per side.
         selected: index of the selected correspondence, or None.
+        candidate: a finished fit of the open pair waiting to be kept or reverted.
     """
 
     changed = Signal()  # the annotation of the open pair changed
     pending_changed = Signal()  # a pick waits for its other side, or selection changed
     mode_changed = Signal(str)
+    fit_changed = Signal()  # the candidate or the stored fits of the open pair changed
 
     def __init__(self, store: PairStore, mirror_scheme=None, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -78,6 +125,7 @@ class AnnotationController(QObject):
         self.annotation: PairAnnotation | None = None
         self.pending: dict[str, PickedPoint | None] = {"a": None, "b": None}
         self.selected: int | None = None
+        self.candidate = None
         self._on_pair_switch: Callable[[int], None] | None = None
 
     # -- state ---------------------------------------------------------------
@@ -87,6 +135,7 @@ class AnnotationController(QObject):
         self.annotation = None if pair_key is None else self.store.load_pair(pair_key)
         self.pending = {"a": None, "b": None}
         self.selected = None
+        self.candidate = None
         self.changed.emit()
         self.pending_changed.emit()
 
@@ -171,6 +220,34 @@ class AnnotationController(QObject):
     def set_comment(self, text: str) -> None:
         if self.annotation is not None and text != self.annotation.comment:
             self._edit(self.annotation.replace(comment=text), "edit comment")
+
+    # -- fits ----------------------------------------------------------------
+    def offer_fit(self, candidate) -> None:
+        """A finished fit of the open pair: shown until kept or reverted (not an edit)."""
+        if candidate.pair_key == self.pair_key:
+            self._set_candidate(self.pair_key, candidate)
+
+    def keep_fit(self) -> bool:
+        """Store the candidate fit (one undoable step); refuses one made for older correspondences."""
+        c = self.candidate
+        if c is None or self.annotation is None or tuple(c.correspondences) != self.annotation.correspondences:
+            return False
+        self.undo_stack.push(KeepFit(self, c))
+        return True
+
+    def revert_fit(self) -> bool:
+        """Drop the candidate fit (one undoable step)."""
+        if self.candidate is None:
+            return False
+        self.undo_stack.push(RevertFit(self, self.candidate))
+        return True
+
+    def _set_candidate(self, pair_key: int, candidate) -> None:
+        if pair_key != self.pair_key and self._on_pair_switch is not None:
+            self._on_pair_switch(pair_key)
+        if pair_key == self.pair_key:
+            self.candidate = candidate
+            self.fit_changed.emit()
 
     def _edit(self, after: PairAnnotation, text: str) -> None:
         self.undo_stack.push(PairEdit(self, self.pair_key, self.annotation, after, text))

@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.app.controller import AnnotationController
+from contactlab.app.fitting import FitCoordinator, FitPanel
 from contactlab.app.loader import BodyLoader, start_in_thread
 from contactlab.app.painting import BodyPainter, correspondence_color
 from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
@@ -105,10 +106,13 @@ class MainWindow(QMainWindow):
         self.persons_panel = PersonsPanel()
         self.corr_panel = CorrespondencesPanel()
         self.description_panel = DescriptionPanel()
+        self.fit_panel = FitPanel()
+        self.fitting = FitCoordinator(self, self.fit_panel)
         side = QSplitter(Qt.Orientation.Vertical)
-        for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel):
+        for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel, self.fit_panel):
             side.addWidget(panel)
-        side.setSizes([260, 140, 240, 220])
+        side.setSizes([200, 110, 180, 170, 240])
+        self.side_splitter = side
         self.splitter.addWidget(side)
         self.splitter.setSizes([560, 700, 330])
         self.setCentralWidget(self.splitter)
@@ -118,6 +122,7 @@ class MainWindow(QMainWindow):
         item_menu = self.menuBar().addMenu("&Item")
         edit_menu = self.menuBar().addMenu("&Edit")
         mode_menu = self.menuBar().addMenu("&Mode")
+        fit_menu = self.menuBar().addMenu("F&it")
         view_menu = self.menuBar().addMenu("&View")
         self._action(item_menu, "previous_item", "&Previous item", lambda: self.step_item(-1))
         self._action(item_menu, "next_item", "&Next item", lambda: self.step_item(1))
@@ -145,10 +150,20 @@ class MainWindow(QMainWindow):
                                   lambda m=mode: self.controller.set_mode(m))
             action.setCheckable(True)
             modes.addAction(action)
+        self._build_fit_actions(fit_menu)
         for name in CAMERA_PRESETS:
             view_menu.addAction(f"Camera: {name}", lambda n=name: self.set_camera_preset(n))
         view_menu.addAction("Reset views", self.reset_views)
         self._build_toolbar()
+
+    def _build_fit_actions(self, menu) -> None:
+        f = self.fitting
+        self._action(menu, "refit", "&Refit", f.refit)
+        live = self._action(menu, "live_fit", "&Live re-fitting", lambda: f.set_live(self.actions["live_fit"].isChecked()))
+        live.setCheckable(True)
+        self._action(menu, "cancel_fit", "&Cancel fit", f.cancel)
+        self._action(menu, "keep_fit", "&Keep fit", f.keep)
+        self._action(menu, "revert_fit", "Re&vert fit", f.revert)
 
     def _action(self, menu, name: str, text: str, slot) -> QAction:
         action = QAction(text, self)
@@ -255,6 +270,7 @@ class MainWindow(QMainWindow):
         self.progress.hide()
         self.model, self.scheme = model, scheme
         self.controller.mirror_scheme = scheme
+        self.fitting.model_ready(model)
         neutral = model.neutral_vertices()
         self.neutral = neutral
         self.painter_a = BodyPainter(scheme, neutral, model.faces)
@@ -451,6 +467,26 @@ class MainWindow(QMainWindow):
         colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
         self.scene_view.set_links(starts, ends, colors)
 
+    def show_fit_vertices(self, vertices: np.ndarray) -> None:
+        """Draw the open pair posed by (2, V, 3) camera-frame ``vertices`` (a fit in progress or proposed)."""
+        ann = self.controller.annotation
+        if ann is None or self.model is None:
+            return
+        self.bodies = dict(self.bodies)
+        self.bodies[ann.person_a], self.bodies[ann.person_b] = vertices[0], vertices[1]
+        self._update_scene_bodies()
+        self._links_key = None
+        self._draw_links(ann.correspondences)
+        self.refresh_overlay()
+
+    def reload_fit(self) -> None:
+        """Draw the pair's stored current fit again (after a cancel, keep or revert)."""
+        self._load_bodies(self.controller.pair_key)
+        self._update_scene_bodies()
+        self._links_key = None
+        self._draw_links(self.controller.annotation.correspondences if self.controller.annotation else ())
+        self.refresh_overlay()
+
     def refresh_overlay(self) -> None:
         """Project the pair's fitted meshes over the image (silhouette or wireframe)."""
         style = self.overlay_box.currentText()
@@ -562,7 +598,8 @@ class MainWindow(QMainWindow):
         super().closeEvent(event)
 
     def close_views(self) -> None:
-        """Stop the loader thread and release the three renderers (idempotent)."""
+        """Stop the loader and fit threads and release the three renderers (idempotent)."""
+        self.fitting.shutdown()
         if self._loader_thread.isRunning():
             self._loader_thread.quit()
             self._loader_thread.wait(10_000)

@@ -26,6 +26,19 @@ DEFAULT_SHORTCUTS: dict[str, str] = {
     "swap": "S",
     "next_pair": "Tab",
     "deselect": "Escape",
+    "refit": "Ctrl+F",
+    "live_fit": "L",
+    "cancel_fit": "Ctrl+.",
+    "keep_fit": "K",
+    "revert_fit": "Backspace",
+    "review_mode": "Ctrl+Shift+R",
+    "review_accept": "Ctrl+1",
+    "review_send_back": "Ctrl+2",
+    "review_reject": "Ctrl+3",
+    "suggest_contacts": "G",
+    "suggestion_accept": "Y",
+    "suggestion_dismiss": "N",
+    "export": "Ctrl+E",
 }
 
 

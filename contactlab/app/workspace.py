@@ -49,6 +49,30 @@ class ProjectPairStore:
     def save_pair(self, pair_key: int, annotation: PairAnnotation, action: str) -> None:
         self.project.update_annotation(pair_key, lambda _: annotation, f"app: {action}")
 
+    def add_fit(self, pair_key: int, params: dict, metrics: dict):
+        """Store an accepted fit; returns the history entry that created it (the undo token)."""
+        fit_id = self.project.add_fit(pair_key, params, json_safe(metrics), kind="fit", accepted=True)
+        return next(e for e in self.project.history(entity="fit", entity_id=fit_id) if e.action == "fit.add")
+
+    def remove_fit(self, token) -> None:
+        self.project.revert(token)
+
+    def restore_fit(self, token) -> None:
+        self.project.apply(token)
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN and infinities as None and numpy scalars as Python ones (the store refuses NaN)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
 
 def load_image(path) -> np.ndarray | None:
     from PIL import Image

@@ -1,0 +1,77 @@
+"""A small plot of each loss term against the iteration, painted with QPainter.
+
+Values are drawn on a log scale (terms differ by orders of magnitude), each
+term scaled to its own range; the legend gives each term's latest value.
+"""
+
+from __future__ import annotations
+
+import math
+
+from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtGui import QColor, QPainter, QPainterPath, QPen
+from PySide6.QtWidgets import QSizePolicy, QWidget
+
+TERM_COLORS = [
+    (230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48), (145, 30, 180),
+    (70, 240, 240), (240, 50, 230), (210, 245, 60),
+]
+TOTAL_COLOR = (240, 240, 240)
+MARGIN = 6
+LEGEND_ROW = 13
+
+
+class LossPlot(QWidget):
+    """Curves of every term; :meth:`add` appends one iteration, :meth:`clear` starts over."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.series: dict[str, list[tuple[int, float]]] = {}
+        self.setMinimumHeight(110)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+
+    def clear(self) -> None:
+        self.series = {}
+        self.update()
+
+    def add(self, iteration: int, losses: dict[str, float]) -> None:
+        for name, value in losses.items():
+            if math.isfinite(value):
+                self.series.setdefault(name, []).append((iteration, float(value)))
+        self.update()
+
+    def _color(self, name: str, index: int) -> QColor:
+        return QColor(*TOTAL_COLOR) if name == "total" else QColor(*TERM_COLORS[index % len(TERM_COLORS)])
+
+    def paintEvent(self, _event) -> None:  # noqa: N802
+        painter = QPainter(self)
+        painter.fillRect(self.rect(), QColor("#1e1f22"))
+        legend_width = 92
+        plot = QRectF(MARGIN, MARGIN, self.width() - legend_width - 2 * MARGIN, self.height() - 2 * MARGIN)
+        painter.setPen(QPen(QColor("#555"), 1))
+        painter.drawRect(plot)
+        if not self.series:
+            painter.setPen(QColor("#999"))
+            painter.drawText(plot, Qt.AlignmentFlag.AlignCenter, "losses appear while a fit runs")
+            return
+        last = max(points[-1][0] for points in self.series.values())
+        first = min(points[0][0] for points in self.series.values())
+        span = max(1, last - first)
+        for index, (name, points) in enumerate(sorted(self.series.items())):
+            self._draw_curve(painter, plot, points, first, span, self._color(name, index))
+            painter.setPen(self._color(name, index))
+            value = points[-1][1]
+            painter.drawText(QPointF(plot.right() + 6, MARGIN + 10 + index * LEGEND_ROW), f"{name} {value:.3g}")
+
+    @staticmethod
+    def _draw_curve(painter: QPainter, plot: QRectF, points, first: int, span: int, color: QColor) -> None:
+        logs = [math.log10(max(v, 1e-12)) for _, v in points]
+        top, bottom = max(logs), min(logs)
+        height = max(top - bottom, 1e-9)
+        path = QPainterPath()
+        for k, ((iteration, _), log) in enumerate(zip(points, logs)):
+            x = plot.left() + (iteration - first) / span * plot.width()
+            y = plot.top() + (top - log) / height * plot.height()
+            path.moveTo(x, y) if k == 0 else path.lineTo(x, y)
+        painter.setPen(QPen(color, 1.5))
+        painter.drawPath(path)

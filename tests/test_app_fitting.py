@@ -1,0 +1,160 @@
+"""Live re-fitting in the window: the scene moves while the worker fits, cancel,
+restart on edits, stale results dropped, keep/revert as undoable steps.
+
+The project holds one synthetic scene (keypoints, ground-truth signature and
+reference bodies); fits use a short schedule so each test takes seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tests.test_app_window import open_window
+
+pytestmark = pytest.mark.gui
+
+FIT_TIMEOUT_MS = 120_000
+
+
+@pytest.fixture(scope="module")
+def scene(anny):
+    from contactlab.synth.scene import generate_scene
+
+    return generate_scene(anny, "handshake", 1)
+
+
+@pytest.fixture
+def project(tmp_path, scene):
+    from contactlab.io.store import Project
+    from contactlab.synth.project import write_scene
+
+    project = Project.create(tmp_path / "project")
+    write_scene(project, scene)
+    yield project
+    project.close()
+
+
+def short_config(stage1: int = 12, stage2: int = 6):
+    from contactlab.fit.config import FitConfig
+
+    config = FitConfig()
+    first, second = config.stages
+    config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
+                     dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
+    return config
+
+
+@pytest.fixture
+def window(qtbot, project, tmp_path):
+    window = open_window(qtbot, project, tmp_path / "settings.ini")
+    window.fitting.live_fit.worker.config = short_config()
+    return window
+
+
+def wait_finished(qtbot, window):
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as blocker:
+        pass
+    return blocker.args[0]
+
+
+def test_refit_moves_the_scene_meshes_in_place(qtbot, window):
+    mesh = window.scene_view._meshes[0]
+    before = np.array(mesh.points)
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as done:
+        assert window.actions["refit"].trigger() is None and window.fitting.running
+    candidate = done.args[0]
+    assert window.scene_view._meshes[0] is mesh  # same mesh, points written in place
+    assert window.fitting.updates >= 1
+    assert not np.allclose(np.asarray(mesh.points), before)
+    assert window.controller.candidate is candidate
+    assert candidate.iterations == 18
+    assert window.fit_panel.plot.series["total"]
+
+
+def test_keep_stores_the_fit_and_undo_redo(qtbot, window, project):
+    pair = window.controller.pair_key
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    candidate = window.controller.candidate
+    window.actions["keep_fit"].trigger()
+    (fit,) = project.fits(pair, "fit")
+    assert fit.accepted and fit.metrics["iterations"] == 18
+    assert "inside_vertices" in fit.metrics["interpenetration"]
+    assert window.controller.candidate is None
+    shown = np.asarray(window.scene_view.body_vertices(0))
+    np.testing.assert_allclose(shown, candidate.vertices[0] * np.array([1.0, -1.0, -1.0]), atol=1e-4)
+    window.actions["undo"].trigger()
+    assert project.fits(pair, "fit") == []
+    assert window.controller.candidate is candidate
+    window.actions["redo"].trigger()
+    assert [f.id for f in project.fits(pair, "fit")] == [fit.id]
+
+
+def test_revert_drops_the_fit_and_undo_offers_it_again(qtbot, window, project):
+    reference = np.array(window.scene_view.body_vertices(0))
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    candidate = window.controller.candidate
+    window.actions["revert_fit"].trigger()
+    assert window.controller.candidate is None
+    np.testing.assert_allclose(window.scene_view.body_vertices(0), reference, atol=1e-5)
+    assert project.fits(window.controller.pair_key, "fit") == []
+    window.actions["undo"].trigger()
+    assert window.controller.candidate is candidate
+
+
+def test_cancel_stops_the_fit_and_nothing_lands(qtbot, window, project):
+    window.fitting.live_fit.worker.config = short_config(400, 200)
+    reference = np.array(window.scene_view.body_vertices(0))
+    with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    with qtbot.waitSignal(window.fitting.live_fit.cancelled, timeout=3000):
+        window.actions["cancel_fit"].trigger()
+    assert not window.fitting.running
+    qtbot.wait(500)
+    assert window.controller.candidate is None
+    assert project.fits(window.controller.pair_key, "fit") == []
+    np.testing.assert_allclose(window.scene_view.body_vertices(0), reference, atol=1e-5)
+
+
+def test_edit_during_a_live_fit_restarts_it_and_the_result_matches_the_edit(qtbot, window):
+    window.actions["live_fit"].trigger()
+    assert window.fitting.live
+    window.fitting.live_fit.worker.config = short_config(40, 10)
+    c = window.controller
+    with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
+        c.delete_correspondence(0)  # an edit while Live is on starts a fit
+    first = window.fitting.live_fit.generation
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as done:
+        c.delete_correspondence(0)  # an edit during the fit restarts it
+    assert window.fitting.live_fit.generation == first + 1
+    candidate = done.args[0]
+    assert candidate.generation == first + 1
+    assert candidate.correspondences == c.annotation.correspondences
+
+
+def test_a_stale_result_never_lands(qtbot, window):
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    old = window.controller.candidate
+    window.controller.revert_fit()
+    window.fitting.live_fit.worker.config = short_config(400, 200)
+    with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    dropped = window.fitting.live_fit.dropped
+    window.fitting.live_fit.worker.finished_fit.emit(old.generation, old)  # a late result of an older fit
+    qtbot.wait(200)
+    assert window.fitting.live_fit.dropped == dropped + 1
+    assert window.controller.candidate is None and window.fitting.running
+    window.fitting.cancel()
+
+
+def test_keep_refuses_a_fit_of_older_correspondences(qtbot, window, project):
+    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    window.controller.delete_correspondence(0)  # Live is off: no new fit, the proposal is stale
+    assert not window.controller.keep_fit()
+    assert project.fits(window.controller.pair_key, "fit") == []
