@@ -23,6 +23,7 @@ from contactlab.app.controller import AnnotationController
 from contactlab.app.fitting import FitCoordinator, FitPanel
 from contactlab.app.loader import BodyLoader, start_in_thread
 from contactlab.app.painting import BodyPainter, correspondence_color
+from contactlab.app.review import ReviewCoordinator, ReviewPanel
 from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
 from contactlab.app.shortcuts import ShortcutDialog, apply_shortcut
 from contactlab.app.views import CAMERA_PRESETS, ImageView, PersonOverlay, PickView, SceneView
@@ -54,9 +55,12 @@ class MainWindow(QMainWindow):
     item_shown = Signal(int)
     load_failed = Signal(str)
 
-    def __init__(self, project: Project, settings: QSettings | None = None, *, quiet: bool = False) -> None:
+    def __init__(self, project: Project, settings: QSettings | None = None, *, quiet: bool = False,
+                 review: bool = False) -> None:
         super().__init__()
         self.project = project
+        self._review_on_start = review
+        self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None  # review's heat map
         self.quiet = quiet  # no modal dialogs (screenshots, tests)
         self.settings = settings or QSettings("ContactLab", "ContactLab")
         self._state_key = "projects/" + hashlib.sha1(str(Path(project.folder).resolve()).encode()).hexdigest()[:16]
@@ -76,6 +80,8 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._build_status_bar()
         self._connect()
+        self.review = ReviewCoordinator(self, self.review_panel)  # after _connect: redraws after the window's own
+        self.review_panel.hide()
         self.controller.set_mode(str(self._state("mode", "facet")))
         self._restore_geometry()
         self._start_loading()
@@ -108,10 +114,12 @@ class MainWindow(QMainWindow):
         self.description_panel = DescriptionPanel()
         self.fit_panel = FitPanel()
         self.fitting = FitCoordinator(self, self.fit_panel)
+        self.review_panel = ReviewPanel()
         side = QSplitter(Qt.Orientation.Vertical)
-        for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel, self.fit_panel):
+        for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel, self.fit_panel,
+                      self.review_panel):
             side.addWidget(panel)
-        side.setSizes([200, 110, 180, 170, 240])
+        side.setSizes([200, 110, 180, 170, 240, 360])
         self.side_splitter = side
         self.splitter.addWidget(side)
         self.splitter.setSizes([560, 700, 330])
@@ -123,6 +131,7 @@ class MainWindow(QMainWindow):
         edit_menu = self.menuBar().addMenu("&Edit")
         mode_menu = self.menuBar().addMenu("&Mode")
         fit_menu = self.menuBar().addMenu("F&it")
+        review_menu = self.menuBar().addMenu("Re&view")
         view_menu = self.menuBar().addMenu("&View")
         self._action(item_menu, "previous_item", "&Previous item", lambda: self.step_item(-1))
         self._action(item_menu, "next_item", "&Next item", lambda: self.step_item(1))
@@ -151,6 +160,7 @@ class MainWindow(QMainWindow):
             action.setCheckable(True)
             modes.addAction(action)
         self._build_fit_actions(fit_menu)
+        self._build_review_actions(review_menu)
         for name in CAMERA_PRESETS:
             view_menu.addAction(f"Camera: {name}", lambda n=name: self.set_camera_preset(n))
         view_menu.addAction("Reset views", self.reset_views)
@@ -164,6 +174,17 @@ class MainWindow(QMainWindow):
         self._action(menu, "cancel_fit", "&Cancel fit", f.cancel)
         self._action(menu, "keep_fit", "&Keep fit", f.keep)
         self._action(menu, "revert_fit", "Re&vert fit", f.revert)
+
+    def _build_review_actions(self, menu) -> None:
+        mode = self._action(menu, "review_mode", "&Review mode", lambda: self.set_review_mode(self.actions["review_mode"].isChecked()))
+        mode.setCheckable(True)
+        for key, name, text in (("accept", "review_accept", "&Accept"), ("send_back", "review_send_back", "&Send back"),
+                                ("reject", "review_reject", "Re&ject")):
+            self._action(menu, name, text, lambda k=key: self.review.decide(k, self.review_panel.comment.text()))
+
+    def set_review_mode(self, on: bool) -> None:
+        """Show the review panel, heat map and reprojection errors (or go back to annotating)."""
+        self.review.set_active(on)
 
     def _action(self, menu, name: str, text: str, slot) -> QAction:
         action = QAction(text, self)
@@ -281,6 +302,8 @@ class MainWindow(QMainWindow):
                                     (neutral + NEUTRAL_OFFSET, model.faces, self.painter_a.colors(self.level, "b", ()))])
         self.set_camera_preset(str(self._state("preset", "front")))
         self.statusBar().showMessage("Ready", 3000)
+        if self._review_on_start:
+            self.set_review_mode(True)  # drawn once the first item opens
         self._open_initial_item()
 
     def _open_initial_item(self) -> None:
@@ -291,6 +314,11 @@ class MainWindow(QMainWindow):
             self.item_shown.emit(-1)
             return
         saved = self._state("item", None)
+        if self.review.active:
+            from contactlab.app.review_data import items_to_review
+
+            items = items_to_review(self.project) or items
+            saved = None
         ids = {i.id for i in items}
         item_id = int(saved) if saved is not None and int(saved) in ids else items[0].id
         pair = self._state("pair", None)
@@ -327,7 +355,10 @@ class MainWindow(QMainWindow):
             self.open_pair(pair_id)
 
     def step_item(self, step: int) -> None:
-        items = self.items_panel.shown_items or self.project.items()
+        from contactlab.app.review_data import items_to_review
+
+        items = (items_to_review(self.project) if self.review.active else None) or self.items_panel.shown_items \
+            or self.project.items()
         if not items or self.item is None:
             return
         ids = [i.id for i in items]
@@ -448,8 +479,9 @@ class MainWindow(QMainWindow):
             colors[side] = painter.colors(self.level, side, corrs, selected,
                                           None if pending is None else (pending.face, pending.region), c.selected)
             view.set_face_colors(colors[side])
-        self.scene_view.set_face_colors(0, colors["a"])
-        self.scene_view.set_face_colors(1, colors["b"])
+        scene = self.scene_color_override or (colors["a"], colors["b"])
+        self.scene_view.set_face_colors(0, scene[0])
+        self.scene_view.set_face_colors(1, scene[1])
         self._draw_links(corrs)
         self._show_mode()
 

@@ -86,3 +86,17 @@ class BodyPainter:
         """A 3D point for one side of a correspondence on posed ``vertices`` (line ends)."""
         faces = [face] if face is not None else np.flatnonzero(self.scheme.face_region == region)
         return np.asarray(vertices)[self.faces[faces]].reshape(-1, 3).mean(axis=0)
+
+
+HEAT_MAX_DEPTH_M = 0.03
+HEAT_BASE = np.array([150, 150, 150], dtype=np.float32)
+HEAT_DEEP = np.array([230, 20, 20], dtype=np.float32)
+HEAT_SHALLOW = np.array([255, 220, 40], dtype=np.float32)
+
+
+def depth_face_colors(faces: np.ndarray, vertex_depth: np.ndarray, max_depth: float = HEAT_MAX_DEPTH_M) -> np.ndarray:
+    """(F, 3) uint8 heat map: grey outside, yellow to red as a face's deepest vertex goes to ``max_depth``."""
+    depth = np.asarray(vertex_depth)[np.asarray(faces)].max(axis=1)
+    t = np.clip(depth / max_depth, 0.0, 1.0)[:, None]
+    colors = HEAT_SHALLOW * (1 - t) + HEAT_DEEP * t
+    return np.where(depth[:, None] > 0, colors, HEAT_BASE).astype(np.uint8)

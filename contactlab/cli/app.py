@@ -1,5 +1,7 @@
 """``contactlab open [PROJECT]`` and ``contactlab demo``: the annotation window.
 
+``open --review`` starts in review mode (the items waiting for review, their
+metrics, heat map and reprojection errors, Accept / Send back / Reject).
 ``open --screenshot OUT.png`` opens the window, waits until the first item is
 fully drawn, saves a picture of the whole window and quits (README picture,
 automated checks). ``demo`` builds the demo project from synthetic scenes in
@@ -25,6 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("project", nargs="?", help="project folder (default: the last one opened)")
     parser.add_argument("--screenshot", metavar="OUT.png",
                         help="save a picture of the window once the first item is shown, then quit")
+    parser.add_argument("--review", action="store_true", help="open in review mode")
     parser.set_defaults(func=run_open)
     demo = subparsers.add_parser("demo", help="build the demo project (first time) and open it")
     demo.add_argument("--screenshot", metavar="OUT.png", help="as for `open`")
@@ -55,7 +58,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def run_open(args: argparse.Namespace) -> int:
-    return open_window(None if args.project is None else Path(args.project), args.screenshot)
+    return open_window(None if args.project is None else Path(args.project), args.screenshot, review=args.review)
 
 
 def _choose_folder(settings) -> Path | None:
@@ -69,7 +72,7 @@ def _choose_folder(settings) -> Path | None:
     return Path(chosen) if chosen else None
 
 
-def open_window(folder: Path | None, screenshot: str | None) -> int:
+def open_window(folder: Path | None, screenshot: str | None, *, review: bool = False) -> int:
     """Run the window on ``folder`` until it closes (or the screenshot is saved)."""
     from PySide6.QtCore import QSettings, QTimer
     from PySide6.QtWidgets import QApplication
@@ -87,7 +90,7 @@ def open_window(folder: Path | None, screenshot: str | None) -> int:
     settings.setValue("recent/project", str(Path(folder).resolve()))
     from contactlab.app.main_window import MainWindow
 
-    window = MainWindow(project, settings, quiet=bool(screenshot))
+    window = MainWindow(project, settings, quiet=bool(screenshot), review=review)
     window.show()
     result = {"code": 0}
     if screenshot:

@@ -80,6 +80,7 @@ class ImageView(QGraphicsView):
         self._image_item: QGraphicsPixmapItem | None = None
         self._overlay_item: QGraphicsPixmapItem | None = None
         self._person_items: list = []
+        self._error_items: list = []
         self._boxes: list[QRectF] = []
         self._press = None
         self.overlay_opacity = 0.45
@@ -88,7 +89,7 @@ class ImageView(QGraphicsView):
     def set_image(self, image: np.ndarray | QImage | None) -> None:
         """Show a new image (clears boxes and overlay) and fit it in the view."""
         self.scene().clear()
-        self._overlay_item, self._person_items, self._boxes = None, [], []
+        self._overlay_item, self._person_items, self._boxes, self._error_items = None, [], [], []
         if image is None:
             self._image_item = None
             return
@@ -159,6 +160,24 @@ class ImageView(QGraphicsView):
             self._overlay_item = self.scene().addPixmap(QPixmap.fromImage(numpy_to_qimage(rgba)))
             self._overlay_item.setZValue(1)
             self._overlay_item.setOpacity(self.overlay_opacity)
+
+    def set_error_lines(self, segments: np.ndarray, color: tuple[int, int, int] = (255, 40, 40)) -> None:
+        """Draw reprojection errors: ``segments`` (N, 4) x0, y0 (target), x1, y1 (model), in pixels."""
+        for item in self._error_items:
+            self.scene().removeItem(item)
+        self._error_items = []
+        pen = QPen(QColor(*color), 2)
+        pen.setCosmetic(True)
+        radius = max(2.0, self.sceneRect().height() / 300)
+        for x0, y0, x1, y1 in np.asarray(segments, dtype=float).reshape(-1, 4):
+            for item in (self.scene().addLine(x0, y0, x1, y1, pen),
+                         self.scene().addEllipse(x1 - radius, y1 - radius, 2 * radius, 2 * radius, pen)):
+                item.setZValue(3)
+                self._error_items.append(item)
+
+    @property
+    def num_error_lines(self) -> int:
+        return len(self._error_items) // 2
 
     def set_overlay_opacity(self, opacity: float) -> None:
         self.overlay_opacity = float(opacity)
