@@ -13,6 +13,8 @@ from tests.test_app_window import open_window
 
 pytestmark = pytest.mark.gui
 
+METRICS_TIMEOUT_MS = 120_000
+
 
 @pytest.fixture
 def window(qtbot, project, tmp_path):  # noqa: F811
@@ -22,7 +24,8 @@ def window(qtbot, project, tmp_path):  # noqa: F811
     settings.setValue("review/reviewer", "alice")
     settings.sync()
     window = open_window(qtbot, project, tmp_path / "settings.ini")
-    window.actions["review_mode"].trigger()
+    with qtbot.waitSignal(window.review.ready, timeout=METRICS_TIMEOUT_MS):
+        window.actions["review_mode"].trigger()
     return window
 
 
@@ -33,9 +36,9 @@ def test_penetration_depths_are_zero_apart_and_positive_overlapping(anny):
     neutral = anny.neutral_vertices()
     proxy = load_proxy(anny)
     apart = np.stack([neutral, neutral + np.array([1.5, 0.0, 0.0])])
-    assert not penetration_depths(apart, proxy).any()
+    assert not penetration_depths(apart, anny.faces, proxy).any()
     overlapping = np.stack([neutral, neutral + np.array([0.0, 0.0, 0.06])])
-    depths = penetration_depths(overlapping, proxy)
+    depths = penetration_depths(overlapping, anny.faces, proxy)
     assert (depths[0] > 0).sum() > 50 and (depths[1] > 0).sum() > 50
     assert depths.max() < 0.08
 
@@ -59,14 +62,15 @@ def test_review_mode_shows_metrics_heat_map_and_errors(window, anny):
     np.testing.assert_allclose(window.scene_view.body_vertices(0), before.vertices[0] * [1, -1, -1], atol=1e-4)
 
 
-def test_decisions_are_stored_with_reviewer_and_time(window, project):  # noqa: F811
+def test_decisions_are_stored_with_reviewer_and_time(qtbot, window, project):  # noqa: F811
     pair = window.controller.pair_key
     item = window.item.item.id
     assert not window.review.decide("send_back", "")  # a comment is needed
     assert project.reviews(pair) == []
     start = time.time()
     window.review_panel.comment.setText("left hand floats")
-    window.actions["review_send_back"].trigger()
+    with qtbot.waitSignal(window.review.ready, timeout=METRICS_TIMEOUT_MS):  # the same item, still to review
+        window.actions["review_send_back"].trigger()
     (review,) = project.reviews(pair)
     assert (review.status, review.comment, review.reviewer) == ("needs_changes", "left hand floats", "alice")
     assert start - 1 <= review.time <= time.time() + 1

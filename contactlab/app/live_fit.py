@@ -194,16 +194,17 @@ class FitWorker(QThread):
     def _candidate(self, fitter, request: FitRequest) -> FitCandidate:
         import torch
 
-        from contactlab.fit.metrics import interpenetration
+        from contactlab.app.review_data import interpenetration_summary, penetration_depths
 
         result = fitter.result()
         with torch.no_grad():
-            vertices = self.model.forward(result.params).vertices
-        metrics = dict(result.metrics, interpenetration=interpenetration(vertices, self._proxy),
+            vertices = self.model.forward(result.params).vertices.cpu().numpy()
+        depths = penetration_depths(vertices, self.model.faces, self._proxy)
+        metrics = dict(result.metrics, interpenetration=interpenetration_summary(depths),
                        iterations=result.iterations, reason=result.reason, seconds=result.seconds,
                        final_losses=result.history[-1] if result.history else {})
         return FitCandidate(request.generation, request.pair_key, request.person_ids, result.params, metrics,
-                            vertices.cpu().numpy().astype(np.float32), result.reason, result.iterations,
+                            vertices.astype(np.float32), result.reason, result.iterations,
                             request.correspondences)
 
 

@@ -632,6 +632,7 @@ class MainWindow(QMainWindow):
     def close_views(self) -> None:
         """Stop the loader and fit threads and release the three renderers (idempotent)."""
         self.fitting.shutdown()
+        self.review.shutdown()
         if self._loader_thread.isRunning():
             self._loader_thread.quit()
             self._loader_thread.wait(10_000)

@@ -14,7 +14,7 @@ import getpass
 import time
 
 import numpy as np
-from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtCore import QObject, Qt, QThread, Signal
 from PySide6.QtWidgets import (
     QCheckBox, QComboBox, QGroupBox, QHBoxLayout, QLabel, QLineEdit, QPushButton, QTableWidget,
     QTableWidgetItem, QVBoxLayout, QWidget,
@@ -100,10 +100,37 @@ class ReviewPanel(QGroupBox):
         self.history.setText("\n".join(lines) if lines else "not reviewed yet")
 
 
+class ReviewJob(QThread):
+    """Computes :func:`review_fits` of one pair off the GUI thread (metrics take seconds)."""
+
+    computed = Signal(int, object)  # generation, {"before": FitView, "after": FitView}
+    failed = Signal(int, str)
+
+    def __init__(self, window, pair_key: int, generation: int) -> None:
+        super().__init__(window)
+        self.window, self.pair_key, self.generation = window, pair_key, generation
+
+    def run(self) -> None:  # noqa: D102
+        from contactlab.body.proxy import load_proxy
+
+        w = self.window
+        try:
+            views = review_fits(w.project, w.model, w.scheme, load_proxy(w.model), self.pair_key)
+        except ContactLabError as exc:
+            self.failed.emit(self.generation, str(exc))
+            return
+        self.computed.emit(self.generation, views)
+
+
 class ReviewCoordinator(QObject):
-    """See the module docstring; ``active`` is True in review mode."""
+    """See the module docstring; ``active`` is True in review mode.
+
+    Metrics are computed by a :class:`ReviewJob`; a job's output is dropped when
+    another pair was opened meanwhile (its generation is old).
+    """
 
     shown = Signal(str)  # which fit ("after" / "before") is drawn, after each redraw
+    ready = Signal()  # the open pair's metrics arrived and are drawn
 
     def __init__(self, window, panel: ReviewPanel) -> None:
         super().__init__(window)
@@ -111,7 +138,8 @@ class ReviewCoordinator(QObject):
         self.active = False
         self.views: dict = {}
         self._key = None
-        self._proxy = None
+        self.generation = 0
+        self._jobs: list[ReviewJob] = []
         window.controller.changed.connect(self._changed)
         panel.shown.currentTextChanged.connect(lambda _t: self.draw())
         panel.heat.toggled.connect(lambda _on: self.draw())
@@ -141,20 +169,40 @@ class ReviewCoordinator(QObject):
             w.refresh_marks()
 
     def refresh(self) -> None:
-        """Recompute the open pair's before/after views and metrics, and draw them."""
+        """Recompute the open pair's before/after views and metrics (in a thread), then draw them."""
         w, pair_key = self.window, self.window.controller.pair_key
+        self.generation += 1
         self.views = {}
+        self.panel.set_metrics(None, None)
         if not self.active or pair_key is None or w.model is None:
-            self.panel.set_metrics(None, None)
             return
-        try:
-            self.views = review_fits(w.project, w.model, w.scheme, self._proxy_mesh(), pair_key)
-        except ContactLabError as exc:
-            self.panel.source.setText(f"cannot review this pair: {exc}")
-        before, after = self.views.get("before"), self.views.get("after")
-        self.panel.set_metrics(before.metrics if before else None, after.metrics if after else None)
         self.panel.set_reviews(w.project.reviews(pair_key))
+        self.panel.source.setText("computing the metrics...")
+        job = ReviewJob(w, pair_key, self.generation)
+        job.computed.connect(self._computed)
+        job.failed.connect(self._failed)
+        job.finished.connect(lambda j=job: self._jobs.remove(j) if j in self._jobs else None)
+        self._jobs.append(job)
+        job.start()
+
+    def shutdown(self) -> None:
+        """Wait for running metric jobs (before the window's renderers go)."""
+        self.generation += 1
+        for job in list(self._jobs):
+            job.wait(60_000)
+
+    def _computed(self, generation: int, views: dict) -> None:
+        if generation != self.generation or not self.active:
+            return
+        self.views = views
+        before, after = views.get("before"), views.get("after")
+        self.panel.set_metrics(before.metrics if before else None, after.metrics if after else None)
         self.draw()
+        self.ready.emit()
+
+    def _failed(self, generation: int, message: str) -> None:
+        if generation == self.generation:
+            self.panel.source.setText(f"cannot review this pair: {message}")
 
     def draw(self) -> None:
         w = self.window
@@ -200,6 +248,7 @@ class ReviewCoordinator(QObject):
             return
         here = w.item.item.id if w.item is not None else -1
         later = [i for i in todo if i > here]
+        self._key = None  # redraw even when the same item opens again
         w.open_item((later or todo)[0])
 
     def _changed(self) -> None:
@@ -208,10 +257,3 @@ class ReviewCoordinator(QObject):
         if self.active and key != self._key:
             self._key = key
             self.refresh()
-
-    def _proxy_mesh(self):
-        if self._proxy is None:
-            from contactlab.body.proxy import load_proxy
-
-            self._proxy = load_proxy(self.window.model)
-        return self._proxy

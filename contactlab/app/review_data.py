@@ -41,21 +41,45 @@ class FitView:
     keypoints: list[tuple[np.ndarray, np.ndarray]]
 
 
-def penetration_depths(vertices, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
-    """(2, V): for each vertex inside the other body's proxy (winding number >= 0.99), its distance to the other body's vertices."""
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) unit area-weighted vertex normals."""
+    corners = vertices[faces]
+    face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], face_normals)
+    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+
+
+def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
+    """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
+
+    Candidates are the vertices within ``radius`` of the other body that lie
+    behind its surface (against the normal of its nearest vertex); the proxy's
+    winding number (>= 0.99) decides which of them are inside.
+    """
     from scipy.spatial import cKDTree
 
-    v = torch.as_tensor(np.asarray(vertices), dtype=torch.float32)
+    v = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
     depths = np.zeros(v.shape[:2])
     for a, b in ((0, 1), (1, 0)):
-        tree = cKDTree(v[b].numpy())
-        distance = tree.query(v[a].numpy(), distance_upper_bound=radius)[0]
+        distance, nearest = cKDTree(v[b]).query(v[a], distance_upper_bound=radius)
         near = np.flatnonzero(distance < radius)
-        if near.size == 0:
+        behind = near[np.einsum("ij,ij->i", v[a][near] - v[b][nearest[near]], vertex_normals(v[b], faces)[nearest[near]]) < 0]
+        if behind.size == 0:
             continue
-        inside = near[proxy.inside(v[a][near][None], v[b][None])[0].numpy()]
+        points = torch.as_tensor(v[a][behind], dtype=torch.float32)[None]
+        inside = behind[proxy.inside(points, torch.as_tensor(v[b], dtype=torch.float32)[None])[0].numpy()]
         depths[a, inside] = distance[inside]
     return depths
+
+
+def interpenetration_summary(depths: np.ndarray) -> dict:
+    """Counts and deepest point of :func:`penetration_depths` (no shared volume: fast enough after every fit)."""
+    counts = [int((d > 0).sum()) for d in depths]
+    return {"inside_a_in_b": counts[0], "inside_b_in_a": counts[1], "inside_vertices": sum(counts),
+            "deepest_m": float(depths.max()) if depths.size else 0.0}
 
 
 def _pose(model, params) -> np.ndarray:
@@ -112,7 +136,8 @@ def _view(model, scheme, proxy, job, problem, fit, label: str, reference) -> Fit
     params = BodyParams.cat([BodyParams.from_dict(fit.params[str(pid)], expect=model.spec) for pid in job.person_ids])
     vertices = _pose(model, params)
     metrics = evaluate_pair(model, scheme, proxy, job, fit, reference)
-    return FitView(label, vertices, metrics, penetration_depths(vertices, proxy), _keypoints(model, vertices, problem))
+    return FitView(label, vertices, metrics, penetration_depths(vertices, model.faces, proxy),
+                   _keypoints(model, vertices, problem))
 
 
 def metric_rows(metrics: dict) -> list[tuple[str, str]]:
