@@ -21,7 +21,7 @@ from PySide6.QtWidgets import (
 
 from contactlab.app.controller import AnnotationController
 from contactlab.app.fitting import FitCoordinator, FitPanel
-from contactlab.app.loader import BodyLoader, start_in_thread
+from contactlab.app.loader import BodyLoader, cached_neutral_mesh, start_in_thread
 from contactlab.app.painting import BodyPainter, correspondence_color
 from contactlab.app.review import ReviewCoordinator, ReviewPanel
 from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
@@ -53,6 +53,7 @@ class MainWindow(QMainWindow):
     """See the module docstring. ``item_shown`` fires when an item is fully drawn."""
 
     item_shown = Signal(int)
+    item_visible = Signal(int)  # the item is shown and can be annotated (the fits may still be loading)
     load_failed = Signal(str)
 
     def __init__(self, project: Project, settings: QSettings | None = None, *, quiet: bool = False,
@@ -66,6 +67,8 @@ class MainWindow(QMainWindow):
         self._state_key = "projects/" + hashlib.sha1(str(Path(project.folder).resolve()).encode()).hexdigest()[:16]
         self.model = self.scheme = None
         self.painter_a = self.painter_b = None
+        self.neutral = self.faces = None
+        self._shown_pending: int | None = None  # item_shown waits for the body model
         self.item: ItemData | None = None
         self.level = str(self._state("level", "75"))
         self.bodies: dict[int, np.ndarray] = {}
@@ -137,6 +140,8 @@ class MainWindow(QMainWindow):
         self._action(item_menu, "next_item", "&Next item", lambda: self.step_item(1))
         self._action(item_menu, "submit_next", "&Submit and next", self.submit_and_next)
         self._action(item_menu, "next_pair", "Next &pair", self.step_pair)
+        item_menu.addSeparator()
+        self._action(item_menu, "export", "&Export...", self.open_export_dialog)
         undo = self._action(edit_menu, "undo", "&Undo", self.controller.undo_stack.undo)
         redo = self._action(edit_menu, "redo", "&Redo", self.controller.undo_stack.redo)
         self.controller.undo_stack.canUndoChanged.connect(undo.setEnabled)
@@ -181,6 +186,14 @@ class MainWindow(QMainWindow):
         for key, name, text in (("accept", "review_accept", "&Accept"), ("send_back", "review_send_back", "&Send back"),
                                 ("reject", "review_reject", "Re&ject")):
             self._action(menu, name, text, lambda k=key: self.review.decide(k, self.review_panel.comment.text()))
+
+    def open_export_dialog(self):
+        """The export dialog (non-modal); the same files as ``contactlab export``."""
+        from contactlab.app.export_dialog import ExportDialog
+
+        self.export_dialog = ExportDialog(Path(self.project.folder), self)
+        self.export_dialog.show()
+        return self.export_dialog
 
     def set_review_mode(self, on: bool) -> None:
         """Show the review panel, heat map and reprojection errors (or go back to annotating)."""
@@ -273,12 +286,22 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ loading
     def _start_loading(self) -> None:
+        """Load the body model in a thread; meanwhile show the first item on the cached neutral mesh."""
         self.statusBar().showMessage("Loading the body model...")
         self._loader = BodyLoader(self.project.body_model)
         self._loader.progress.connect(lambda text: self.statusBar().showMessage(text))
         self._loader.loaded.connect(self._body_loaded)
         self._loader.failed.connect(self._load_failed)
         self._loader_thread = start_in_thread(self._loader, self)
+        QTimer.singleShot(0, self._show_cached_mesh)
+
+    def _show_cached_mesh(self) -> None:
+        """Draw the pick views from the on-disk neutral mesh (no torch) if the model is not loaded yet."""
+        if self.painter_a is not None:
+            return
+        cached = cached_neutral_mesh(self.project.body_model)
+        if cached is not None:
+            self._mesh_ready(*cached)
 
     def _load_failed(self, message: str) -> None:
         self.progress.hide()
@@ -289,29 +312,57 @@ class MainWindow(QMainWindow):
 
     def _body_loaded(self, model, scheme) -> None:
         self.progress.hide()
-        self.model, self.scheme = model, scheme
-        self.controller.mirror_scheme = scheme
+        self.model = model
         self.fitting.model_ready(model)
-        neutral = model.neutral_vertices()
-        self.neutral = neutral
-        self.painter_a = BodyPainter(scheme, neutral, model.faces)
+        if self.painter_a is None:
+            self._mesh_ready(model.neutral_vertices(), model.faces, scheme)
+        else:
+            self._show_fits()
+        self.statusBar().showMessage("Ready", 3000)
+        if self._shown_pending is not None:
+            item_id, self._shown_pending = self._shown_pending, None
+            self.item_shown.emit(item_id)
+
+    def _mesh_ready(self, neutral: np.ndarray, faces: np.ndarray, scheme) -> None:
+        """Set up the pick views and painters on the neutral mesh, then open the first item."""
+        self.scheme = scheme
+        self.controller.mirror_scheme = scheme
+        self.neutral, self.faces = neutral, faces
+        self.painter_a = BodyPainter(scheme, neutral, faces)
         self.painter_b = self.painter_a
         for view in (self.pick_a, self.pick_b):
-            view.set_body(neutral, model.faces, scheme.face_region, self.painter_a.colors(self.level, "a", ()))
-        self.scene_view.set_bodies([(neutral - NEUTRAL_OFFSET, model.faces, self.painter_a.colors(self.level, "a", ())),
-                                    (neutral + NEUTRAL_OFFSET, model.faces, self.painter_a.colors(self.level, "b", ()))])
+            view.set_body(neutral, faces, scheme.face_region, self.painter_a.colors(self.level, "a", ()))
+        self.scene_view.set_bodies([(neutral - NEUTRAL_OFFSET, faces, self.painter_a.colors(self.level, "a", ())),
+                                    (neutral + NEUTRAL_OFFSET, faces, self.painter_a.colors(self.level, "b", ()))])
         self.set_camera_preset(str(self._state("preset", "front")))
-        self.statusBar().showMessage("Ready", 3000)
         if self._review_on_start:
             self.set_review_mode(True)  # drawn once the first item opens
         self._open_initial_item()
+
+    def _show_fits(self) -> None:
+        """The model has loaded after the item was shown: pose the open pair's stored fit."""
+        self._load_bodies(self.controller.pair_key)
+        self._bodies_key = None
+        self.refresh_annotation()
+        if self.bodies:
+            self.scene_view.reset_camera()
+        if self.review.active:
+            self.review.refresh()
+
+    def _emit_shown(self, item_id: int) -> None:
+        """``item_visible`` now; ``item_shown`` now or, before the model has loaded, once its fits are drawn."""
+        self.item_visible.emit(item_id)
+        if self.model is None:
+            self._shown_pending = item_id
+        else:
+            self.item_shown.emit(item_id)
 
     def _open_initial_item(self) -> None:
         items = self.project.items()
         if not items:
             self.statusBar().showMessage("The project has no items: import some with `contactlab import`")
             self._refresh_items()
-            self.item_shown.emit(-1)
+            self._emit_shown(-1)
             return
         saved = self._state("item", None)
         if self.review.active:
@@ -335,7 +386,7 @@ class MainWindow(QMainWindow):
         self._set_state("item", item_id)
         self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None))
         self._refresh_items()
-        self.item_shown.emit(item_id)
+        self._emit_shown(item_id)
 
     def open_pair(self, pair_id: int | None) -> None:
         if pair_id is not None and self.controller.pair_key != pair_id:
@@ -455,7 +506,7 @@ class MainWindow(QMainWindow):
         return (*keypoints[:, :2].min(axis=0), *keypoints[:, :2].max(axis=0))
 
     def _update_scene_bodies(self) -> None:
-        if self.model is None:
+        if self.painter_a is None:
             return
         posed = self._pair_vertices()
         if posed is None:
@@ -467,7 +518,7 @@ class MainWindow(QMainWindow):
 
     def refresh_marks(self) -> None:
         """Recolour the three 3D views (selection, pending pick, correspondences)."""
-        if self.model is None:
+        if self.painter_a is None:
             return
         c = self.controller
         corrs = c.annotation.correspondences if c.annotation else ()
