@@ -1,12 +1,17 @@
 """Loads the body model and region scheme off the GUI thread.
 
 The first load builds Anny's cache (a minute or more); the window stays
-responsive and shows the loader's progress lines in its status bar.
+responsive and shows the build's progress lines (relayed from Anny's log)
+in its status bar. Before the model has loaded, :func:`cached_neutral_mesh`
+gives the pick views their mesh from disk without importing torch.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
+
+from contactlab.errors import ContactLabError
 
 
 class BodyLoader(QObject):
@@ -30,12 +35,29 @@ class BodyLoader(QObject):
                 self.progress.emit("Building the body model cache (first use, 1-3 minutes)...")
             else:
                 self.progress.emit("Loading the body model...")
-            model = load_body_model(self.model_name)
+            model = load_body_model(self.model_name, progress=self.progress.emit)
             scheme = load_region_scheme(self.model_name)
         except Exception as exc:  # shown in a dialog; the window keeps running
             self.failed.emit(str(exc))
             return
         self.loaded.emit(model, scheme)
+
+
+def cached_neutral_mesh(model_name: str) -> tuple[np.ndarray, np.ndarray, object] | None:
+    """(vertices, faces, region scheme) from the neutral-mesh cache, or None when not cached or unusable."""
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body.neutral_mesh import read_neutral_mesh
+
+    mesh = read_neutral_mesh(model_name)
+    if mesh is None:
+        return None
+    try:
+        scheme = load_region_scheme(model_name)
+    except ContactLabError:
+        return None  # the loader reports it
+    if len(scheme.face_region) != len(mesh.faces):
+        return None
+    return mesh.vertices, mesh.faces, scheme
 
 
 def start_in_thread(worker: QObject, parent: QObject) -> QThread:

@@ -14,7 +14,6 @@ import dataclasses
 import types
 
 import numpy as np
-import torch
 
 from contactlab.app.workspace import current_fit
 from contactlab.io.store import Project
@@ -58,6 +57,7 @@ def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_
     behind its surface (against the normal of its nearest vertex); the proxy's
     winding number (>= 0.99) decides which of them are inside.
     """
+    import torch  # imported late: the window imports this module before torch has loaded
     from scipy.spatial import cKDTree
 
     v = np.asarray(vertices, dtype=np.float64)
@@ -83,11 +83,15 @@ def interpenetration_summary(depths: np.ndarray) -> dict:
 
 
 def _pose(model, params) -> np.ndarray:
+    import torch
+
     with torch.no_grad():
         return model.forward(params.to(model.device, model.dtype)).vertices.cpu().numpy()
 
 
 def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, np.ndarray]]:
+    import torch
+
     out = []
     with torch.no_grad():
         for p, (target, layout) in enumerate(zip(problem.keypoints, problem.layouts)):

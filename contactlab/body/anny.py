@@ -28,6 +28,7 @@ import torch
 from contactlab import paths
 from contactlab.body.base import BodyOutput
 from contactlab.body.keypoints import BODY25, COCO17, averaging_matrix
+from contactlab.body.neutral_mesh import neutral_mesh_path, write_neutral_mesh
 from contactlab.body.params import BodyParams, ParamSpec
 from contactlab.errors import ContactLabError
 
@@ -156,6 +157,7 @@ class AnnyBody:
         self.version = anny.__version__
         self.device = torch.device(device)
         self.dtype = dtype
+        self._neutral_cached = False
         self._model = model.to(device=self.device, dtype=dtype)
         self._model.requires_grad_(False)
         self.faces = self._model.get_triangular_faces().cpu().numpy().astype(np.int64)
@@ -227,9 +229,21 @@ class AnnyBody:
 
     # -- helpers ---------------------------------------------------------
     def neutral_vertices(self) -> np.ndarray:
-        """(V, 3) vertices at rest pose and average phenotype, in the world frame."""
+        """(V, 3) vertices at rest pose and average phenotype, in the world frame.
+
+        The first call also writes them to the neutral-mesh cache
+        (:mod:`contactlab.body.neutral_mesh`), which the window reads without torch.
+        """
         with torch.no_grad():
-            return self.forward(self.neutral_params()).vertices[0].cpu().numpy()
+            vertices = self.forward(self.neutral_params()).vertices[0].cpu().numpy()
+        if not self._neutral_cached:
+            self._neutral_cached = True
+            if self.dtype == torch.float32 and not neutral_mesh_path(NAME, self.version).is_file():
+                try:
+                    write_neutral_mesh(NAME, self.version, vertices, self.faces)
+                except OSError as exc:  # a read-only cache only costs launch time
+                    logging.getLogger(__name__).warning("could not cache the neutral mesh: %s", exc)
+        return vertices
 
     @property
     def skinning_weights(self) -> tuple[np.ndarray, np.ndarray]:
