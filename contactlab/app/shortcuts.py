@@ -38,6 +38,7 @@ DEFAULT_SHORTCUTS: dict[str, str] = {
     "suggest_contacts": "G",
     "suggestion_accept": "Y",
     "suggestion_dismiss": "N",
+    "import": "Ctrl+I",
     "export": "Ctrl+E",
 }
 
