@@ -158,3 +158,21 @@ def test_keep_refuses_a_fit_of_older_correspondences(qtbot, window, project):
     window.controller.delete_correspondence(0)  # Live is off: no new fit, the proposal is stale
     assert not window.controller.keep_fit()
     assert project.fits(window.controller.pair_key, "fit") == []
+
+
+def test_suggestions_are_accepted_and_dismissed_with_one_key(qtbot, window, project):
+    c = window.controller
+    pair = c.pair_key
+    while c.annotation.correspondences:  # the reference bodies touch where the annotation said: forget it
+        c.delete_correspondence(0)
+    count = window.suggestions.suggest()
+    assert count >= 2 and c.pending["a"] is not None and c.pending["b"] is not None
+    first, second = window.suggestions.suggestions[:2]
+    dismiss, accept = window.actions["suggestion_dismiss"], window.actions["suggestion_accept"]
+    assert (dismiss.shortcut().toString(), accept.shortcut().toString()) == ("N", "Y")
+    dismiss.trigger()
+    assert window.suggestions.current == second
+    accept.trigger()
+    assert project.annotation(pair).correspondences == (second.correspondence,)
+    assert len(window.suggestions.suggestions) == count - 2
+    assert first.correspondence not in project.annotation(pair).correspondences

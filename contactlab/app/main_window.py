@@ -24,6 +24,7 @@ from contactlab.app.fitting import FitCoordinator, FitPanel
 from contactlab.app.loader import BodyLoader, cached_neutral_mesh, start_in_thread
 from contactlab.app.painting import BodyPainter, correspondence_color
 from contactlab.app.review import ReviewCoordinator, ReviewPanel
+from contactlab.app.suggest import SuggestionCoordinator
 from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
 from contactlab.app.shortcuts import ShortcutDialog, apply_shortcut
 from contactlab.app.views import CAMERA_PRESETS, ImageView, PersonOverlay, PickView, SceneView
@@ -84,6 +85,7 @@ class MainWindow(QMainWindow):
         self._build_status_bar()
         self._connect()
         self.review = ReviewCoordinator(self, self.review_panel)  # after _connect: redraws after the window's own
+        self.suggestions = SuggestionCoordinator(self)
         self.review_panel.hide()
         self.controller.set_mode(str(self._state("mode", "facet")))
         self._restore_geometry()
@@ -141,7 +143,6 @@ class MainWindow(QMainWindow):
         self._action(item_menu, "submit_next", "&Submit and next", self.submit_and_next)
         self._action(item_menu, "next_pair", "Next &pair", self.step_pair)
         item_menu.addSeparator()
-        self._action(item_menu, "import", "&Import...", self.open_import_dialog)
         self._action(item_menu, "export", "&Export...", self.open_export_dialog)
         undo = self._action(edit_menu, "undo", "&Undo", self.controller.undo_stack.undo)
         redo = self._action(edit_menu, "redo", "&Redo", self.controller.undo_stack.redo)
@@ -180,6 +181,10 @@ class MainWindow(QMainWindow):
         self._action(menu, "cancel_fit", "&Cancel fit", f.cancel)
         self._action(menu, "keep_fit", "&Keep fit", f.keep)
         self._action(menu, "revert_fit", "Re&vert fit", f.revert)
+        menu.addSeparator()
+        self._action(menu, "suggest_contacts", "Su&ggest contacts", lambda: self.suggestions.suggest())
+        self._action(menu, "suggestion_accept", "Accept suggestion", lambda: self.suggestions.accept())
+        self._action(menu, "suggestion_dismiss", "Dismiss suggestion", lambda: self.suggestions.dismiss())
 
     def _build_review_actions(self, menu) -> None:
         mode = self._action(menu, "review_mode", "&Review mode", lambda: self.set_review_mode(self.actions["review_mode"].isChecked()))
@@ -187,22 +192,6 @@ class MainWindow(QMainWindow):
         for key, name, text in (("accept", "review_accept", "&Accept"), ("send_back", "review_send_back", "&Send back"),
                                 ("reject", "review_reject", "Re&ject")):
             self._action(menu, name, text, lambda k=key: self.review.decide(k, self.review_panel.comment.text()))
-
-    def open_import_dialog(self):
-        """The import dialog (non-modal): ``contactlab import`` in a thread; the item list refreshes after."""
-        from contactlab.app.import_dialog import ImportDialog
-
-        self.import_dialog = ImportDialog(Path(self.project.folder), self)
-        self.import_dialog.finished_import.connect(lambda _stats, _missing: self._imported())
-        self.import_dialog.show()
-        return self.import_dialog
-
-    def _imported(self) -> None:
-        """New items arrived: list them; open the first one if nothing was open."""
-        if self.item is None and self.painter_a is not None:
-            self._open_initial_item()
-        else:
-            self._refresh_items()
 
     def open_export_dialog(self):
         """The export dialog (non-modal); the same files as ``contactlab export``."""
