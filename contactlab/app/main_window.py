@@ -143,6 +143,7 @@ class MainWindow(QMainWindow):
         self._action(item_menu, "submit_next", "&Submit and next", self.submit_and_next)
         self._action(item_menu, "next_pair", "Next &pair", self.step_pair)
         item_menu.addSeparator()
+        self._action(item_menu, "import", "&Import...", self.open_import_dialog)
         self._action(item_menu, "export", "&Export...", self.open_export_dialog)
         undo = self._action(edit_menu, "undo", "&Undo", self.controller.undo_stack.undo)
         redo = self._action(edit_menu, "redo", "&Redo", self.controller.undo_stack.redo)
@@ -192,6 +193,22 @@ class MainWindow(QMainWindow):
         for key, name, text in (("accept", "review_accept", "&Accept"), ("send_back", "review_send_back", "&Send back"),
                                 ("reject", "review_reject", "Re&ject")):
             self._action(menu, name, text, lambda k=key: self.review.decide(k, self.review_panel.comment.text()))
+
+    def open_import_dialog(self):
+        """The import dialog (non-modal): ``contactlab import`` in a thread; the item list refreshes after."""
+        from contactlab.app.import_dialog import ImportDialog
+
+        self.import_dialog = ImportDialog(Path(self.project.folder), self)
+        self.import_dialog.finished_import.connect(lambda _stats, _missing: self._imported())
+        self.import_dialog.show()
+        return self.import_dialog
+
+    def _imported(self) -> None:
+        """New items arrived: list them; open the first one if nothing was open."""
+        if self.item is None and self.painter_a is not None:
+            self._open_initial_item()
+        else:
+            self._refresh_items()
 
     def open_export_dialog(self):
         """The export dialog (non-modal); the same files as ``contactlab export``."""
