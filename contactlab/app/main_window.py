@@ -2,7 +2,8 @@
 
 The window wires views to the :class:`~contactlab.app.controller.AnnotationController`
 and redraws from its state; it holds no annotation of its own. The open
-item, pair, level, mode and camera preset are kept in QSettings per project,
+item, pair, level, mode, camera preset and each 3D view's exact camera
+(:mod:`~contactlab.app.camera_memory`) are kept in QSettings per project,
 so reopening a project shows exactly where the annotator left.
 """
 
@@ -15,10 +16,11 @@ import numpy as np
 from PySide6.QtCore import QPoint, QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QImage, QPainter
 from PySide6.QtWidgets import (
-    QCheckBox, QComboBox, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
+    QCheckBox, QComboBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
     QVBoxLayout, QWidget,
 )
 
+from contactlab.app.camera_memory import CameraMemory
 from contactlab.app.controller import AnnotationController
 from contactlab.app.fitting import FitCoordinator, FitPanel
 from contactlab.app.loader import BodyLoader, cached_neutral_mesh, start_in_thread
@@ -27,7 +29,7 @@ from contactlab.app.review import ReviewCoordinator, ReviewPanel
 from contactlab.app.suggest import SuggestionCoordinator
 from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
 from contactlab.app.shortcuts import ShortcutDialog, apply_shortcut
-from contactlab.app.views import CAMERA_PRESETS, ImageView, PersonOverlay, PickView, SceneView
+from contactlab.app.views import CAMERA_PRESETS, ImageView, MeshView, PersonOverlay, PickView, SceneView
 from contactlab.app.views.image_view import rasterize_meshes
 from contactlab.app.workspace import (
     PERSON_COLORS, ROLE_COLORS, ItemData, ProjectPairStore, camera_matrix, current_fit, load_item,
@@ -41,11 +43,16 @@ NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
 
 
 def _titled(title: QLabel, widget: QWidget) -> QWidget:
+    """``widget`` under a title row (which also holds a 3D view's own preset and reset buttons)."""
     box = QWidget()
     layout = QVBoxLayout(box)
     layout.setContentsMargins(2, 2, 2, 2)
     layout.setSpacing(2)
-    layout.addWidget(title)
+    header = QHBoxLayout()
+    header.addWidget(title, 1)
+    if isinstance(widget, MeshView):
+        header.addWidget(widget.view_buttons)
+    layout.addLayout(header)
     layout.addWidget(widget, 1)
     return box
 
@@ -84,6 +91,9 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._build_status_bar()
         self._connect()
+        self.cameras = CameraMemory(self.settings, self._state_key,
+                                    {"pick_a": self.pick_a, "pick_b": self.pick_b, "scene": self.scene_view})
+        self._cameras_to_restore = list(self.cameras.views)
         self.review = ReviewCoordinator(self, self.review_panel)  # after _connect: redraws after the window's own
         self.suggestions = SuggestionCoordinator(self)
         self.review_panel.hide()
@@ -344,6 +354,7 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage("Ready", 3000)
         if self._shown_pending is not None:
             item_id, self._shown_pending = self._shown_pending, None
+            self._restore_cameras("scene")
             self.item_shown.emit(item_id)
 
     def _mesh_ready(self, neutral: np.ndarray, faces: np.ndarray, scheme) -> None:
@@ -374,11 +385,19 @@ class MainWindow(QMainWindow):
 
     def _emit_shown(self, item_id: int) -> None:
         """``item_visible`` now; ``item_shown`` now or, before the model has loaded, once its fits are drawn."""
+        self._restore_cameras("pick_a", "pick_b")
         self.item_visible.emit(item_id)
         if self.model is None:
             self._shown_pending = item_id
         else:
+            self._restore_cameras("scene")
             self.item_shown.emit(item_id)
+
+    def _restore_cameras(self, *names: str) -> None:
+        """Once per launch, when a view first shows its bodies: its camera as the project was left."""
+        wanted = [name for name in names if name in self._cameras_to_restore]
+        self._cameras_to_restore = [name for name in self._cameras_to_restore if name not in wanted]
+        self.cameras.restore(*wanted)
 
     def _open_initial_item(self) -> None:
         items = self.project.items()
@@ -700,6 +719,7 @@ class MainWindow(QMainWindow):
         self.description_panel.commit_text()
         self.settings.setValue("window/geometry", self.saveGeometry())
         self.settings.sync()
+        self.cameras.save_all()
         self.close_views()
         super().closeEvent(event)
 

@@ -1,5 +1,11 @@
 """A 3D view of body meshes: one pyvistaqt interactor, camera presets, reset.
 
+Each view has its own small "view" menu button (a preset for this view only)
+and reset button, in ``view_buttons`` for the window to place in the view's
+title row; the window's toolbar acts on all views.
+``camera_state``/``set_camera_state`` read and write the exact camera
+(position, focal point, view-up, view angle).
+
 Software OpenGL is slow, so anti-aliasing and multi-sampling are off and the
 interactor renders only when asked (no auto-update timer).
 """
@@ -11,7 +17,7 @@ import pyvista as pv
 from pyvistaqt import QtInteractor
 from PySide6.QtCore import QPoint, QTimer
 from PySide6.QtGui import QCloseEvent
-from PySide6.QtWidgets import QVBoxLayout, QWidget
+from PySide6.QtWidgets import QHBoxLayout, QMenu, QToolButton, QVBoxLayout, QWidget
 
 pv.global_theme.multi_samples = 0
 pv.global_theme.anti_aliasing = None
@@ -57,8 +63,34 @@ class MeshView(QWidget):
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.plotter)
+        self.view_buttons = self._build_view_buttons()
         self.preset = "front"
         self._linked: list[MeshView] = []
+
+    def _build_view_buttons(self) -> QWidget:
+        """This view's own preset menu and reset button, side by side, no taller than a line of text."""
+        box = QWidget(self)
+        self.view_button = QToolButton(box)
+        self.view_button.setText("view")
+        self.view_button.setToolTip("Camera preset of this view only")
+        self.view_button.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)
+        menu = QMenu(self.view_button)
+        for name in CAMERA_PRESETS:
+            menu.addAction(f"from the {name}", lambda n=name: self.set_camera_preset(n))
+        self.view_button.setMenu(menu)
+        self.reset_button = QToolButton(box)
+        self.reset_button.setText("reset")
+        self.reset_button.setToolTip("Reset this view's camera")
+        self.reset_button.clicked.connect(self.reset_camera)
+        row = QHBoxLayout(box)
+        row.setContentsMargins(0, 0, 0, 0)
+        row.setSpacing(2)
+        height = self.fontMetrics().height() + 2
+        for button in (self.view_button, self.reset_button):
+            button.setFixedHeight(height)
+            button.setAutoRaise(True)
+            row.addWidget(button)
+        return box
 
     # -- camera ------------------------------------------------------------
     def set_camera_preset(self, name: str) -> None:
@@ -81,6 +113,25 @@ class MeshView(QWidget):
     def reset_camera(self) -> None:
         """Back to the current preset's framing."""
         self.set_camera_preset(self.preset)
+
+    def camera_state(self) -> list[float]:
+        """Position, focal point and view-up (3 each) and view angle of the camera: 10 numbers."""
+        camera = self.plotter.renderer.GetActiveCamera()
+        return [*camera.GetPosition(), *camera.GetFocalPoint(), *camera.GetViewUp(), camera.GetViewAngle()]
+
+    def set_camera_state(self, state: list[float]) -> bool:
+        """Put the camera exactly where :meth:`camera_state` found it; False (unchanged) for a bad state."""
+        values = np.asarray(state, dtype=float).ravel()
+        if values.shape != (10,) or not np.all(np.isfinite(values)) or np.allclose(values[0:3], values[3:6]):
+            return False
+        camera = self.plotter.renderer.GetActiveCamera()
+        camera.SetPosition(*values[0:3])
+        camera.SetFocalPoint(*values[3:6])
+        camera.SetViewUp(*values[6:9])
+        camera.SetViewAngle(float(values[9]))
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.render()
+        return True
 
     def link_camera(self, other: "MeshView") -> None:
         """Share one camera with ``other``: moving either moves both."""
