@@ -80,6 +80,7 @@ class FitCoordinator(QObject):
         self.first_update_latency: float | None = None
         self._seen: tuple | None = None
         self._running_pair: int | None = None
+        self._proxy_faces: np.ndarray | None = None
         controller = window.controller
         controller.changed.connect(self._annotation_changed)
         controller.fit_changed.connect(self._fit_changed)
@@ -169,11 +170,22 @@ class FitCoordinator(QObject):
             return
         if self.first_update_latency is None:
             self.first_update_latency = time.monotonic() - self.live_fit.started_at
-        self.window.show_fit_vertices(progress.vertices)
+        self.window.show_fit_vertices(progress.vertices, self._overlay_faces())
+        if self.updates == 0:
+            self.window.scene_view.reset_camera()  # the fit may start far from the stored bodies
         self.panel.plot.add(progress.iteration, progress.losses)
         self.updates += 1
         self._show(f"fitting: step {progress.iteration} ({progress.stage}), total {progress.losses.get('total', 0):.4g}")
         self.updated.emit(progress.iteration)
+
+    def _overlay_faces(self) -> np.ndarray:
+        """The proxy mesh's faces over full-mesh vertices: a 14x cheaper silhouette while a fit runs."""
+        if self._proxy_faces is None:
+            from contactlab.body.proxy import load_proxy
+
+            proxy = load_proxy(self.window.model)
+            self._proxy_faces = np.asarray(proxy.vertex_index)[np.asarray(proxy.faces)]
+        return self._proxy_faces
 
     def _finished(self, candidate: FitCandidate) -> None:
         self.window.controller.offer_fit(candidate)

@@ -46,7 +46,7 @@ class LossPlot(QWidget):
     def paintEvent(self, _event) -> None:  # noqa: N802
         painter = QPainter(self)
         painter.fillRect(self.rect(), QColor("#1e1f22"))
-        legend_width = 92
+        legend_width = 138
         plot = QRectF(MARGIN, MARGIN, self.width() - legend_width - 2 * MARGIN, self.height() - 2 * MARGIN)
         painter.setPen(QPen(QColor("#555"), 1))
         painter.drawRect(plot)
