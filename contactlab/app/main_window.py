@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (
 from contactlab.app.camera_memory import CameraMemory
 from contactlab.app.controller import AnnotationController
 from contactlab.app.fitting import FitCoordinator, FitPanel
-from contactlab.app.loader import BodyLoader, cached_neutral_mesh, thread_for
+from contactlab.app.loader import BodyLoader, cached_neutral_mesh, start_in_thread
 from contactlab.app.painting import BodyPainter, correspondence_color
 from contactlab.app.review import ReviewCoordinator, ReviewPanel
 from contactlab.app.suggest import SuggestionCoordinator
@@ -325,19 +325,16 @@ class MainWindow(QMainWindow):
         self._loader.progress.connect(lambda text: self.statusBar().showMessage(text))
         self._loader.loaded.connect(self._body_loaded)
         self._loader.failed.connect(self._load_failed)
-        self._loader_thread = thread_for(self._loader, self)
+        self._loader_thread = start_in_thread(self._loader, self)
         QTimer.singleShot(0, self._show_cached_mesh)
 
     def _show_cached_mesh(self) -> None:
-        """Draw the first item on the on-disk neutral mesh (no torch), then load the model.
-
-        The model loads after the first draw: importing torch in a thread holds
-        the GIL for seconds and would slow the first draw down.
-        """
+        """Draw the pick views from the on-disk neutral mesh (no torch) if the model is not loaded yet."""
+        if self.painter_a is not None:
+            return
         cached = cached_neutral_mesh(self.project.body_model)
-        if cached is not None and self.painter_a is None:
+        if cached is not None:
             self._mesh_ready(*cached)
-        self._loader_thread.start()
 
     def _load_failed(self, message: str) -> None:
         self.progress.hide()
