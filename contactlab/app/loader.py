@@ -60,12 +60,18 @@ def cached_neutral_mesh(model_name: str) -> tuple[np.ndarray, np.ndarray, object
     return mesh.vertices, mesh.faces, scheme
 
 
-def start_in_thread(worker: QObject, parent: QObject) -> QThread:
-    """Move ``worker`` to a new thread owned by ``parent`` and call its ``run`` there."""
+def thread_for(worker: QObject, parent: QObject) -> QThread:
+    """A new thread owned by ``parent`` that calls ``worker.run`` when started (not started yet)."""
     thread = QThread(parent)
     worker.moveToThread(thread)
     thread.started.connect(worker.run)
     for signal in (worker.loaded, worker.failed):
         signal.connect(thread.quit)
+    return thread
+
+
+def start_in_thread(worker: QObject, parent: QObject) -> QThread:
+    """Move ``worker`` to a new thread owned by ``parent`` and call its ``run`` there."""
+    thread = thread_for(worker, parent)
     thread.start()
     return thread

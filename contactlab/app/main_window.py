@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (
 from contactlab.app.camera_memory import CameraMemory
 from contactlab.app.controller import AnnotationController
 from contactlab.app.fitting import FitCoordinator, FitPanel
-from contactlab.app.loader import BodyLoader, cached_neutral_mesh, start_in_thread
+from contactlab.app.loader import BodyLoader, cached_neutral_mesh, thread_for
 from contactlab.app.painting import BodyPainter, correspondence_color
 from contactlab.app.review import ReviewCoordinator, ReviewPanel
 from contactlab.app.suggest import SuggestionCoordinator
@@ -325,16 +325,19 @@ class MainWindow(QMainWindow):
         self._loader.progress.connect(lambda text: self.statusBar().showMessage(text))
         self._loader.loaded.connect(self._body_loaded)
         self._loader.failed.connect(self._load_failed)
-        self._loader_thread = start_in_thread(self._loader, self)
+        self._loader_thread = thread_for(self._loader, self)
         QTimer.singleShot(0, self._show_cached_mesh)
 
     def _show_cached_mesh(self) -> None:
-        """Draw the pick views from the on-disk neutral mesh (no torch) if the model is not loaded yet."""
-        if self.painter_a is not None:
-            return
+        """Draw the first item on the on-disk neutral mesh (no torch), then load the model.
+
+        The model loads after the first draw: importing torch in a thread holds
+        the GIL for seconds and would slow the first draw down.
+        """
         cached = cached_neutral_mesh(self.project.body_model)
-        if cached is not None:
+        if cached is not None and self.painter_a is None:
             self._mesh_ready(*cached)
+        self._loader_thread.start()
 
     def _load_failed(self, message: str) -> None:
         self.progress.hide()
@@ -617,9 +620,10 @@ class MainWindow(QMainWindow):
         """Project the pair's fitted meshes over the image (silhouette or wireframe), with ``faces``
         instead of the model's when given."""
         style = self.overlay_box.currentText()
-        posed = self._pair_vertices()
-        intrinsics = None if self.item is None or self.item.image is None else camera_matrix(self.item.item, self.item.image.shape)
-        if style == "off" or posed is None or intrinsics is None or self.item.image is None:
+        posed = self._pair_vertices()  # None until the model has loaded: camera_matrix imports torch
+        intrinsics = None if style == "off" or posed is None or self.item is None or self.item.image is None \
+            else camera_matrix(self.item.item, self.item.image.shape)
+        if intrinsics is None:
             self.image_view.set_overlay(None)
             return
         faces = self.model.faces if faces is None else faces

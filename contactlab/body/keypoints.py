@@ -7,8 +7,12 @@ counterpart and are derived as midpoints of the shoulders and of the hips.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 COCO17 = [
     "nose", "left_eye", "right_eye", "left_ear", "right_ear",
@@ -85,6 +89,8 @@ def averaging_matrix(names: list[str], source_names: list[str]) -> torch.Tensor:
     even where a model has its own "neck" joint); others copy the point of
     the same name. ``keypoints = einsum("ks,bsc->bkc", W, points)``.
     """
+    import torch  # imported late: the window draws skeletons (layouts, edges) before torch has loaded
+
     weights = torch.zeros(len(names), len(source_names), dtype=torch.float64)
     for row, name in enumerate(names):
         sources = DERIVED.get(name, (name,))
