@@ -56,6 +56,8 @@ class ReviewPanel(QGroupBox):
         self.table = QTableWidget(0, 3)
         self.table.setHorizontalHeaderLabels(["metric", "before", "after"])
         self.table.verticalHeader().hide()
+        self.table.verticalHeader().setDefaultSectionSize(20)
+        self.table.horizontalHeader().setStretchLastSection(True)
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self.comment = QLineEdit()
         self.comment.setPlaceholderText("Review comment (needed to send back)")
@@ -155,6 +157,7 @@ class ReviewCoordinator(QObject):
         w = self.window
         self.panel.setVisible(self.active)
         w.fit_panel.setVisible(not self.active)
+        w.description_panel.setVisible(not self.active)  # room for the metrics table
         action = w.actions.get("review_mode")
         if action is not None and action.isChecked() != self.active:
             action.setChecked(self.active)
@@ -212,6 +215,7 @@ class ReviewCoordinator(QObject):
             return
         self.panel.source.setText(f"{which}: {view.label} | reviewer: {self.reviewer}")
         w.show_fit_vertices(view.vertices)
+        w.scene_view.reset_camera()  # frame the shown pair (before and after may stand apart)
         faces = w.model.faces
         w.scene_color_override = ((depth_face_colors(faces, view.depths[0]), depth_face_colors(faces, view.depths[1]))
                                   if self.panel.heat.isChecked() else None)

@@ -97,7 +97,10 @@ def open_window(folder: Path | None, screenshot: str | None, *, review: bool = F
         def save(_item_id: int) -> None:
             QTimer.singleShot(SCREENSHOT_SETTLE_MS, lambda: _save_and_quit(window, screenshot, result))
 
-        window.item_shown.connect(save)
+        if review:
+            window.review.ready.connect(lambda: save(0))  # review metrics arrive after the item is drawn
+        else:
+            window.item_shown.connect(save)
         window.load_failed.connect(lambda message: _fail(window, message, result))
     app.exec()
     project.close()
