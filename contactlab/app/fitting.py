@@ -160,7 +160,10 @@ class FitCoordinator(QObject):
         previous, self._seen = self._seen, key
         if self.running and self._running_pair != c.pair_key:
             self.cancel()  # another pair is open: its fit would never be shown
-        if key is None or previous is None or previous[0] != key[0] or previous == key:
+        if key is None or previous is None or previous[0] != key[0]:
+            self.panel.set_buttons(running=self.running, candidate=c.candidate is not None)
+            return
+        if previous == key:
             return
         if self.live:
             self.refit()
