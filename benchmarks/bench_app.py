@@ -1,7 +1,9 @@
 """Benchmarks of the annotation window (needs a display: run under xvfb-run).
 
-Prints: launch time to an interactive window with a warm cache (a fresh
-process, from start to the first item fully drawn), pick-to-highlight
+Prints: launch times with a warm cache (a fresh process, from start to the
+event loop running, to the first item shown and pickable, drawn from the
+cached neutral mesh, and to its stored fits drawn once the body model has
+loaded in the background), pick-to-highlight
 latency (a click on a pick view until its recoloured frame is rendered,
 targets under 50 ms), and resident memory after browsing 200 items.
 
@@ -32,11 +34,14 @@ LAUNCH_SCRIPT = textwrap.dedent("""
     from contactlab.io.store import Project
     app = QApplication([])
     window = MainWindow(Project.open(sys.argv[1]), QSettings(sys.argv[2], QSettings.Format.IniFormat), quiet=True)
-    window.item_shown.connect(lambda _i: (print(f"{time.perf_counter() - start:.2f}", flush=True), app.quit()))
+    times = {}
+    window.item_visible.connect(lambda _i: times.setdefault("visible", time.perf_counter() - start))
+    window.item_shown.connect(lambda _i: (times.setdefault("shown", time.perf_counter() - start), app.quit()))
     window.load_failed.connect(lambda m: (print("failed", m, flush=True), app.quit()))
     window.show()
-    QTimer.singleShot(0, lambda: print(f"{time.perf_counter() - start:.2f}", flush=True))  # event loop runs
+    QTimer.singleShot(0, lambda: times.setdefault("loop", time.perf_counter() - start))  # event loop runs
     app.exec()
+    print(times["loop"], times["visible"], times["shown"], flush=True)
     window.close()
 """)
 
@@ -49,23 +54,22 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def bench_launch(folder: Path, settings: Path, runs: int = 3) -> tuple[list[float], list[float]]:
-    """Seconds from process start to (the window responding, the first item fully drawn)."""
-    responsive, drawn = [], []
+def bench_launch(folder: Path, settings: Path, runs: int = 5) -> list[tuple[float, float, float]]:
+    """Seconds from process start to (the event loop running, the first item shown, its fits drawn)."""
+    runs_out = []
     for _ in range(runs):
         out = subprocess.run([sys.executable, "-c", LAUNCH_SCRIPT, str(folder), str(settings)],
                              capture_output=True, text=True, env=os.environ.copy(), check=True)
-        first, last = out.stdout.strip().splitlines()[-2:]
-        responsive.append(float(first))
-        drawn.append(float(last))
-    return responsive, drawn
+        loop, visible, shown = (float(v) for v in out.stdout.strip().splitlines()[-1].split())
+        runs_out.append((loop, visible, shown))
+    return runs_out
 
 
 def visible_faces(window, count: int) -> list[int]:
     """Faces on the front of the body (towards the front camera), spread over the torso."""
     import numpy as np
 
-    vertices, faces = window.neutral, window.model.faces
+    vertices, faces = window.neutral, window.faces
     centers = vertices[faces].mean(axis=1)
     normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
     front = np.flatnonzero((normals[:, 2] > 0) & (np.abs(centers[:, 0]) < 0.12) & (np.abs(centers[:, 1] - 0.1) < 0.3))
@@ -102,10 +106,12 @@ def main() -> int:
         folder, settings = Path(tmp) / "project", Path(tmp) / "settings.ini"
         model = load_body_model("anny")
         project = build_project(folder, model, num_items=200, persons_per_item=2)
-        responsive, drawn = bench_launch(folder, settings)
-        print(f"launch (warm cache): window responding after median {statistics.median(responsive):.2f} s, "
-              f"first item fully drawn after median {statistics.median(drawn):.2f} s "
-              f"(runs: {', '.join(f'{t:.2f}' for t in drawn)}; target < 5 s); load average {os.getloadavg()[0]:.1f}")
+        loops, visible, shown = zip(*bench_launch(folder, settings))
+        print(f"launch (warm cache): event loop after median {statistics.median(loops):.2f} s, first item shown "
+              f"and pickable after median {statistics.median(visible):.2f} s "
+              f"(runs: {', '.join(f'{t:.2f}' for t in visible)}; target < 5 s), its fits drawn after median "
+              f"{statistics.median(shown):.2f} s (runs: {', '.join(f'{t:.2f}' for t in shown)}); "
+              f"load average {os.getloadavg()[0]:.1f}")
         window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
         shown = []
         window.item_shown.connect(shown.append)

@@ -38,11 +38,26 @@ def slow_build(monkeypatch, anny):
     anny.neutral_vertices()  # the neutral-mesh cache exists (written on first use)
 
 
-def test_first_item_before_the_model_and_build_progress(qtbot, project, tmp_path, slow_build):  # noqa: F811
+def add_correspondence(project, anny, face: int = 5000) -> None:
+    """One facet correspondence on the first item's pair (the same facet on both bodies)."""
+    import dataclasses
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.annotate.signature import Correspondence
+
+    region = int(load_region_scheme("anny").face_region[face])
+    vertex = int(anny.faces[face][0])
+    pair = project.pairs(project.items()[0].id)[0]
+    corr = Correspondence(region, region, face, face, vertex, vertex)
+    project.update_annotation(pair.id, lambda a: dataclasses.replace(a, correspondences=(corr,)))
+
+
+def test_first_item_before_the_model_and_build_progress(qtbot, project, tmp_path, slow_build, anny):  # noqa: F811
     from PySide6.QtCore import QSettings, QTimer
 
     from contactlab.app.main_window import NEUTRAL_OFFSET, MainWindow
 
+    add_correspondence(project, anny)
     window = MainWindow(project, QSettings(str(tmp_path / "s.ini"), QSettings.Format.IniFormat), quiet=True)
     qtbot.addWidget(window, before_close_func=lambda w: w.close_views())
     messages, ticks = [], []
@@ -64,3 +79,7 @@ def test_first_item_before_the_model_and_build_progress(qtbot, project, tmp_path
     assert len(ticks) >= 15 and np.max(np.diff(ticks)) < 0.5  # the event loop kept running during the build
     fitted = window.scene_view.body_vertices(0)
     assert not np.allclose(fitted, window.neutral - NEUTRAL_OFFSET, atol=1e-3)  # the stored fit, posed
+    bodies = np.concatenate([window.scene_view.body_vertices(0), window.scene_view.body_vertices(1)])
+    ends = np.asarray(window.scene_view._lines.points)
+    assert window.scene_view.num_links == 1  # the line joins the posed bodies, not the neutral ones
+    assert np.all(ends >= bodies.min(axis=0) - 0.01) and np.all(ends <= bodies.max(axis=0) + 0.01)

@@ -379,7 +379,7 @@ class MainWindow(QMainWindow):
     def _show_fits(self) -> None:
         """The model has loaded after the item was shown: pose the open pair's stored fit."""
         self._load_bodies(self.controller.pair_key)
-        self._bodies_key = None
+        self._bodies_key = self._links_key = None
         self.refresh_annotation()
         if self.bodies:
             self.scene_view.reset_camera()
@@ -405,7 +405,7 @@ class MainWindow(QMainWindow):
     def _open_initial_item(self) -> None:
         items = self.project.items()
         if not items:
-            self.statusBar().showMessage("The project has no items: import some with `contactlab import`")
+            self.statusBar().showMessage("The project has no items: import some with Item > Import... or `contactlab import`")
             self._refresh_items()
             self._emit_shown(-1)
             return
