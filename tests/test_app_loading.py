@@ -64,7 +64,7 @@ def test_first_item_before_the_model_and_build_progress(qtbot, project, tmp_path
     window.statusBar().messageChanged.connect(messages.append)
     timer = QTimer(interval=50)
     timer.timeout.connect(lambda: ticks.append(time.monotonic()))
-    timer.start()
+    window.item_visible.connect(lambda _i: timer.start())  # ticks while the model builds
     with qtbot.waitSignal(window.item_visible, timeout=SHOWN_TIMEOUT_MS):
         window.show()
     assert window.model is None  # shown from the cache, the model still building
