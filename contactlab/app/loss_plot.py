@@ -52,7 +52,8 @@ class LossPlot(QWidget):
         painter.drawRect(plot)
         if not self.series:
             painter.setPen(QColor("#999"))
-            painter.drawText(plot, Qt.AlignmentFlag.AlignCenter, "losses appear while a fit runs")
+            flags = Qt.AlignmentFlag.AlignCenter | Qt.TextFlag.TextWordWrap
+            painter.drawText(QRectF(self.rect()), flags, "losses appear while a fit runs")
             return
         last = max(points[-1][0] for points in self.series.values())
         first = min(points[0][0] for points in self.series.values())

@@ -77,6 +77,7 @@ class PersonsPanel(QGroupBox):
         self.pairs = QComboBox()
         self.hint = QLabel("Click two boxes in the image to choose persons A and B.")
         self.hint.setWordWrap(True)
+        self.hint.setMinimumHeight(self.hint.fontMetrics().lineSpacing() * 2 + 4)
         self.swap = QPushButton("Swap A and B")
         layout = QVBoxLayout(self)
         layout.addWidget(self.persons)

@@ -20,6 +20,7 @@ from contactlab.errors import ContactLabError
 DEMO_SCENES = 12
 DEMO_SEED = 0
 SCREENSHOT_SETTLE_MS = 700
+SCREENSHOT_TIMEOUT_MS = 300_000  # a cold Anny build takes up to ~3 minutes
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -102,6 +103,7 @@ def open_window(folder: Path | None, screenshot: str | None, *, review: bool = F
         else:
             window.item_shown.connect(save)
         window.load_failed.connect(lambda message: _fail(window, message, result))
+        QTimer.singleShot(SCREENSHOT_TIMEOUT_MS, lambda: _timed_out(window, screenshot, result))
     app.exec()
     project.close()
     return result["code"]
@@ -115,6 +117,16 @@ def _save_and_quit(window, out: str, result: dict) -> None:
             result["code"] = 1
     print(f"wrote {out}")
     window.close()
+
+
+def _timed_out(window, out: str, result: dict) -> None:
+    """Never hang a script: after the timeout, save what is shown and fail."""
+    if not window.isVisible():
+        return
+    print(f"contactlab: error: the first item was not fully shown within {SCREENSHOT_TIMEOUT_MS // 1000} s; "
+          "saving the window as it is", file=sys.stderr)
+    _save_and_quit(window, out, result)
+    result["code"] = 1
 
 
 def _fail(window, message: str, result: dict) -> None:
