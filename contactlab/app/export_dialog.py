@@ -10,22 +10,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import QThread, Signal
+from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (
     QCheckBox, QComboBox, QDialog, QFileDialog, QGridLayout, QHBoxLayout, QLabel, QLineEdit, QPlainTextEdit,
     QProgressBar, QPushButton, QVBoxLayout, QWidget,
 )
 
+from contactlab.app.project_job import ProjectJob
 from contactlab.errors import ContactLabError
 from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
 
 LISTED_FILES = 30
 
 
-class ExportJob(QThread):
+class ExportJob(ProjectJob):
     """Runs one export; ``progress(label, done, total)``, then ``written(paths)`` or ``failed(message)``."""
 
-    progress = Signal(str, int, int)
     written = Signal(list)
     failed = Signal(str)
 
@@ -34,23 +34,13 @@ class ExportJob(QThread):
         super().__init__(parent)
         self.project_folder, self.out, self.formats, self.mesh_format = project_folder, out, formats, mesh_format
 
-    def _bar(self, label: str, total: int):
-        done = [0]
-
-        def advance(n: int = 1) -> None:
-            done[0] += n
-            self.progress.emit(label, done[0], total)
-
-        self.progress.emit(label, 0, total)
-        return advance
-
     def run(self) -> None:  # noqa: D102
         from contactlab.io.export import export_project
         from contactlab.io.store import Project
 
         try:
             with Project.open(self.project_folder) as project:
-                paths = export_project(project, self.out, self.formats, progress=self._bar, mesh_format=self.mesh_format)
+                paths = export_project(project, self.out, self.formats, progress=self.progress_counter, mesh_format=self.mesh_format)
         except (ContactLabError, OSError) as exc:
             self.failed.emit(str(exc))
             return

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import QThread, Signal
+from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (
     QCheckBox, QComboBox, QDialog, QFileDialog, QHBoxLayout, QLabel, QLineEdit, QPlainTextEdit, QProgressBar,
     QPushButton, QVBoxLayout, QWidget,
 )
 
+from contactlab.app.project_job import ProjectJob
 from contactlab.errors import ContactLabError
 from contactlab.io.formats import IMPORT_FORMATS
 
@@ -24,11 +25,10 @@ MAX_LISTED_MISSING = 10
 KEYPOINT_FORMATS = ("openpose", "coco", "flickrci3d", "flickrci3d-classification")  # the ones --images applies to
 
 
-class ImportJob(QThread):
+class ImportJob(ProjectJob):
     """Runs one import; ``progress(label, done, total)`` (total 0: unknown), then ``imported(stats, missing)``
     or ``failed(message)``."""
 
-    progress = Signal(str, int, int)
     imported = Signal(dict, list)
     failed = Signal(str)
 
@@ -36,16 +36,6 @@ class ImportJob(QThread):
                  parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.project_folder, self.source, self.fmt, self.images, self.copy = project_folder, source, fmt, images, copy
-
-    def _counter(self, label: str, total: int):
-        done = [0]
-
-        def advance(n: int = 1) -> None:
-            done[0] += n
-            self.progress.emit(label, done[0], total)
-
-        self.progress.emit(label, 0, total)
-        return advance
 
     def run(self) -> None:  # noqa: D102
         from contactlab.io.importer import copy_images, read_source
@@ -56,8 +46,8 @@ class ImportJob(QThread):
                 self.progress.emit(f"reading {self.source.name}", 0, 0)
                 batch = read_source(project, self.source, self.fmt, self.images)
                 if self.copy:
-                    copy_images(project, batch, self._counter("copying images", len(batch.items)))
-                stats = project.import_batch(batch, self._counter("importing", len(batch.items)))
+                    copy_images(project, batch, self.progress_counter("copying images", len(batch.items)))
+                stats = project.import_batch(batch, self.progress_counter("importing", len(batch.items)))
         except (ContactLabError, OSError) as exc:
             self.failed.emit(str(exc))
             return
