@@ -16,6 +16,7 @@ import types
 import numpy as np
 
 from contactlab.app.workspace import current_fit
+from contactlab.geometry import vertex_normals
 from contactlab.io.store import Project
 
 NEAR_RADIUS_M = 0.08
@@ -38,16 +39,6 @@ class FitView:
     metrics: dict
     depths: np.ndarray
     keypoints: list[tuple[np.ndarray, np.ndarray]]
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) unit area-weighted vertex normals."""
-    corners = vertices[faces]
-    face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    normals = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(normals, faces[:, k], face_normals)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
 
 
 def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:

@@ -13,6 +13,8 @@ import re
 
 import numpy as np
 
+from contactlab.geometry import vertex_normals
+
 _HAND = r"(wrist|finger\d-\d|metacarpal\d)"
 _TORSO_UPPER = r"(spine01|spine02|clavicle\.[LR])"
 _TORSO_LOWER = r"(spine03|spine04|spine05|pelvis\.[LR])"
@@ -30,16 +32,6 @@ PART_RULES: dict[str, tuple[str, tuple[float, float, float] | None, float]] = {
     "shoulder.L": (r"(clavicle|shoulder01|upperarm01)\.L", (0.0, 1.0, 0.0), 0.5),
     "shoulder.R": (r"(clavicle|shoulder01|upperarm01)\.R", (0.0, 1.0, 0.0), 0.5),
 }
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) unit area-weighted vertex normals."""
-    tri = vertices[faces]
-    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    normals = np.zeros_like(vertices)
-    for corner in range(3):
-        np.add.at(normals, faces[:, corner], face_normals)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
 
 
 @functools.lru_cache(maxsize=4)
