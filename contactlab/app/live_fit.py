@@ -192,13 +192,11 @@ class FitWorker(QThread):
             self.progress_ready.emit()
 
     def _candidate(self, fitter, request: FitRequest) -> FitCandidate:
-        import torch
-
         from contactlab.app.review_data import interpenetration_summary, penetration_depths
+        from contactlab.body.posing import posed_vertices
 
         result = fitter.result()
-        with torch.no_grad():
-            vertices = self.model.forward(result.params).vertices.cpu().numpy()
+        vertices = posed_vertices(self.model, result.params).cpu().numpy()
         depths = penetration_depths(vertices, self.model.faces, self._proxy)
         metrics = dict(result.metrics, interpenetration=interpenetration_summary(depths),
                        iterations=result.iterations, reason=result.reason, seconds=result.seconds,

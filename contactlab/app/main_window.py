@@ -32,7 +32,7 @@ from contactlab.app.shortcuts import ShortcutDialog, apply_shortcut
 from contactlab.app.views import CAMERA_PRESETS, ImageView, MeshView, PersonOverlay, PickView, SceneView
 from contactlab.app.views.image_view import rasterize_meshes
 from contactlab.app.workspace import (
-    PERSON_COLORS, ROLE_COLORS, ItemData, ProjectPairStore, camera_matrix, current_fit, load_item,
+    PERSON_COLORS, ROLE_COLORS, ItemData, ProjectPairStore, camera_matrix, load_item, shown_fit,
     posed_bodies, project_to_image,
 )
 from contactlab.io.store import Project
@@ -503,7 +503,7 @@ class MainWindow(QMainWindow):
         self.bodies = {}
         if pair_id is None or self.model is None:
             return
-        fit = current_fit(self.project, pair_id)
+        fit = shown_fit(self.project, pair_id)
         if fit is not None:
             self.bodies = posed_bodies(self.model, fit)
 

@@ -15,7 +15,7 @@ import types
 
 import numpy as np
 
-from contactlab.app.workspace import current_fit
+from contactlab.app.workspace import shown_fit
 from contactlab.geometry import vertex_normals
 from contactlab.io.store import Project
 
@@ -73,13 +73,6 @@ def interpenetration_summary(depths: np.ndarray) -> dict:
             "deepest_m": float(depths.max()) if depths.size else 0.0}
 
 
-def _pose(model, params) -> np.ndarray:
-    import torch
-
-    with torch.no_grad():
-        return model.forward(params.to(model.device, model.dtype)).vertices.cpu().numpy()
-
-
 def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, np.ndarray]]:
     import torch
 
@@ -100,10 +93,9 @@ def review_fits(project: Project, model, scheme, proxy, pair_id: int) -> dict[st
     pair = project.pair(pair_id)
     job = pair_job(project, project.item(pair.item_id), pair)
     problem = job_problem(job, model).checked(scheme.num_regions, len(model.faces))
-    after_fit = current_fit(project, pair_id)
+    after_fit = shown_fit(project, pair_id)
     own = [f for f in project.fits(pair_id, "fit") if after_fit is None or f.id != after_fit.id]
-    references = project.fits(pair_id, "reference")
-    reference = references[-1] if references else None
+    reference = project.reference_fit(pair_id)
     views = {}
     if after_fit is not None:
         views["after"] = _view(model, scheme, proxy, job, problem, after_fit, _label(after_fit),
@@ -125,11 +117,10 @@ def _label(fit) -> str:
 
 
 def _view(model, scheme, proxy, job, problem, fit, label: str, reference) -> FitView:
-    from contactlab.body.params import BodyParams
+    from contactlab.body.posing import posed_vertices, stored_params
     from contactlab.fit.jobs import evaluate_pair
 
-    params = BodyParams.cat([BodyParams.from_dict(fit.params[str(pid)], expect=model.spec) for pid in job.person_ids])
-    vertices = _pose(model, params)
+    vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=label)).cpu().numpy()
     metrics = evaluate_pair(model, scheme, proxy, job, fit, reference)
     return FitView(label, vertices, metrics, penetration_depths(vertices, model.faces, proxy),
                    _keypoints(model, vertices, problem))

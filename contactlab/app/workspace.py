@@ -88,42 +88,28 @@ def load_item(project: Project, item_id: int) -> ItemData:
     return ItemData(item, load_image(project.image_path(item)), project.persons(item_id), project.pairs(item_id))
 
 
-def current_fit(project: Project, pair_id: int) -> Fit | None:
-    """The newest accepted fit, else the newest fit, else the newest reference bodies."""
-    fits = project.fits(pair_id, "fit")
-    accepted = [f for f in fits if f.accepted]
-    for candidates in (accepted, fits, project.fits(pair_id, "reference")):
-        if candidates:
-            return candidates[-1]
-    return None
+def shown_fit(project: Project, pair_id: int) -> Fit | None:
+    """The bodies the window shows for a pair: its current fit, else its reference bodies."""
+    return project.current_fit(pair_id) or project.reference_fit(pair_id)
 
 
 def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
     """Vertices (V, 3) of each person of ``fit``, keyed by person id in the image."""
-    import torch  # imported late: the window shows before torch has loaded
+    from contactlab.body.posing import posed_fit  # imported late: the window shows before torch has loaded
 
-    from contactlab.body.params import BodyParams
-
-    ids = sorted(fit.params, key=int)
-    params = BodyParams.cat([BodyParams.from_dict(fit.params[i], expect=model.spec) for i in ids])
-    with torch.no_grad():
-        vertices = model.forward(params.to(model.device, model.dtype)).vertices.cpu().numpy()
-    return {int(i): vertices[k] for k, i in enumerate(ids)}
+    return posed_fit(model, fit.params, source=f"fit {fit.id}")
 
 
 def camera_matrix(item: Item, image_shape: tuple[int, ...] | None = None) -> np.ndarray | None:
-    """The item's 3x3 intrinsics: ``extra["camera"]`` or a synthetic scene's camera
-    (fx, fy, cx, cy), else the fitter's default for the image size."""
-    from contactlab.fit.camera import Camera
+    """The item's 3x3 intrinsics (:func:`contactlab.fit.camera.item_camera`), None when the size is unknown."""
+    from contactlab.errors import ContactLabError
+    from contactlab.fit.camera import item_camera
 
-    extra = item.extra if isinstance(item.extra, dict) else {}
-    camera: Any = extra.get("camera", (extra.get("synthetic") or {}).get("camera"))
-    if isinstance(camera, dict):
-        return Camera.from_dict(camera).matrix
-    width, height = item.width, item.height
-    if (not width or not height) and image_shape is not None:
-        height, width = image_shape[:2]
-    return Camera.default(width, height).matrix if width and height else None
+    size = None if image_shape is None else (image_shape[1], image_shape[0])
+    try:
+        return item_camera(item, size).matrix
+    except ContactLabError:
+        return None
 
 
 def project_to_image(intrinsics: np.ndarray, vertices: np.ndarray) -> np.ndarray:

@@ -78,12 +78,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
         scheme, proxy = load_region_scheme(project.body_model), load_proxy(model)
         per_pair = {}
         for job in _jobs(project, None):
-            own = project.fits(job.pair_id, kind="fit")
-            if not own:
+            current = project.current_fit(job.pair_id)
+            if current is None:
                 continue
-            references = project.fits(job.pair_id, kind="reference")
-            reference = references[-1] if references else None
-            per_pair[job.entry] = evaluate_pair(model, scheme, proxy, job, own[-1], reference)
+            scores = evaluate_pair(model, scheme, proxy, job, current, project.reference_fit(job.pair_id))
+            per_pair[job.entry] = dict(scores, fit_id=current.id)
     finally:
         project.close()
     summary = {"pairs": len(per_pair), "mean": averaged(list(per_pair.values())), "per_pair": per_pair}

@@ -63,3 +63,19 @@ class Camera:
             raise ContactLabError(f"camera needs numeric fx, fy, cx, cy ({exc})", field="camera") from None
         camera.validate()
         return camera
+
+
+def item_camera(item, image_size: tuple[int, int] | None = None) -> Camera:
+    """The one rule for an item's camera: its stored camera (``extra["camera"]``, or a
+    synthetic scene's), else the field's default from the image size (the item's,
+    else ``image_size`` as (width, height))."""
+    extra = item.extra if isinstance(item.extra, dict) else {}
+    stored = extra.get("camera") or (extra.get("synthetic") or {}).get("camera")
+    if isinstance(stored, dict):
+        return Camera.from_dict(stored)
+    width, height = item.width, item.height
+    if (not width or not height) and image_size is not None:
+        width, height = image_size
+    if not width or not height:
+        raise ContactLabError("image size unknown: cannot make the default camera", entry=item.name, field="width")
+    return Camera.default(width, height)

@@ -18,7 +18,8 @@ import torch
 from contactlab.body.params import BodyParams
 from contactlab.errors import ContactLabError
 from contactlab.fit import metrics
-from contactlab.fit.camera import Camera
+from contactlab.body.posing import posed_vertices, stored_params
+from contactlab.fit.camera import Camera, item_camera
 from contactlab.fit.problem import FitProblem
 
 
@@ -37,20 +38,8 @@ class PairJob:
     init_params: list[dict] | None
 
 
-def item_camera(item) -> Camera:
-    """The item's stored camera (``extra["camera"]`` or a synthetic scene's), else the
-    field's default from the image size."""
-    extra = item.extra or {}
-    stored = extra.get("camera") or (extra.get("synthetic") or {}).get("camera")
-    if isinstance(stored, dict):
-        return Camera.from_dict(stored)
-    if not item.width or not item.height:
-        raise ContactLabError("image size unknown: cannot make the default camera", entry=item.name, field="width")
-    return Camera.default(item.width, item.height)
-
-
 def pair_job(project, item, pair) -> PairJob:
-    """The job of ``pair``: its persons' keypoints and the latest own fit, if any."""
+    """The job of ``pair``: its persons' keypoints, warm-started from its current fit, if any."""
     ann = pair.annotation
     persons = {p.idx: p for p in project.persons(item.id)}
     entry = f"{item.name}_{pair.ord}"
@@ -62,10 +51,8 @@ def pair_job(project, item, pair) -> PairJob:
         keypoints.append(person.keypoints)
         layouts.append(person.layout or "body25")
     facets = [(c.face_a, c.face_b) for c in ann.correspondences if c.face_a is not None and c.face_b is not None]
-    own = project.fits(pair.id, kind="fit")
-    init = None
-    if own:
-        init = [own[-1].params[str(pid)] for pid in (ann.person_a, ann.person_b)]
+    current = project.current_fit(pair.id)
+    init = None if current is None else [current.params[str(pid)] for pid in (ann.person_a, ann.person_b)]
     return PairJob(pair.id, entry, (ann.person_a, ann.person_b), keypoints, layouts,
                    item_camera(item).to_dict(), ann.region_pairs(), facets, init)
 
@@ -99,15 +86,9 @@ def worker_init() -> None:
     load_body_model("anny")
 
 
-def _pair_params(fit, person_ids, model) -> BodyParams:
-    return BodyParams.cat([BodyParams.from_dict(fit.params[str(pid)], expect=model.spec) for pid in person_ids])
-
-
 def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None) -> dict[str, Any]:
     """Metrics of one stored fit (and against ``reference`` when given)."""
-    params = _pair_params(fit, job.person_ids, model)
-    with torch.no_grad():
-        vertices = model.forward(params).vertices
+    vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=job.entry))
     problem = job_problem(job, model).checked(75, len(model.faces))
     region_vertices = [scheme.region_vertices(r) for r in range(75)]
     out = metrics.fit_summary(model, vertices, problem, region_vertices if len(problem.region_pairs) else None)
@@ -116,13 +97,13 @@ def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None) -> di
     out["contact"] = metrics.contact_scores(predicted, truth)
     out["interpenetration"] = metrics.interpenetration(vertices, proxy)
     if reference is not None:
-        out.update(_against_reference(model, vertices, _pair_params(reference, job.person_ids, model)))
+        out.update(_against_reference(model, vertices, stored_params(reference.params, job.person_ids, model)))
     return out
 
 
 def _against_reference(model, vertices: torch.Tensor, reference: BodyParams) -> dict[str, Any]:
+    truth_vertices = posed_vertices(model, reference)
     with torch.no_grad():
-        truth_vertices = model.forward(reference).vertices
         joints = model.keypoints(vertices, "coco17")
         truth = model.keypoints(truth_vertices, "coco17")
     return {

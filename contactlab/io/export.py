@@ -31,7 +31,7 @@ from contactlab.errors import ContactLabError
 from contactlab.io.atomic import atomic_path, write_json_atomic, write_text_atomic
 from contactlab.io.formats.common import paused_gc
 from contactlab.io.formats.flickrci3d import CLASSIFICATION_FILE, SIGNATURE_FILE, classification_json, signature_json
-from contactlab.io.store import Fit, Pair, Project, Snapshot
+from contactlab.io.store import Fit, Pair, Project, Snapshot, current_fit
 
 EXPORT_FORMATS = ("flickrci3d", "classification", "contact-maps", "descriptions", "fits", "meshes", "summary")
 MESH_FORMATS = ("ply", "obj", "glb")
@@ -131,22 +131,10 @@ def export_descriptions(snapshot: Snapshot, out: Path, progress: Progress) -> li
     return [path]
 
 
-def chosen_fit(fits: list[Fit]) -> Fit | None:
-    """The fit to export: the latest accepted one, else the latest."""
-    accepted = [fit for fit in fits if fit.accepted]
-    return (accepted or fits or [None])[-1]
-
-
 def _fit_params(fit: Fit, pair: Pair):
-    from contactlab.body.params import BodyParams
+    from contactlab.body.posing import stored_params
 
-    people = []
-    for person in (pair.annotation.person_a, pair.annotation.person_b):
-        data = fit.params.get(str(person))
-        if data is None:
-            raise ContactLabError(f"fit {fit.id} has no parameters for person {person}", entry=f"pair {pair.id}")
-        people.append(BodyParams.from_dict(data, source=f"fit {fit.id}"))
-    return BodyParams.cat(people)
+    return stored_params(fit.params, (pair.annotation.person_a, pair.annotation.person_b), source=f"fit {fit.id}")
 
 
 def export_fits(snapshot: Snapshot, out: Path, progress: Progress) -> list[Path]:
@@ -155,7 +143,7 @@ def export_fits(snapshot: Snapshot, out: Path, progress: Progress) -> list[Path]
     written, index = [], []
     for name, item, pair in rows:
         advance(1)
-        fit = chosen_fit(snapshot.fits.get(pair.id, []))
+        fit = current_fit(snapshot.fits.get(pair.id, []))
         if fit is None:
             continue
         a, b = pair.annotation.person_a, pair.annotation.person_b
@@ -176,21 +164,19 @@ def export_meshes(snapshot: Snapshot, out: Path, progress: Progress, *, mesh_for
     if mesh_format not in MESH_FORMATS:
         raise ContactLabError(f"unknown mesh format {mesh_format!r}; choose from {', '.join(MESH_FORMATS)}",
                               field="--mesh-format")
-    import torch
     import trimesh
 
     from contactlab.body import load_body_model
+    from contactlab.body.posing import posed_vertices
 
-    rows = [(name, item, pair, chosen_fit(snapshot.fits.get(pair.id, [])))
+    rows = [(name, item, pair, current_fit(snapshot.fits.get(pair.id, [])))
             for name, item, pair in sample_names(snapshot)]
     rows = [row for row in rows if row[3] is not None]
     advance = progress("meshes", len(rows))
     written = []
     for _, item, pair, fit in rows:
         model = load_body_model(fit.body_model, model_path=model_path)
-        params = _fit_params(fit, pair).to(dtype=model.dtype)
-        with torch.no_grad():
-            vertices = model.forward(params).vertices.cpu().numpy()
+        vertices = posed_vertices(model, _fit_params(fit, pair)).cpu().numpy()
         folder = out / "meshes" / item.name / f"pair_{pair.annotation.person_a}_{pair.annotation.person_b}"
         for k, person in enumerate((pair.annotation.person_a, pair.annotation.person_b)):
             path = folder / f"person_{person}.{mesh_format}"
@@ -221,7 +207,7 @@ def export_summary(snapshot: Snapshot, out: Path, progress: Progress) -> list[Pa
             writer.writerow(head + [""] * (len(SUMMARY_COLUMNS) - len(head)))
         for index, pair in enumerate(pairs):
             a = pair.annotation
-            fit = chosen_fit(snapshot.fits.get(pair.id, []))
+            fit = current_fit(snapshot.fits.get(pair.id, []))
             writer.writerow(head + [
                 index, a.person_a, a.person_b, a.contact_class, len(a.correspondences),
                 sum(c.facet_level for c in a.correspondences), pair.review_status, int(bool(a.description)),

@@ -189,6 +189,18 @@ class Fit:
     updated: float
 
 
+def current_fit(fits: list[Fit]) -> Fit | None:
+    """The one rule for a pair's current fit, given its fits oldest first.
+
+    The newest fit an annotator kept (``accepted``), else the newest own fit;
+    reference bodies never count (see :meth:`Project.reference_fit`). Every
+    reader (window, review, export, ``fit`` warm start, ``evaluate``) asks this.
+    """
+    own = [fit for fit in fits if fit.kind == "fit"]
+    kept = [fit for fit in own if fit.accepted]
+    return (kept or own or [None])[-1]
+
+
 @dataclasses.dataclass(frozen=True)
 class Review:
     """One review event of a pair (the store keeps them all)."""
@@ -494,6 +506,15 @@ class Project:
         sql = "SELECT * FROM fits WHERE pair_id = ?" + (" AND kind = ?" if kind else "") + " ORDER BY id"
         rows = self._run(sql, (pair_id, kind) if kind else (pair_id,)).fetchall()
         return [_fit(row) for row in rows]
+
+    def current_fit(self, pair_id: int) -> Fit | None:
+        """The pair's current fit (:func:`current_fit`), or None before its first fit."""
+        return current_fit(self.fits(pair_id, "fit"))
+
+    def reference_fit(self, pair_id: int) -> Fit | None:
+        """The pair's newest reference bodies (synthetic ground truth, imported bodies), if any."""
+        references = self.fits(pair_id, "reference")
+        return references[-1] if references else None
 
     def all_fits(self, kind: str = "fit") -> list[Fit]:
         rows = self._run("SELECT * FROM fits WHERE kind = ? ORDER BY id", (kind,)).fetchall()
