@@ -130,10 +130,10 @@ def _scene_row(model, proxy, scene, problem, result, regions, seconds) -> dict[s
         joints, truth = model.keypoints(vertices, "coco17"), model.keypoints(scene.vertices, "coco17")
         row[f"mpjpe_{label}"] = np.mean([metrics.mpjpe(joints[p], truth[p]) for p in range(2)])
         row[f"pampjpe_{label}"] = np.mean([metrics.pa_mpjpe(joints[p], truth[p]) for p in range(2)])
-        row[f"inside_{label}"] = metrics.interpenetration(vertices, proxy)["inside_vertices"]
+        row[f"inside_{label}"] = metrics.interpenetration(vertices, model.faces, proxy)["inside_vertices"]
         projected = scene.camera.project(model.keypoints(vertices, "body25"))
         row[f"reproj_px_{label}"] = float(np.nanmean([metrics.reprojection_errors(projected[p], scene.keypoints[p]) for p in range(2)]))
-    row["inside_truth"] = metrics.interpenetration(scene.vertices, proxy)["inside_vertices"]
+    row["inside_truth"] = metrics.interpenetration(scene.vertices, model.faces, proxy)["inside_vertices"]
     row["steps"], row["seconds"] = result.iterations, seconds
     return row
 

@@ -30,7 +30,7 @@ def window(qtbot, project, tmp_path):  # noqa: F811
 
 
 def test_penetration_depths_are_zero_apart_and_positive_overlapping(anny):
-    from contactlab.app.review_data import penetration_depths
+    from contactlab.fit.metrics import penetration_depths
     from contactlab.body.proxy import load_proxy
 
     neutral = anny.neutral_vertices()

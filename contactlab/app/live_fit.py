@@ -192,7 +192,7 @@ class FitWorker(QThread):
             self.progress_ready.emit()
 
     def _candidate(self, fitter, request: FitRequest) -> FitCandidate:
-        from contactlab.app.review_data import interpenetration_summary, penetration_depths
+        from contactlab.fit.metrics import interpenetration_summary, penetration_depths
         from contactlab.body.posing import posed_vertices
 
         result = fitter.result()

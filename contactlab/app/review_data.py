@@ -16,11 +16,7 @@ import types
 import numpy as np
 
 from contactlab.app.workspace import shown_fit
-from contactlab.geometry import vertex_normals
 from contactlab.io.store import Project
-
-NEAR_RADIUS_M = 0.08
-
 
 @dataclasses.dataclass
 class FitView:
@@ -39,38 +35,6 @@ class FitView:
     metrics: dict
     depths: np.ndarray
     keypoints: list[tuple[np.ndarray, np.ndarray]]
-
-
-def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
-    """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
-
-    Candidates are the vertices within ``radius`` of the other body that lie
-    behind its surface (against the normal of its nearest vertex); the proxy's
-    winding number (>= 0.99) decides which of them are inside.
-    """
-    import torch  # imported late: the window imports this module before torch has loaded
-    from scipy.spatial import cKDTree
-
-    v = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
-    depths = np.zeros(v.shape[:2])
-    for a, b in ((0, 1), (1, 0)):
-        distance, nearest = cKDTree(v[b]).query(v[a], distance_upper_bound=radius)
-        near = np.flatnonzero(distance < radius)
-        behind = near[np.einsum("ij,ij->i", v[a][near] - v[b][nearest[near]], vertex_normals(v[b], faces)[nearest[near]]) < 0]
-        if behind.size == 0:
-            continue
-        points = torch.as_tensor(v[a][behind], dtype=torch.float32)[None]
-        inside = behind[proxy.inside(points, torch.as_tensor(v[b], dtype=torch.float32)[None])[0].numpy()]
-        depths[a, inside] = distance[inside]
-    return depths
-
-
-def interpenetration_summary(depths: np.ndarray) -> dict:
-    """Counts and deepest point of :func:`penetration_depths` (no shared volume: fast enough after every fit)."""
-    counts = [int((d > 0).sum()) for d in depths]
-    return {"inside_a_in_b": counts[0], "inside_b_in_a": counts[1], "inside_vertices": sum(counts),
-            "deepest_m": float(depths.max()) if depths.size else 0.0}
 
 
 def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -119,6 +83,7 @@ def _label(fit) -> str:
 def _view(model, scheme, proxy, job, problem, fit, label: str, reference) -> FitView:
     from contactlab.body.posing import posed_vertices, stored_params
     from contactlab.fit.jobs import evaluate_pair
+    from contactlab.fit.metrics import penetration_depths
 
     vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=label)).cpu().numpy()
     metrics = evaluate_pair(model, scheme, proxy, job, fit, reference)

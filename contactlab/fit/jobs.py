@@ -95,7 +95,7 @@ def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None) -> di
     truth = metrics.contact_matrix(problem.region_pairs)
     predicted = metrics.predicted_contact(vertices[0], vertices[1], scheme.vertex_region, scheme.vertex_region)
     out["contact"] = metrics.contact_scores(predicted, truth)
-    out["interpenetration"] = metrics.interpenetration(vertices, proxy)
+    out["interpenetration"] = metrics.interpenetration(vertices, model.faces, proxy)
     if reference is not None:
         out.update(_against_reference(model, vertices, stored_params(reference.params, job.person_ids, model)))
     return out

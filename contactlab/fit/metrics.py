@@ -17,6 +17,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from contactlab.geometry import vertex_normals
+
 PCC_THRESHOLDS = np.round(np.arange(0.0, 0.951, 0.05), 2)
 CONTACT_THRESHOLD = 0.013
 
@@ -89,28 +91,58 @@ def contact_scores(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]
 
 
 # -- interpenetration ---------------------------------------------------------
-def interpenetration(vertices, proxy, voxel: float = 0.01, max_grid: int = 5000, radius: float = 0.08) -> dict[str, float]:
+NEAR_RADIUS_M = 0.08
+
+
+def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, max_grid: int = 5000,
+                      radius: float = NEAR_RADIUS_M, *, volume: bool = True) -> dict[str, float]:
     """Inside vertices of each body in the other, the deepest one and the shared volume.
 
-    ``vertices`` is (2, V, 3). Counts use every full-mesh vertex within
-    ``radius`` of the other body against the other body's proxy (winding
-    number >= 0.99). The deepest point is the largest distance of an inside
-    vertex to the other body's vertices. The volume (litres) counts points of
-    a grid over the boxes' intersection that are inside both proxies (grid
-    step ``voxel``, coarsened to at most ``max_grid`` points).
+    ``vertices`` is (2, V, 3); the inside test is :func:`penetration_depths`
+    (the one used everywhere: evaluate, the live fit's candidate, the review
+    heat map). The volume (litres) counts points of a grid over the boxes'
+    intersection that are inside both proxies (grid step ``voxel``, coarsened
+    to at most ``max_grid`` points); ``volume=False`` skips it.
     """
     from scipy.spatial import cKDTree
 
-    v = torch.as_tensor(_np(vertices), dtype=torch.float32)
-    trees = [cKDTree(v[p].numpy()) for p in range(2)]
-    counts, depth = [], 0.0
+    out = interpenetration_summary(penetration_depths(vertices, faces, proxy, radius))
+    if volume:
+        v = torch.as_tensor(_np(vertices), dtype=torch.float32)
+        trees = [cKDTree(v[p].numpy()) for p in range(2)]
+        out["volume_l"] = _shared_volume(v, trees, proxy, voxel, max_grid, radius)
+    return out
+
+
+def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
+    """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
+
+    Candidates are the vertices within ``radius`` of the other body that lie
+    behind its surface (against the normal of its nearest vertex); the proxy's
+    winding number (>= 0.99) decides which of them are inside.
+    """
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    depths = np.zeros(v.shape[:2])
     for a, b in ((0, 1), (1, 0)):
-        inside = _inside_near(v[a].numpy(), v[b], trees[b], proxy, radius)
-        counts.append(int(inside.sum()))
-        if inside.any():
-            depth = max(depth, float(trees[b].query(v[a].numpy()[inside])[0].max()))
-    return {"inside_a_in_b": counts[0], "inside_b_in_a": counts[1], "inside_vertices": counts[0] + counts[1],
-            "deepest_m": depth, "volume_l": _shared_volume(v, trees, proxy, voxel, max_grid, radius)}
+        distance, nearest = cKDTree(v[b]).query(v[a], distance_upper_bound=radius)
+        near = np.flatnonzero(distance < radius)
+        behind = near[np.einsum("ij,ij->i", v[a][near] - v[b][nearest[near]], vertex_normals(v[b], faces)[nearest[near]]) < 0]
+        if behind.size == 0:
+            continue
+        points = torch.as_tensor(v[a][behind], dtype=torch.float32)[None]
+        inside = behind[proxy.inside(points, torch.as_tensor(v[b], dtype=torch.float32)[None])[0].numpy()]
+        depths[a, inside] = distance[inside]
+    return depths
+
+
+def interpenetration_summary(depths: np.ndarray) -> dict:
+    """Counts and deepest point of :func:`penetration_depths` (no shared volume: fast enough after every fit)."""
+    counts = [int((d > 0).sum()) for d in depths]
+    return {"inside_a_in_b": counts[0], "inside_b_in_a": counts[1], "inside_vertices": sum(counts),
+            "deepest_m": float(depths.max()) if depths.size else 0.0}
 
 
 def _inside_near(points: np.ndarray, body: torch.Tensor, tree, proxy, radius: float) -> np.ndarray:
