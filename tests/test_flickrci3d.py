@@ -69,7 +69,8 @@ def test_real_sample_imports_and_exports_losslessly(tmp_path, shared_dir):
             assert after.pop("anny")["region_id"] == before["smplx"]["region_id"]
     assert written == original
     with Project.open(project_dir) as project:
-        assert len(project.missing_images()) == 3
+        assert project.missing_images() == []  # the sample's images/ folder is found beside the signature
+        assert all(project.image_path(item).is_file() for item in project.items())
         persons = project.persons(project.item_by_name("girls_250416").id)
         assert len(persons) == 30 and sum(p.keypoints is not None for p in persons) >= 20
         assert all(len(p.keypoints) == 25 for p in persons if p.keypoints)
