@@ -21,6 +21,7 @@ demo: $(STAMP)
 	$(PY) -m contactlab demo
 
 test: $(STAMP)
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
 
 bench: $(STAMP)

@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from contactlab.io.atomic import atomic_path, write_json_atomic
+from contactlab.atomic import atomic_path, write_json_atomic
 
 
 def test_failed_write_keeps_old_file_and_leaves_no_temp(tmp_path):

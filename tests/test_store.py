@@ -10,6 +10,8 @@ from contactlab.annotate.signature import Correspondence, PairAnnotation
 from contactlab.errors import ContactLabError
 from contactlab.io import store
 from contactlab.io.store import Project
+from contactlab.io.store.connection import connect
+from contactlab.io.store.schema import migrate
 
 
 @pytest.fixture
@@ -30,7 +32,7 @@ def test_create_open_and_wal(tmp_path):
     with Project.open(tmp_path / "p") as p:
         assert p.body_model == "anny"
         assert p.schema_version == store.SCHEMA_VERSION
-        assert p._db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert p._run("PRAGMA journal_mode").fetchone()[0] == "wal"
     with pytest.raises(ContactLabError, match="already exists"):
         Project.create(tmp_path / "p")
     with pytest.raises(ContactLabError, match="not a ContactLab project"):
@@ -133,8 +135,8 @@ def test_fits_keep_kind_and_acceptance(project):
 def test_migration_from_version_1(tmp_path):
     folder = tmp_path / "old"
     folder.mkdir()
-    connection = store._connect(folder / store.DB_NAME)
-    store._migrate(connection, folder, initial_meta={"body_model": "anny", "created": "0"}, target=1)
+    connection = connect(folder / store.DB_NAME)
+    migrate(connection, folder, initial_meta={"body_model": "anny", "created": "0"}, target=1)
     connection.execute("INSERT INTO items (name, status, extra, created, updated) VALUES ('x', 'todo', '{}', 0, 0)")
     connection.execute("INSERT INTO pairs (item_id, person_a, person_b, created, updated) VALUES (1, 0, 1, 0, 0)")
     connection.close()

@@ -691,7 +691,7 @@ def user_table_path(model: str) -> Path:
 
 def save_table(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
     """Write arrays as an ``.npz`` with fixed timestamps: same content, same bytes."""
-    from contactlab.io.atomic import atomic_path
+    from contactlab.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:

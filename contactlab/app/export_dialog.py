@@ -18,7 +18,8 @@ from PySide6.QtWidgets import (
 
 from contactlab.app.project_job import ProjectJob
 from contactlab.errors import ContactLabError
-from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
+from contactlab.io.formats.meshes import MESH_FORMATS
+from contactlab.io.formats.registry import export_formats
 
 LISTED_FILES = 30
 
@@ -69,7 +70,7 @@ class ExportDialog(QDialog):
         self.setWindowTitle("Export project")
         self.project_folder = Path(project_folder)
         self.job: ExportJob | None = None
-        self.checks = {name: QCheckBox(name) for name in EXPORT_FORMATS}
+        self.checks = {name: QCheckBox(name) for name in export_formats()}
         grid = QGridLayout()
         for k, box in enumerate(self.checks.values()):
             grid.addWidget(box, k // 3, k % 3)

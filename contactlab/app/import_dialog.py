@@ -19,10 +19,10 @@ from PySide6.QtWidgets import (
 
 from contactlab.app.project_job import ProjectJob
 from contactlab.errors import ContactLabError
-from contactlab.io.formats import IMPORT_FORMATS
+from contactlab.io.formats.registry import import_formats
 
 MAX_LISTED_MISSING = 10
-KEYPOINT_FORMATS = ("openpose", "coco", "flickrci3d", "flickrci3d-classification")  # the ones --images applies to
+KEYPOINT_FORMATS = tuple(f.name for f in import_formats().values() if "--images" in f.options)  # the ones --images applies to
 
 
 class ImportJob(ProjectJob):
@@ -77,7 +77,7 @@ class ImportDialog(QDialog):
         self.project_folder = Path(project_folder)
         self.job: ImportJob | None = None
         self.format = QComboBox()
-        self.format.addItems(IMPORT_FORMATS)
+        self.format.addItems(list(import_formats()))
         self.format.setToolTip("Format of the source, as `contactlab import --format`")
         self.source, self.images = QLineEdit(), QLineEdit()
         self.images.setPlaceholderText("folder of the images (keypoint and annotation formats)")

@@ -17,7 +17,7 @@ import zipfile
 import numpy as np
 
 from contactlab import paths
-from contactlab.io.atomic import atomic_path
+from contactlab.atomic import atomic_path
 
 # Models whose installed package version identifies their topology and rest shape.
 _PACKAGES = {"anny": "anny"}

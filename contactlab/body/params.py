@@ -106,7 +106,7 @@ class BodyParams:
 
     def save_npz(self, path: str | os.PathLike) -> None:
         """Write atomically as ``.npz`` (arrays plus ``model`` and ``version`` strings)."""
-        from contactlab.io.atomic import atomic_path
+        from contactlab.atomic import atomic_path
 
         arrays = {k: v.detach().cpu().numpy() for k, v in self.tensors().items()}
         with atomic_path(path) as tmp:

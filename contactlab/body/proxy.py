@@ -198,7 +198,7 @@ def _read_cached(path: Path, num_vertices: int) -> ProxyMesh | None:
 
 
 def _write_cached(path: Path, proxy: ProxyMesh) -> None:
-    from contactlab.io.atomic import atomic_path
+    from contactlab.atomic import atomic_path
 
     try:
         with atomic_path(path) as tmp:

@@ -110,7 +110,7 @@ def open_window(folder: Path | None, screenshot: str | None, *, review: bool = F
 
 
 def _save_and_quit(window, out: str, result: dict) -> None:
-    from contactlab.io.atomic import atomic_path
+    from contactlab.atomic import atomic_path
 
     with atomic_path(out) as tmp:
         if not window.screenshot().save(str(tmp), "PNG"):

@@ -21,7 +21,7 @@ def run_export(args: argparse.Namespace) -> int:
     import trimesh
 
     from contactlab.body import load_body_model
-    from contactlab.io.atomic import atomic_path
+    from contactlab.atomic import atomic_path
 
     model = load_body_model(args.model, model_path=args.model_path)
     mesh = trimesh.Trimesh(model.neutral_vertices(), model.faces, process=False)

@@ -69,7 +69,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from contactlab.body import load_body_model
     from contactlab.body.proxy import load_proxy
     from contactlab.fit.jobs import averaged, evaluate_pair
-    from contactlab.io.atomic import write_json_atomic
+    from contactlab.atomic import write_json_atomic
     from contactlab.io.store import Project
 
     project = Project.open(args.project)

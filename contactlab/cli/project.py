@@ -9,29 +9,38 @@ from pathlib import Path
 from typing import Callable
 
 from contactlab.errors import ContactLabError
-
-from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
-from contactlab.io.formats import IMPORT_FORMATS
+from contactlab.io.formats.meshes import MESH_FORMATS
+from contactlab.io.formats.registry import export_formats, import_formats
 from contactlab.io.store import DB_NAME
 
 MAX_LISTED = 10
 
 
+def _format_list(formats: dict, what: str) -> str:
+    """The epilog listing each format of the registry with what SOURCE is (import) or what it writes."""
+    return "formats:\n" + "\n".join(f"  {name:<26} {getattr(f, what)}" for name, f in formats.items())
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project")
+    imports, exports = import_formats(), export_formats()
+    imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project",
+                                epilog=_format_list(imports, "source"),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     imp.add_argument("project", metavar="PROJECT", help="project folder (created when it does not exist)")
     imp.add_argument("source", metavar="SOURCE", help="file or folder to import")
-    imp.add_argument("--format", required=True, choices=IMPORT_FORMATS, help="format of SOURCE")
+    imp.add_argument("--format", required=True, choices=list(imports), help="format of SOURCE (listed below)")
     imp.add_argument("--images", metavar="DIR", help="folder of the images (keypoint and annotation formats)")
     imp.add_argument("--copy-images", action="store_true", help="copy the images into PROJECT/images/")
     imp.add_argument("--body-model", default="anny", help="body model of a new project (default anny)")
     imp.set_defaults(func=run_import)
 
-    exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes")
+    exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes",
+                                epilog=_format_list(exports, "description"),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     exp.add_argument("project", metavar="PROJECT", help="project folder")
     exp.add_argument("out", metavar="OUT", help="output folder")
     exp.add_argument("--format", required=True, metavar="F[,F...]",
-                     help=f"one or more of {', '.join(EXPORT_FORMATS)}, comma-separated")
+                     help=f"one or more of {', '.join(exports)}, comma-separated (listed below)")
     exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes (default ply)")
     exp.add_argument("--model-path", help="folder of the SMPL-X model files (for smplx fits)")
     exp.set_defaults(func=run_export)

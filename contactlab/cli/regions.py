@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_export(args: argparse.Namespace) -> int:
     from contactlab.annotate.regions import load_region_scheme
-    from contactlab.io.atomic import write_json_atomic
+    from contactlab.atomic import write_json_atomic
 
     scheme = load_region_scheme(args.model)
     write_json_atomic(args.out, scheme.to_export_dict())
@@ -139,7 +139,7 @@ def render_regions(vertices: np.ndarray, faces: np.ndarray, scheme, out: Path, *
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
-    from contactlab.io.atomic import atomic_path
+    from contactlab.atomic import atomic_path
 
     vertices = np.asarray(vertices, dtype=np.float64)
     count = scheme.levels[level].num_regions

@@ -1,4 +1,4 @@
-"""Import any supported source into a project: read and validate, then one transaction.
+"""Import any source of the format registry into a project: read and validate, then one transaction.
 
 ``import_source(project, source, fmt)`` is what ``contactlab import`` runs.
 """
@@ -10,10 +10,10 @@ import shutil
 from pathlib import Path
 from typing import Callable
 
+from contactlab.atomic import atomic_path
 from contactlab.errors import ContactLabError
-from contactlab.io.atomic import atomic_path
-from contactlab.io.formats import IMPORT_FORMATS
 from contactlab.io.formats.common import paused_gc
+from contactlab.io.formats.registry import ImportRequest, import_formats
 from contactlab.io.store import ImportBatch, Project
 
 
@@ -31,44 +31,15 @@ def existing_boxes(project: Project) -> dict[str, list[tuple[int, list[float] | 
 def read_source(project: Project, source: str | os.PathLike, fmt: str,
                 images: str | os.PathLike | None = None) -> ImportBatch:
     """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet)."""
-    with paused_gc():
-        return _read_source(project, source, fmt, images)
-
-
-def _read_source(project: Project, source: str | os.PathLike, fmt: str,
-                 images: str | os.PathLike | None) -> ImportBatch:
-    if fmt not in IMPORT_FORMATS:
-        raise ContactLabError(f"unknown import format {fmt!r}; choose from {', '.join(IMPORT_FORMATS)}",
-                              field="--format")
+    formats = import_formats()
+    if fmt not in formats:
+        raise ContactLabError(f"unknown import format {fmt!r}; choose from {', '.join(formats)}", field="--format")
     if not Path(source).exists():
         raise ContactLabError("not found", file=source)
-    if fmt == "images":
-        from contactlab.io.formats.images import read_images
-
-        return read_images(source)
-    if fmt == "openpose":
-        from contactlab.io.formats.openpose import read_openpose
-
-        return read_openpose(source, images, existing_boxes(project))
-    if fmt == "coco":
-        from contactlab.io.formats.coco import read_coco
-
-        return read_coco(source, images, existing_boxes(project))
-    if fmt == "chi3d":
-        from contactlab.io.formats.chi3d import read_chi3d
-
-        return read_chi3d(source, project.body_model)
-    from contactlab.io.formats import flickrci3d
-
-    if fmt == "flickrci3d":
-        return flickrci3d.read_signatures(_file_in(source, flickrci3d.SIGNATURE_FILE), project.body_model, images)
-    return flickrci3d.read_classification(_file_in(source, flickrci3d.CLASSIFICATION_FILE), project.body_model, images)
-
-
-def _file_in(source: str | os.PathLike, name: str) -> Path:
-    """``source`` itself, or ``source/name`` when ``source`` is a folder."""
-    source = Path(source)
-    return source / name if source.is_dir() else source
+    request = ImportRequest(Path(source), None if images is None else Path(images), project.body_model,
+                            lambda: existing_boxes(project))
+    with paused_gc():
+        return formats[fmt].read(request)
 
 
 def copy_images(project: Project, batch: ImportBatch, progress: Callable[[int], None] | None = None) -> int:

@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation
-from contactlab.io.atomic import atomic_path
+from contactlab.atomic import atomic_path
 from contactlab.io.store import Project
 from contactlab.synth.scene import Scene
 

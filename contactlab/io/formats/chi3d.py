@@ -17,6 +17,7 @@ from pathlib import Path
 from contactlab.annotate.signature import Correspondence, PairAnnotation
 from contactlab.io.formats.common import Checker, load_json
 from contactlab.io.formats.flickrci3d import check_block
+from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PairIn, PersonIn
 
 FRAME_KEYS = ("fr_id", "start_fr", "end_fr")
@@ -79,3 +80,14 @@ def _correspondences(check: Checker, action: str, block: dict, *, facets: bool) 
         else:
             out.append(Correspondence(ra, rb))
     return tuple(out)
+
+
+def _read(request: ImportRequest) -> ImportBatch:
+    return read_chi3d(request.source, request.body_model)
+
+
+register(ImportFormat(
+    name="chi3d", order=40, read=_read,
+    source="a subject's `interaction_contact_signature.json`, or a folder of `<subject>/` folders",
+    description="one item per action, persons 0 and 1, region pairs, frame numbers",
+))

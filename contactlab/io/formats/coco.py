@@ -14,6 +14,7 @@ from pathlib import Path
 from contactlab.body.keypoints import COCO17
 from contactlab.io.formats.common import Checker, find_image, load_json
 from contactlab.io.formats.matching import assign_ids
+from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PersonIn
 
 ANNOTATION_KEYS = ("image_id", "keypoints", "bbox")
@@ -76,3 +77,14 @@ def _read_annotation(check: Checker, entry: str, annotation: object, items: dict
         idx=len(items[image_id].persons), box=box, keypoints=points, layout="coco17" if points else None,
         source="coco", extra={"coco": extra} if extra else {},
     ))
+
+
+def _read(request: ImportRequest) -> ImportBatch:
+    return read_coco(request.source, request.images, request.existing_boxes())
+
+
+register(ImportFormat(
+    name="coco", order=20, read=_read, options=("--images",),
+    source="a COCO keypoints file",
+    description="one item per `images` entry, one person per annotation (box, COCO-17 keypoints as read)",
+))

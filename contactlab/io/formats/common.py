@@ -8,9 +8,12 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
 from contactlab.errors import ContactLabError
+
+if TYPE_CHECKING:
+    from contactlab.io.store import Item, Pair, Snapshot
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff")
 
@@ -151,3 +154,16 @@ def paused_gc() -> Iterator[None]:
     finally:
         if was_enabled:
             gc.enable()
+
+
+def file_in(source: str | os.PathLike, name: str) -> Path:
+    """``source`` itself, or ``source/name`` when ``source`` is a folder."""
+    source = Path(source)
+    return source / name if source.is_dir() else source
+
+
+def sample_names(snapshot: "Snapshot") -> Iterable[tuple[str, "Item", "Pair"]]:
+    """(``<image>_<index>``, item, pair) for every pair, index counting the image's pairs."""
+    for item in snapshot.items:
+        for index, pair in enumerate(snapshot.pairs.get(item.id, [])):
+            yield f"{item.name}_{index}", item, pair

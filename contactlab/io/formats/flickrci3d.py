@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
-from contactlab.io.formats.common import Checker, find_image, image_size, load_json
+from contactlab.atomic import write_json_atomic
+from contactlab.io.formats.common import Checker, file_in, find_image, image_size, load_json
+from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
 
 BLOCK_LISTS = ("face_id", "vertex_id", "region_id")
@@ -30,6 +32,7 @@ REGION_SOURCES = ("smplx", "ghum")  # preferred blocks for region-level import i
 SIGNATURE_FILE = "interaction_contact_signature.json"
 CLASSIFICATION_FILE = "interaction_contact_classification.json"
 ITEM_KEYS = ("bbxes", "license", "ci_sign", "ci_classif")
+PairReader = Callable[[Checker, str, Any, int, int, str], PairIn]
 
 
 def read_signatures(path: str | os.PathLike, body_model: str, images: str | os.PathLike | None = None) -> ImportBatch:
@@ -38,22 +41,18 @@ def read_signatures(path: str | os.PathLike, body_model: str, images: str | os.P
     Images are looked up in ``images`` (default: ``images/`` beside the file);
     the missing ones are listed in ``ImportBatch.missing_images``.
     """
-    return _read(Path(path), body_model, images, "ci_sign", "flickrci3d")
+    return read_file(Path(path), body_model, images, "ci_sign", "flickrci3d", _read_signature_pair)
 
 
-def read_classification(path: str | os.PathLike, body_model: str,
-                        images: str | os.PathLike | None = None) -> ImportBatch:
-    """Validate a classification file (``ci_classif`` with ``contact_type``) into an import."""
-    return _read(Path(path), body_model, images, "ci_classif", "flickrci3d-classification")
-
-
-def _read(path: Path, body_model: str, images: str | os.PathLike | None, list_key: str, fmt: str) -> ImportBatch:
+def read_file(path: Path, body_model: str, images: str | os.PathLike | None, list_key: str, fmt: str,
+              read_pair: PairReader) -> ImportBatch:
+    """A FlickrCI3D file whose items list their pairs under ``list_key``, each read by ``read_pair``."""
     check = Checker(path)
     data = check.obj(load_json(path))
     image_dir = Path(images) if images else path.parent / "images"
     batch = ImportBatch(source=str(path), format=fmt)
     for name, entry in data.items():
-        item = _read_item(check, name, entry, list_key, body_model)
+        item = _read_item(check, name, entry, list_key, body_model, read_pair)
         image = find_image(image_dir, name)
         if image is None:
             batch.missing_images.append(name)
@@ -65,7 +64,8 @@ def _read(path: Path, body_model: str, images: str | os.PathLike | None, list_ke
     return batch
 
 
-def _read_item(check: Checker, name: str, entry: Any, list_key: str, body_model: str) -> ItemIn:
+def _read_item(check: Checker, name: str, entry: Any, list_key: str, body_model: str,
+               read_pair: PairReader) -> ItemIn:
     entry = check.obj(entry, name)
     if "bbxes" not in entry:
         check.fail("missing field", name, "bbxes")
@@ -83,13 +83,12 @@ def _read_item(check: Checker, name: str, entry: Any, list_key: str, body_model:
     pairs = []
     for k, pair in enumerate(check.list(entry[list_key], name, list_key)):
         where = f"{name} {list_key}[{k}]"
-        reader = _read_signature_pair if list_key == "ci_sign" else _read_classification_pair
-        pairs.append(reader(check, where, pair, k, len(boxes), body_model))
+        pairs.append(read_pair(check, where, pair, k, len(boxes), body_model))
     status = "annotated" if list_key == "ci_sign" and pairs else None
     return ItemIn(name=name, status=status, extra=extra, persons=persons, pairs=pairs)
 
 
-def _person_ids(check: Checker, where: str, pair: dict, num_persons: int) -> tuple[int, int]:
+def person_ids(check: Checker, where: str, pair: dict, num_persons: int) -> tuple[int, int]:
     if "person_ids" not in pair:
         check.fail("missing field", where, "person_ids")
     ids = check.list(pair["person_ids"], where, "person_ids", 2)
@@ -102,7 +101,7 @@ def _person_ids(check: Checker, where: str, pair: dict, num_persons: int) -> tup
 def _read_signature_pair(check: Checker, where: str, pair: Any, index: int, num_persons: int,
                          body_model: str) -> PairIn:
     pair = check.obj(pair, where)
-    a, b = _person_ids(check, where, pair, num_persons)
+    a, b = person_ids(check, where, pair, num_persons)
     blocks: dict[str, dict] = {}
     keys: dict[str, Any] = {}
     for key, value in pair.items():
@@ -175,18 +174,6 @@ def _block_correspondences(block: dict, *, facets: bool) -> tuple[Correspondence
     return tuple(out)
 
 
-def _read_classification_pair(check: Checker, where: str, pair: Any, index: int, num_persons: int,
-                              body_model: str) -> PairIn:
-    pair = check.obj(pair, where)
-    a, b = _person_ids(check, where, pair, num_persons)
-    if "contact_type" not in pair:
-        check.fail("missing field", where, "contact_type")
-    contact_type = check.int(pair["contact_type"], where, "contact_type", 0, 2)
-    keys = {k: v for k, v in pair.items() if k not in ("person_ids", "contact_type")}
-    extra = {"classif_keys": keys} if keys else {}
-    return PairIn(PairAnnotation(a, b, contact_class=contact_type), ord=index, extra=extra, fields=("contact_class",))
-
-
 # ---------------------------------------------------------------- export
 
 
@@ -199,34 +186,14 @@ def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
             progress(1)
         if not pairs:
             continue
-        entry = _item_head(snapshot, item)
+        entry = item_head(snapshot, item)
         entry["ci_sign"] = [_signature_entry(pair, snapshot.body_model) for pair in pairs]
         entry.update(item.extra.get("keys", {}))
         out[item.name] = entry
     return out
 
 
-def classification_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_classification.json`` content: every pair with its ``contact_type``."""
-    out: dict[str, Any] = {}
-    for item in snapshot.items:
-        pairs = snapshot.pairs.get(item.id, [])
-        if progress:
-            progress(1)
-        if not pairs:
-            continue
-        entry = _item_head(snapshot, item)
-        entry["ci_classif"] = [
-            {"person_ids": [p.annotation.person_a, p.annotation.person_b],
-             "contact_type": p.annotation.contact_class, **p.extra.get("classif_keys", {})}
-            for p in pairs
-        ]
-        entry.update(item.extra.get("keys", {}))
-        out[item.name] = entry
-    return out
-
-
-def _item_head(snapshot: Snapshot, item: Any) -> dict[str, Any]:
+def item_head(snapshot: Snapshot, item: Any) -> dict[str, Any]:
     persons = snapshot.persons.get(item.id, [])
     boxes: list[Any] = [None] * (max((p.idx for p in persons), default=-1) + 1)
     for person in persons:
@@ -262,3 +229,25 @@ def project_block(correspondences: Iterable[Correspondence]) -> dict[str, list]:
         block["vertex_id"].append([known(c.vertex_a), known(c.vertex_b)])
         block["region_id"].append([c.region_a, c.region_b])
     return block
+
+
+def _import(request: ImportRequest) -> ImportBatch:
+    return read_signatures(file_in(request.source, SIGNATURE_FILE), request.body_model, request.images)
+
+
+def export_signatures(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
+    path = out / SIGNATURE_FILE
+    write_json_atomic(path, signature_json(snapshot, progress("flickrci3d", len(snapshot.items))))
+    return [path]
+
+
+register(ImportFormat(
+    name="flickrci3d", order=30, read=_import, options=("--images",),
+    source="`interaction_contact_signature.json` (or its folder)",
+    description="boxes, licences, pairs in contact, correspondences",
+))
+register(ExportFormat(
+    name="flickrci3d", order=0, write=export_signatures,
+    description="the FlickrCI3D signature file: pairs in contact with every topology block",
+    writes="`OUT/interaction_contact_signature.json`",
+))

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 from contactlab.io.formats.common import image_size, list_images
+from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn
 
 
@@ -39,3 +40,14 @@ def add_image_folder(batch: ImportBatch, folder: str | os.PathLike | None) -> No
         else:
             item.image, item.width, item.height = found.image, found.width, found.height
     batch.items += images.values()
+
+
+def _read(request: ImportRequest) -> ImportBatch:
+    return read_images(request.source)
+
+
+register(ImportFormat(
+    name="images", order=0, read=_read,
+    source="a folder of images",
+    description="one item per image (named by its stem), with its size",
+))

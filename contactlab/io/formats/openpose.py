@@ -14,6 +14,7 @@ from contactlab.body.keypoints import BODY25
 from contactlab.io.formats.common import Checker, box_of_keypoints, load_json
 from contactlab.io.formats.images import add_image_folder
 from contactlab.io.formats.matching import assign_ids
+from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PersonIn
 
 SUFFIX = "_keypoints"
@@ -66,3 +67,14 @@ def read_people(path: Path) -> list[PersonIn]:
                                 layout="body25" if points else None, source="openpose",
                                 extra={"openpose": extra} if extra else {}))
     return persons
+
+
+def _read(request: ImportRequest) -> ImportBatch:
+    return read_openpose(request.source, request.images, request.existing_boxes())
+
+
+register(ImportFormat(
+    name="openpose", order=10, read=_read, options=("--images",),
+    source="a folder of OpenPose JSON files (`<image>.json` or `<image>_keypoints.json`), or one file",
+    description="one person per `people` entry, BODY_25 keypoints; `--images DIR` attaches the images",
+))

@@ -1,4 +1,39 @@
-"""The project store (moving into a package: see :mod:`.project`)."""
+"""The project store: a folder with one SQLite database; see :mod:`.project` for the guarantees.
 
-from contactlab.io.store.project import *  # noqa: F403
-from contactlab.io.store.project import DB_NAME, MIGRATIONS, SCHEMA_VERSION, _connect, _migrate  # noqa: F401
+- :mod:`.project`: :class:`Project` (open/create, transactions, reads, edits)
+- :mod:`.records`: the records it returns and importers fill, and :func:`current_fit`
+- :mod:`.history`: undo and redo over the append-only history
+- :mod:`.schema`: the DDL, its version and migrations
+- :mod:`.connection`: the SQLite connection and its transactions
+- :mod:`.rows`: table rows to records and back
+- :mod:`.batches`: merging an import into the database
+
+Everything callers need is re-exported here: ``from contactlab.io.store import Project``.
+All SQL of the project lives in this package.
+"""
+
+from contactlab.io.store.project import Project
+from contactlab.io.store.records import (
+    FIT_KINDS,
+    ITEM_STATUSES,
+    REVIEW_STATUSES,
+    Fit,
+    HistoryEntry,
+    ImportBatch,
+    Item,
+    ItemIn,
+    Pair,
+    PairIn,
+    Person,
+    PersonIn,
+    Review,
+    Snapshot,
+    current_fit,
+)
+from contactlab.io.store.schema import DB_NAME, MIGRATIONS, SCHEMA_VERSION
+
+__all__ = [
+    "DB_NAME", "FIT_KINDS", "ITEM_STATUSES", "MIGRATIONS", "REVIEW_STATUSES", "SCHEMA_VERSION",
+    "Fit", "HistoryEntry", "ImportBatch", "Item", "ItemIn", "Pair", "PairIn", "Person", "PersonIn",
+    "Project", "Review", "Snapshot", "current_fit",
+]

@@ -1,4 +1,4 @@
-"""Atomic writes: write beside the target, fsync, then rename over it."""
+"""Atomic writes, for every layer: write beside the target, fsync, then rename over it."""
 
 from __future__ import annotations
 

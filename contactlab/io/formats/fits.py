@@ -1,0 +1,46 @@
+"""``fits``: the current fit of every pair as ``fits/<image>/pair_<a>_<b>.npz`` plus ``fits/fits.jsonl``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from contactlab.atomic import write_text_atomic
+from contactlab.io.formats.common import sample_names
+from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
+from contactlab.io.store import Fit, Pair, Snapshot, current_fit
+
+
+def fit_params(fit: Fit, pair: Pair):
+    """The fit's BodyParams of the pair's persons a then b."""
+    from contactlab.body.posing import stored_params
+
+    return stored_params(fit.params, (pair.annotation.person_a, pair.annotation.person_b), source=f"fit {fit.id}")
+
+
+def export_fits(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
+    rows = list(sample_names(snapshot))
+    advance = progress("fits", len(rows))
+    written, index = [], []
+    for name, item, pair in rows:
+        advance(1)
+        fit = current_fit(snapshot.fits.get(pair.id, []))
+        if fit is None:
+            continue
+        a, b = pair.annotation.person_a, pair.annotation.person_b
+        path = out / "fits" / item.name / f"pair_{a}_{b}.npz"
+        fit_params(fit, pair).save_npz(path)
+        written.append(path)
+        index.append({"sample": name, "image": item.name, "person_ids": [a, b], "fit_id": fit.id,
+                      "body_model": fit.body_model, "accepted": fit.accepted, "metrics": fit.metrics,
+                      "file": str(path.relative_to(out))})
+    listing = out / "fits" / "fits.jsonl"
+    write_text_atomic(listing, "".join(json.dumps(row) + "\n" for row in index))
+    return written + [listing]
+
+
+register(ExportFormat(
+    name="fits", order=4, write=export_fits,
+    description="body parameters of each pair's current fit",
+    writes="`OUT/fits/<image>/pair_<a>_<b>.npz` (BodyParams of a then b: the latest accepted fit, else the latest) and `OUT/fits/fits.jsonl`",
+))
