@@ -97,7 +97,7 @@ def test_coco_keypoints(tmp_path):
     images = _images(tmp_path / "imgs", ["a"])
     with Project.create(tmp_path / "p") as project:
         batch, stats = import_source(project, _coco(tmp_path), "coco", images=images)
-        assert batch.missing_images == ["b"] and stats == {"items": 2, "persons": 2, "pairs": 0}
+        assert batch.missing_images == ["b"] and stats == {"items": 2, "persons": 2, "pairs": 1}  # a: two persons, one pair
         persons = project.persons(project.item_by_name("a").id)
         assert persons[0].box == [1, 2, 11, 22] and persons[0].layout == "coco17"
         assert persons[0].keypoints[16] == [5, 5, 2] and persons[0].extra["coco"]["id"] == 1

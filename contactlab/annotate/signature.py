@@ -20,6 +20,8 @@ from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
 from contactlab.errors import ContactLabError
 
 CONTACT_CLASSES = {0: "no contact", 1: "uncertain", 2: "contact"}
+# A new pair's class before the annotator chooses one; exports never write it as a class.
+UNSET_CLASS = -1
 
 # Face and vertex counts of the known topologies, used when no region scheme
 # can be loaded for a topology (its scheme's own figures win otherwise).
@@ -168,7 +170,8 @@ class PairAnnotation:
     Attributes:
         person_a, person_b: ids of the two persons inside their image (FlickrCI3D
             ``person_ids``); A's regions are the rows of :meth:`contact_map`.
-        contact_class: 0 no contact, 1 uncertain, 2 contact.
+        contact_class: 0 no contact, 1 uncertain, 2 contact, or :data:`UNSET_CLASS`
+            (-1) until the annotator chooses one.
         description: free text about the interaction, naming the roles "person A"
             and "person B".
         comment: the annotator's note.
@@ -193,8 +196,9 @@ class PairAnnotation:
         if self.person_a == self.person_b:
             raise ContactLabError(f"a pair needs two different persons, got {self.person_a} twice", field="person_ids")
         cls_value = _optional_int(self.contact_class, "contact_class")
-        if cls_value not in CONTACT_CLASSES:
-            raise ContactLabError(f"contact class {self.contact_class!r} is not 0, 1 or 2", field="contact_class")
+        if cls_value not in CONTACT_CLASSES and cls_value != UNSET_CLASS:
+            raise ContactLabError(f"contact class {self.contact_class!r} is not 0, 1 or 2 (or -1: unset)",
+                                  field="contact_class")
         object.__setattr__(self, "contact_class", cls_value)
         for name in ("description", "comment", "annotator"):
             if not isinstance(getattr(self, name), str):

@@ -178,4 +178,8 @@ class DescriptionPanel(QGroupBox):
         for widget in (self.description, self.comment):
             widget.blockSignals(False)
         if enabled:
-            self.class_buttons.button(annotation.contact_class).setChecked(True)
+            button = self.class_buttons.button(annotation.contact_class)  # None while the class is unset
+            self.class_buttons.setExclusive(False)  # an exclusive group cannot show no choice
+            for other in self.class_buttons.buttons():
+                other.setChecked(other is button)
+            self.class_buttons.setExclusive(True)

@@ -6,7 +6,8 @@
   block per topology: the project's from its correspondences, others kept);
 - ``classification``: ``interaction_contact_classification.json``;
 - ``contact-maps``: ``contact_maps.npz`` with ``maps`` (N, 75, 75) bool,
-  ``samples`` (``<image>_<index>``), ``person_ids`` (N, 2), ``contact_class``;
+  ``samples`` (``<image>_<index>``), ``person_ids`` (N, 2), ``contact_class``
+  (pairs whose class is unset are left out, here and in ``classification``);
 - ``descriptions``: ``descriptions.jsonl``, each described pair twice (as is,
   and with A and B swapped, the text's roles too);
 - ``fits``: ``fits/<image>/pair_<a>_<b>.npz`` (BodyParams of a then b) and
@@ -26,7 +27,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from contactlab.annotate.signature import NUM_REGIONS, swap_roles
+from contactlab.annotate.signature import NUM_REGIONS, UNSET_CLASS, swap_roles
 from contactlab.errors import ContactLabError
 from contactlab.io.atomic import atomic_path, write_json_atomic, write_text_atomic
 from contactlab.io.formats.common import paused_gc
@@ -92,7 +93,7 @@ def export_classification(snapshot: Snapshot, out: Path, progress: Progress) -> 
 
 
 def export_contact_maps(snapshot: Snapshot, out: Path, progress: Progress) -> list[Path]:
-    rows = list(sample_names(snapshot))
+    rows = [row for row in sample_names(snapshot) if row[2].annotation.contact_class != UNSET_CLASS]
     advance = progress("contact-maps", len(rows))
     maps = np.zeros((len(rows), NUM_REGIONS, NUM_REGIONS), dtype=bool)
     for k, (_, _, pair) in enumerate(rows):

@@ -14,6 +14,7 @@ from contactlab.errors import ContactLabError
 from contactlab.io.atomic import atomic_path
 from contactlab.io.formats import IMPORT_FORMATS
 from contactlab.io.formats.common import paused_gc
+from contactlab.io.pairing import add_auto_pairs
 from contactlab.io.store import ImportBatch, Project
 
 
@@ -30,9 +31,14 @@ def existing_boxes(project: Project) -> dict[str, list[tuple[int, list[float] | 
 
 def read_source(project: Project, source: str | os.PathLike, fmt: str,
                 images: str | os.PathLike | None = None) -> ImportBatch:
-    """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet)."""
+    """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet).
+
+    An image that will have exactly two persons and no pair gets its pair (class unset).
+    """
     with paused_gc():
-        return _read_source(project, source, fmt, images)
+        batch = _read_source(project, source, fmt, images)
+    add_auto_pairs(project, batch)
+    return batch
 
 
 def _read_source(project: Project, source: str | os.PathLike, fmt: str,

@@ -21,7 +21,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
-from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
+from contactlab.annotate.signature import NUM_REGIONS, UNSET_CLASS, Correspondence, PairAnnotation, topology_size
 from contactlab.io.formats.common import Checker, find_image, image_size, load_json
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
 
@@ -207,10 +207,10 @@ def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
 
 
 def classification_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_classification.json`` content: every pair with its ``contact_type``."""
+    """The ``interaction_contact_classification.json`` content: every pair with a chosen ``contact_type``."""
     out: dict[str, Any] = {}
     for item in snapshot.items:
-        pairs = snapshot.pairs.get(item.id, [])
+        pairs = [p for p in snapshot.pairs.get(item.id, []) if p.annotation.contact_class != UNSET_CLASS]
         if progress:
             progress(1)
         if not pairs:
