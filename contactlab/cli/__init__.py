@@ -18,6 +18,7 @@ from contactlab.errors import ContactLabError
 # Modules of this package that add commands, in the order `--help` lists them.
 COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app"]
 COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "pair")
+COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "relink")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -621,6 +621,19 @@ class Project:
         _check_status(status, ITEM_STATUSES, "status")
         return self._edit("item.status", "item", item_id, lambda s: _require(s, "item", item_id) | {"status": status})
 
+    def update_item(self, item_id: int, action: str = "item.update", **changes: Any) -> HistoryEntry:
+        """Change an item's ``image``, ``width`` or ``height`` (one history row)."""
+        unknown = set(changes) - {"image", "width", "height"}
+        if unknown:
+            raise ContactLabError(f"cannot change {sorted(unknown)} of an item")
+        return self._edit(action, "item", item_id, lambda s: _require(s, "item", item_id) | changes)
+
+    @contextlib.contextmanager
+    def edits(self) -> Iterator[None]:
+        """Group several edits into one transaction (all or nothing); each keeps its own history row."""
+        with self._tx(write=True):
+            yield
+
     def add_person(self, item_id: int, box: list[float] | None = None, keypoints: list | None = None,
                    layout: str | None = None, source: str | None = None, idx: int | None = None) -> Person:
         """Add a person to an image (``idx`` defaults to the next free id)."""
@@ -634,12 +647,12 @@ class Project:
             return _person(cur.execute("SELECT id, item_id, idx, box, keypoints, layout, source, extra "
                                        "FROM persons WHERE id = ?", (person_id,)).fetchone())
 
-    def update_person(self, person_id: int, **changes: Any) -> HistoryEntry:
+    def update_person(self, person_id: int, action: str = "person.update", **changes: Any) -> HistoryEntry:
         """Change a person's ``box``, ``keypoints``, ``layout`` or ``source``."""
         unknown = set(changes) - {"box", "keypoints", "layout", "source"}
         if unknown:
             raise ContactLabError(f"cannot change {sorted(unknown)} of a person")
-        return self._edit("person.update", "person", person_id,
+        return self._edit(action, "person", person_id,
                           lambda s: _require(s, "person", person_id) | changes)
 
     def add_pair(self, item_id: int, annotation: PairAnnotation, extra: dict | None = None) -> int:
