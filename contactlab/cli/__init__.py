@@ -19,6 +19,7 @@ from contactlab.errors import ContactLabError
 COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app"]
 COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "pair")
 COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "relink")
+COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "detect")
 
 
 def build_parser() -> argparse.ArgumentParser:
