@@ -13,9 +13,12 @@ while a person's box (annotated, or guessed from a face) is a good region.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 import threading
+from typing import Iterator
 
 import numpy as np
 
@@ -45,7 +48,6 @@ FACE_CONFIDENCE = 0.4
 
 def load_mediapipe():
     """The ``mediapipe`` module, or one clear error naming the missing package."""
-    os.environ.setdefault("GLOG_minloglevel", "2")  # mediapipe's C++ logging: warnings and worse only
     try:
         import mediapipe
         from mediapipe.python.solution_base import SolutionBase  # noqa: F401  (fails on a broken install)
@@ -68,10 +70,14 @@ class BlazePose:
         from mediapipe.python.solution_base import SolutionBase
 
         self._rect = NormalizedRect
-        self._pose = SolutionBase(graph_config=LANDMARKS_BY_ROI, outputs=["landmarks"],
-                                  side_inputs={"model_complexity": FULL_MODEL, "enable_segmentation": False})
-        self._faces = mp.solutions.face_detection.FaceDetection(model_selection=1,
-                                                                min_detection_confidence=FACE_CONFIDENCE)
+        with quiet_native_stderr():
+            self._pose = SolutionBase(graph_config=LANDMARKS_BY_ROI, outputs=["landmarks"],
+                                      side_inputs={"model_complexity": FULL_MODEL, "enable_segmentation": False})
+            self._faces = mp.solutions.face_detection.FaceDetection(model_selection=1,
+                                                                    min_detection_confidence=FACE_CONFIDENCE)
+            blank = np.zeros((64, 64, 3), np.uint8)  # the graphs log their set-up on the first frame
+            self._pose.process({"image": blank, "roi": NormalizedRect(x_center=0.5, y_center=0.5, width=1, height=1)})
+            self._faces.process(blank)
         self._lock = threading.Lock()
         self.name = f"mediapipe {mp.__version__} BlazePose full"
 
@@ -114,6 +120,28 @@ class BlazePose:
     def close(self) -> None:
         self._pose.close()
         self._faces.close()
+
+
+@contextlib.contextmanager
+def quiet_native_stderr() -> Iterator[None]:
+    """Silence what mediapipe's C++ and TensorFlow Lite print to stderr while its graphs start.
+
+    They log set-up notes (XNNPACK delegate, feedback tensors) straight to
+    file descriptor 2, past Python and past GLOG_minloglevel.
+    """
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no real stderr (an embedded interpreter): nothing to silence
+        yield
+        return
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 TILE = 256
