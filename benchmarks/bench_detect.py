@@ -13,7 +13,9 @@ For the three photos of ``../shared/fixtures/flickrci3d-signatures-sample``
 - PCK@0.1: share of the COCO-17 points OpenPose found (confidence > 0.1)
   that the detector puts within 0.1 of the person's box height, over the
   annotated persons (each matched to its OpenPose person by box overlap);
-- time per image (detector loaded once; its load time printed apart).
+- time per image (detector loaded once; its load time printed apart);
+- for scale: the same PCK of the sample's ViTPose keypoints (``vitpose/``,
+  a strong top-down detector) against OpenPose.
 
 Run: ``.venv/bin/python benchmarks/bench_detect.py`` (about 10 s).
 """
@@ -46,18 +48,19 @@ def main() -> int:
 
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())} ({os.cpu_count()} cores)")
     start = time.perf_counter()
-    model = BlazePose()
+    model = _Counted(BlazePose())
     print(f"detector: {model.name}, loaded in {time.perf_counter() - start:.2f} s")
     signatures = json.loads((SAMPLE / "interaction_contact_signature.json").read_text())
     totals = {key: 0 for key in ("annotated", "boxes", "in_box_annotated", "in_box_all", "found",
                                  "cover_annotated", "cover_all", "pck_hits", "pck_points", "pck_hits_found",
-                                 "pck_points_found")}
+                                 "pck_points_found", "vit_hits", "vit_points")}
     times_box, times_find = [], []
     for name, entry in signatures.items():
         image = load_rgb(SAMPLE / "images" / f"{name}.png")
         boxes = [b for b in entry["bbxes"]]
         annotated = sorted({p for pair in entry["ci_sign"] for p in pair["person_ids"]})
         reference = _openpose(SAMPLE / "keypoints" / f"{name}.json", box_of_keypoints)
+        vitpose = _openpose(SAMPLE / "vitpose" / f"{name}_keypoints.json", box_of_keypoints)
 
         start = time.perf_counter()
         in_box = {k: pose_in_box(model, image, box) for k, box in enumerate(boxes) if box is not None}
@@ -81,6 +84,10 @@ def main() -> int:
                 hits += _hits(np.array(in_box[person].coco17()), ref17, mask, PCK_RATIO * height)
             if person in cover:
                 hits_found += _hits(np.array(found[cover[person]].coco17()), ref17, mask, PCK_RATIO * height)
+            vit = _reference_for(boxes[person], vitpose, iou)
+            if vit is not None:
+                totals["vit_hits"] += _hits(body25_to_coco17(vit), ref17, mask, PCK_RATIO * height)
+            totals["vit_points"] += int(mask.sum())
         row = {
             "annotated": len(annotated), "boxes": len(in_box),
             "in_box_annotated": sum(in_box[p] is not None for p in annotated),
@@ -92,9 +99,34 @@ def main() -> int:
             totals[key] += value
         _print(name, image.shape, row, times_box[-1], times_find[-1])
     _print("all", None, totals, float(np.mean(times_box)), float(np.mean(times_find)), sum(times_box))
+    print(f"landmark model: {model.calls} runs, median {1000 * float(np.median(model.seconds)):.0f} ms per run; "
+          f"{model.calls / max(totals['boxes'] + totals['found'], 1):.1f} runs per person")
+    print(f"for scale, ViTPose against OpenPose on the annotated persons: PCK@{PCK_RATIO} "
+          f"{_ratio(totals['vit_hits'], totals['vit_points'])}")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     model.close()
     return 0
+
+
+class _Counted:
+    """The detector, counting and timing its landmark runs."""
+
+    def __init__(self, model) -> None:
+        self.model, self.name, self.calls, self.seconds = model, model.name, 0, []
+
+    def landmarks(self, *args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return self.model.landmarks(*args, **kwargs)
+        finally:
+            self.calls += 1
+            self.seconds.append(time.perf_counter() - start)
+
+    def faces(self, image):
+        return self.model.faces(image)
+
+    def close(self) -> None:
+        self.model.close()
 
 
 def _print(name, shape, row, seconds_box, seconds_find, total_box=None) -> None:

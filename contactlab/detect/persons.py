@@ -29,7 +29,7 @@ BOX_MARGIN = 0.1  # a person's box from its landmarks, widened by this fraction 
 # A body guessed from a face (its width fw, height fh): regions (side, centre below the face top) in face heights.
 # The landmark model's presence gate is fickle in crowds: several regions are tried, the likeliest first.
 FACE_REGIONS = [(8.0, 3.5), (5.0, 2.0), (10.0, 4.5), (12.0, 3.5), (7.0, 3.5), (9.0, 4.5), (6.0, 2.5), (12.0, 2.5)]
-NOSE_AT_FACE = 0.2  # the nose may lie this many face sizes outside the face box
+NOSE_AT_FACE = 0.35  # the nose may lie this many face sizes outside the face box
 
 
 class LandmarkModel(Protocol):
