@@ -180,12 +180,14 @@ def test_made_photo_of_two_persons_gets_found_and_paired(tmp_path, shared_dir, b
     canvas.paste(photo.crop((345, 55, 405, 335)), (220, 10))  # person 4
     canvas.save(tmp_path / "two.png")
     assert main(["import", str(tmp_path / "p"), str(tmp_path), "--format", "images"]) == 0
+    assert main(["detect", str(tmp_path / "p"), "--item", "two", "--layout", "coco17"]) == 0
     with Project.open(tmp_path / "p") as project:
         item = project.item_by_name("two")
-        result = detect_item(project, item, model=blazepose)
         persons = project.persons(item.id)
-        assert result.added == 2 and len(persons) == 2
+        assert len(persons) == 2 and all(p.layout == "coco17" and len(p.keypoints) == 17 for p in persons)
         centers = sorted((p.box[0] + p.box[2]) / 2 for p in persons)
         assert 40 < centers[0] < 115 and 220 < centers[1] < 280
-        assert result.pair_id is not None
-        assert project.pair(result.pair_id).annotation.contact_class == UNSET_CLASS
+        [pair] = project.pairs(item.id)
+        assert pair.annotation.contact_class == UNSET_CLASS
+        assert main(["detect", str(tmp_path / "p"), "--item", "two"]) == 0  # again: both kept, no second pair
+        assert len(project.persons(item.id)) == 2 and len(project.pairs(item.id)) == 1

@@ -46,3 +46,25 @@ def test_relink_refuses_a_missing_folder(tmp_path):
     with Project.create(tmp_path / "p") as project:
         with pytest.raises(ContactLabError, match="image folder not found"):
             relink_images(project, tmp_path / "none")
+
+
+def test_relink_is_all_or_nothing(tmp_path, monkeypatch):
+    (tmp_path / "new").mkdir()
+    for name in ("a", "b"):
+        Image.new("RGB", (8, 8)).save(tmp_path / "new" / f"{name}.png")
+    with Project.create(tmp_path / "p") as project:
+        for name in ("a", "b"):
+            project.add_item(name, image=f"gone/{name}.png")
+        real, calls = project.update_item, []
+
+        def failing_second(*args, **kwargs):
+            calls.append(args)
+            if len(calls) == 2:
+                raise ContactLabError("disk full")
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(project, "update_item", failing_second)
+        with pytest.raises(ContactLabError, match="disk full"):
+            relink_images(project, tmp_path / "new")
+        assert [i.image for i in project.items()] == ["gone/a.png", "gone/b.png"]
+        assert not [e for e in project.history(entity="item") if e.action == "item.relink"]

@@ -15,6 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--item", metavar="NAME", help="only this item (image)")
     parser.add_argument("--overwrite-detected", action="store_true",
                         help="detect again where keypoints were detected before (never imported or edited ones)")
+    parser.add_argument("--layout", choices=("body25", "coco17"), default="body25",
+                        help="keypoint layout to store (default body25)")
     parser.add_argument("--find-persons", action="store_true",
                         help="also look for persons without a box in photos that have boxes")
     parser.set_defaults(func=run_detect)
@@ -30,7 +32,8 @@ def run_detect(args: argparse.Namespace) -> int:
     with Project.open(args.project) as project:
         items = [item_named(project, args.item, "--item")] if args.item else None
         results = detect_project(project, items, overwrite_detected=args.overwrite_detected,
-                                 find=True if args.find_persons else None, progress=_print_result)
+                                 find=True if args.find_persons else None, layout=args.layout,
+                                 progress=_print_result)
     done = [r for r in results if r.skipped is None]
     print(f"detected keypoints in {sum(r.detected for r in done)} boxed person(s), added "
           f"{sum(r.added for r in done)} person(s), kept {sum(r.kept for r in done)}, made "

@@ -56,6 +56,10 @@ class DetectedPerson:
     def coco17(self) -> list[list[float]]:
         return [[round(float(v), 3) for v in row] for row in blazepose_to_coco17(self.points)]
 
+    def in_layout(self, layout: str) -> list[list[float]]:
+        """:meth:`body25` or :meth:`coco17` by layout name."""
+        return self.coco17() if layout == "coco17" else self.body25()
+
 
 def landmark_box(points: np.ndarray, margin: float = BOX_MARGIN, visible: float = VISIBLE) -> list[float]:
     """The box of the landmarks seen with confidence ``visible`` (all when too few), widened by ``margin``."""

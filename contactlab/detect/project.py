@@ -7,7 +7,7 @@ found in one transaction, each change a history row (undoable):
 - where the item has no boxes (or ``find_persons``), persons are looked for
   from their faces and added (``person.add``), skipping any that overlaps a
   person the item has;
-- keypoints are stored as BODY_25 with source ``"detected"``. Keypoints from
+- keypoints are stored as BODY_25 (or COCO-17) with source ``"detected"``. Keypoints from
   anywhere else (imported, or an annotator's) are never replaced; detected
   ones only with ``overwrite_detected``, and not once an annotator edited them;
 - an item left with exactly two persons and no pair gets its pair
@@ -25,13 +25,14 @@ import time
 from typing import Callable
 
 from contactlab.detect.persons import DetectedPerson, find_persons, pose_in_box
+from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import box_of_keypoints
 from contactlab.io.formats.matching import iou
 from contactlab.io.pairing import auto_pair
 from contactlab.io.store import Item, Person, Project
 
 SOURCE = "detected"
-LAYOUT = "body25"
+LAYOUTS = ("body25", "coco17")
 OVERLAP = 0.3  # a person found from a face that overlaps a known person this much is that person
 # History actions that are the detector's own (anything else that set keypoints was an annotator).
 DETECTOR_ACTIONS = {"person.add", "person.detect", "undo", "redo"}
@@ -60,12 +61,17 @@ def default_model():
 
 
 def detect_item(project: Project, item: Item, *, overwrite_detected: bool = False, find: bool | None = None,
-                model=None) -> ItemDetection:
+                layout: str = "body25", model=None) -> ItemDetection:
     """Detect the persons and keypoints of ``item``'s photo and store them (see the module docstring).
 
-    ``find`` None looks for new persons only when the item has no boxes.
+    ``find`` None looks for new persons only when the item has no boxes;
+    ``layout`` is ``"body25"`` or ``"coco17"``; ``model`` defaults to :func:`default_model`.
     """
     from contactlab.detect.images import load_rgb
+
+    if layout not in LAYOUTS:
+        raise ContactLabError(f"unknown keypoint layout {layout!r}; choose from {', '.join(LAYOUTS)}",
+                              field="--layout")
 
     start = time.perf_counter()
     path = project.image_path(item)
@@ -84,10 +90,11 @@ def detect_item(project: Project, item: Item, *, overwrite_detected: bool = Fals
     with project.edits():
         for person_id, found in in_boxes.items():
             if found is not None:
-                project.update_person(person_id, "person.detect", keypoints=found.body25(), layout=LAYOUT,
+                project.update_person(person_id, "person.detect", keypoints=found.in_layout(layout), layout=layout,
                                       source=SOURCE)
         for found in new:
-            project.add_person(item.id, box=found.box, keypoints=found.body25(), layout=LAYOUT, source=SOURCE)
+            project.add_person(item.id, box=found.box, keypoints=found.in_layout(layout), layout=layout,
+                               source=SOURCE)
         pair_id = auto_pair(project, item.id)
     detected = sum(found is not None for found in in_boxes.values())
     return ItemDetection(item.name, detected, len(new), kept, len(in_boxes) - detected, pair_id,
@@ -95,12 +102,13 @@ def detect_item(project: Project, item: Item, *, overwrite_detected: bool = Fals
 
 
 def detect_project(project: Project, items: list[Item] | None = None, *, overwrite_detected: bool = False,
-                   find: bool | None = None, model=None,
+                   find: bool | None = None, layout: str = "body25", model=None,
                    progress: Callable[[ItemDetection], None] | None = None) -> list[ItemDetection]:
     """:func:`detect_item` for each of ``items`` (default all), reporting each result to ``progress``."""
     results = []
     for item in project.items() if items is None else items:
-        result = detect_item(project, item, overwrite_detected=overwrite_detected, find=find, model=model)
+        result = detect_item(project, item, overwrite_detected=overwrite_detected, find=find, layout=layout,
+                             model=model)
         results.append(result)
         if progress:
             progress(result)
