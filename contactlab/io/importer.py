@@ -14,6 +14,7 @@ from contactlab.atomic import atomic_path
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import paused_gc
 from contactlab.io.formats.registry import ImportRequest, import_formats
+from contactlab.io.pairing import add_auto_pairs
 from contactlab.io.store import ImportBatch, Project
 
 
@@ -30,7 +31,10 @@ def existing_boxes(project: Project) -> dict[str, list[tuple[int, list[float] | 
 
 def read_source(project: Project, source: str | os.PathLike, fmt: str,
                 images: str | os.PathLike | None = None) -> ImportBatch:
-    """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet)."""
+    """Validate ``source`` in format ``fmt`` into an import batch (nothing written yet).
+
+    An image that will have exactly two persons and no pair gets its pair (class unset).
+    """
     formats = import_formats()
     if fmt not in formats:
         raise ContactLabError(f"unknown import format {fmt!r}; choose from {', '.join(formats)}", field="--format")
@@ -39,7 +43,9 @@ def read_source(project: Project, source: str | os.PathLike, fmt: str,
     request = ImportRequest(Path(source), None if images is None else Path(images), project.body_model,
                             lambda: existing_boxes(project))
     with paused_gc():
-        return formats[fmt].read(request)
+        batch = formats[fmt].read(request)
+    add_auto_pairs(project, batch)
+    return batch
 
 
 def copy_images(project: Project, batch: ImportBatch, progress: Callable[[int], None] | None = None) -> int:

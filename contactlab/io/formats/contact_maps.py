@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contactlab.annotate.signature import NUM_REGIONS
+from contactlab.annotate.signature import NUM_REGIONS, UNSET_CLASS
 from contactlab.atomic import atomic_path
 from contactlab.io.formats.common import sample_names
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
@@ -14,7 +14,7 @@ from contactlab.io.store import Snapshot
 
 
 def export_contact_maps(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
-    rows = list(sample_names(snapshot))
+    rows = [row for row in sample_names(snapshot) if row[2].annotation.contact_class != UNSET_CLASS]
     advance = progress("contact-maps", len(rows))
     maps = np.zeros((len(rows), NUM_REGIONS, NUM_REGIONS), dtype=bool)
     for k, (_, _, pair) in enumerate(rows):
@@ -38,5 +38,5 @@ def export_contact_maps(snapshot: Snapshot, out: Path, progress: Progress, optio
 register(ExportFormat(
     name="contact-maps", order=2, write=export_contact_maps,
     description="75 x 75 region contact maps of every pair, for training",
-    writes="`OUT/contact_maps.npz`: `maps` (N, 75, 75) bool, rows regions of `person_ids[0]`; `samples` (`<image>_<index>`), `person_ids` (N, 2), `contact_class` (N,)",
+    writes="`OUT/contact_maps.npz`: `maps` (N, 75, 75) bool, rows regions of `person_ids[0]`; `samples` (`<image>_<index>`), `person_ids` (N, 2), `contact_class` (N,); pairs whose class is unset are left out",
 ))

@@ -1,4 +1,4 @@
-"""FlickrCI3D classification files: ``ci_classif`` lists every pair with its ``contact_type`` (0, 1, 2).
+"""FlickrCI3D classification files: ``ci_classif`` lists every pair with a chosen ``contact_type`` (0, 1, 2).
 
 Items, boxes and licences are read and written as in signature files
 (:mod:`.flickrci3d`); a classification import sets only the pairs' contact class.
@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from contactlab.annotate.signature import PairAnnotation
+from contactlab.annotate.signature import UNSET_CLASS, PairAnnotation
 from contactlab.atomic import write_json_atomic
 from contactlab.io.formats.common import Checker, file_in
 from contactlab.io.formats.flickrci3d import CLASSIFICATION_FILE, item_head, person_ids, read_file
@@ -38,10 +38,10 @@ def _read_classification_pair(check: Checker, where: str, pair: Any, index: int,
 
 
 def classification_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_classification.json`` content: every pair with its ``contact_type``."""
+    """The ``interaction_contact_classification.json`` content: every pair with a chosen ``contact_type``."""
     out: dict[str, Any] = {}
     for item in snapshot.items:
-        pairs = snapshot.pairs.get(item.id, [])
+        pairs = [p for p in snapshot.pairs.get(item.id, []) if p.annotation.contact_class != UNSET_CLASS]
         if progress:
             progress(1)
         if not pairs:
