@@ -69,21 +69,31 @@ class _Bars:
 
 
 def run_import(args: argparse.Namespace) -> int:
+    from contactlab.annotate.signature import topology_size
     from contactlab.io.importer import copy_images, read_source
     from contactlab.io.store import Project
 
+    folder = Path(args.project)
     bars = _Bars()
-    is_new = not (Path(args.project) / DB_NAME).exists()
-    project = Project.open_or_create(args.project, body_model=args.body_model)
+    if (folder / DB_NAME).exists():
+        project, made = Project.open(folder), None
+        batch = _closing_on_error(project, lambda: read_source(project, args.source, args.format, args.images))
+    else:  # validate first: a bad source never leaves a new project behind
+        if topology_size(args.body_model) is None:
+            raise ContactLabError(f"unknown body model {args.body_model!r}", field="--body-model")
+        batch = read_source(None, args.source, args.format, args.images, body_model=args.body_model)
+        made = _missing_parents(folder)
+        project = Project.open_or_create(folder, body_model=args.body_model)
+        if project.history():  # another process created it meanwhile: it is not ours to remove
+            made = None
+    copied: list[Path] = []
     try:
-        batch = read_source(project, args.source, args.format, args.images)
         if args.copy_images:
-            copy_images(project, batch, bars("copy images", len(batch.items)))
+            copy_images(project, batch, bars("copy images", len(batch.items)), created=copied)
         stats = project.import_batch(batch, bars("import", len(batch.items)))
-    except ContactLabError:
-        project.close()
-        if is_new:
-            _remove_new_project(Path(args.project))
+    except BaseException:
+        bars.close()
+        _roll_back(project, copied, made)
         raise
     bars.close()
     project.close()
@@ -93,12 +103,46 @@ def run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-def _remove_new_project(folder: Path) -> None:
-    """Undo the creation of a project whose first import failed (only the files it made)."""
-    for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
-        (folder / name).unlink(missing_ok=True)
+def _closing_on_error(project, read: Callable):
+    try:
+        return read()
+    except BaseException:
+        project.close()
+        raise
+
+
+def _missing_parents(folder: Path) -> list[Path]:
+    """``folder`` and its parents that do not exist yet (what creating the project will make)."""
+    made = []
+    for path in (folder, *folder.parents):
+        if path.exists():
+            break
+        made.append(path)
+    return made
+
+
+def _roll_back(project, copied: list[Path], made: list[Path] | None) -> None:
+    """Undo what a failed import made: the images it copied, and a project it created, but only if
+    nothing else has written there since (no history row, no other process connected)."""
+    for path in copied:
+        path.unlink(missing_ok=True)
     with contextlib.suppress(OSError):
-        folder.rmdir()  # only when empty: it was made for this project
+        (project.folder / "images").rmdir()  # only when empty
+    if made is None:
+        project.close()
+        return
+    try:
+        untouched = not project.history()
+    except ContactLabError:
+        untouched = False
+    project.close()
+    folder = project.folder
+    if untouched and not (folder / f"{DB_NAME}-wal").exists():  # SQLite removes it when the last connection closes
+        for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
+            (folder / name).unlink(missing_ok=True)
+        for path in made:
+            with contextlib.suppress(OSError):
+                path.rmdir()  # only when empty: it was made for this project
 
 
 def _report_missing(missing: list[str]) -> None:

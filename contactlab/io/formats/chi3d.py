@@ -41,6 +41,7 @@ def _read_subject(path: Path, body_model: str) -> list[ItemIn]:
     subject = path.resolve().parent.name
     items = []
     for action, entry in check.obj(load_json(path)).items():
+        check.name(f"{subject}_{action}", action)
         entry = check.obj(entry, action)
         frames = {}
         for key in FRAME_KEYS:

@@ -12,8 +12,8 @@ import os
 from pathlib import Path
 
 from contactlab.body.keypoints import COCO17
-from contactlab.io.formats.common import Checker, find_image, load_json
-from contactlab.io.formats.matching import assign_ids
+from contactlab.io.formats.common import MAX_IMAGE_SIDE, Checker, find_image, image_in, load_json
+from contactlab.io.formats.matching import ExistingPerson, match_existing
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PersonIn
 
@@ -21,7 +21,7 @@ ANNOTATION_KEYS = ("image_id", "keypoints", "bbox")
 
 
 def read_coco(source: str | os.PathLike, images: str | os.PathLike | None = None,
-              existing: dict[str, list[tuple[int, list[float] | None]]] | None = None) -> ImportBatch:
+              existing: dict[str, list[ExistingPerson]] | None = None) -> ImportBatch:
     """Validate a COCO keypoints file into an import (images looked up in ``images``)."""
     source = Path(source)
     check = Checker(source)
@@ -30,22 +30,26 @@ def read_coco(source: str | os.PathLike, images: str | os.PathLike | None = None
         if key not in data:
             check.fail("missing field", field=key)
     items: dict[int, ItemIn] = {}
+    stems: dict[str, str] = {}
     batch = ImportBatch(source=str(source), format="coco")
     for k, image in enumerate(check.list(data["images"], field="images")):
         entry = f"images[{k}]"
         image = check.obj(image, entry)
         image_id = check.int(image.get("id"), entry, "id")
-        file_name = image.get("file_name")
-        if not isinstance(file_name, str) or not file_name:
-            check.fail("must be a non-empty string", entry, "file_name")
+        file_name = check.name(image.get("file_name"), entry, "file_name")
         if image_id in items:
             check.fail(f"image id {image_id} appears twice", entry, "id")
-        width = check.int(image["width"], entry, "width", 1) if "width" in image else None
-        height = check.int(image["height"], entry, "height", 1) if "height" in image else None
+        width = check.int(image["width"], entry, "width", 1, MAX_IMAGE_SIDE) if "width" in image else None
+        height = check.int(image["height"], entry, "height", 1, MAX_IMAGE_SIDE) if "height" in image else None
         item = ItemIn(name=Path(file_name).stem, width=width, height=height)
-        path = (Path(images) / file_name) if images else None
-        if path is None or not path.is_file():
-            path = find_image(Path(images), item.name) if images else None
+        if item.name in stems:
+            check.fail(f"two images are named {item.name!r} ({stems[item.name]} and {entry}); an item name "
+                       "must be unique", entry, "file_name")
+        stems[item.name] = entry
+        folder = Path(images) if images else None
+        path = image_in(check, folder, file_name, entry, "file_name")
+        if path is None and folder is not None:
+            path = find_image(folder, item.name)
         if path is None:
             batch.missing_images.append(item.name)
         else:
@@ -54,7 +58,7 @@ def read_coco(source: str | os.PathLike, images: str | os.PathLike | None = None
     for k, annotation in enumerate(check.list(data["annotations"], field="annotations")):
         _read_annotation(check, f"annotations[{k}]", annotation, items)
     for item in items.values():
-        assign_ids(item.persons, (existing or {}).get(item.name, []))
+        match_existing(item.persons, (existing or {}).get(item.name, []))
     batch.items = list(items.values())
     return batch
 
@@ -80,7 +84,7 @@ def _read_annotation(check: Checker, entry: str, annotation: object, items: dict
 
 
 def _read(request: ImportRequest) -> ImportBatch:
-    return read_coco(request.source, request.images, request.existing_boxes())
+    return read_coco(request.source, request.images, request.existing_persons())
 
 
 register(ImportFormat(

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import hashlib
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
@@ -16,6 +18,11 @@ if TYPE_CHECKING:
     from contactlab.io.store import Item, Pair, Snapshot
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff")
+MAX_NAME_BYTES = 255  # an item name longer than this cannot be a file name anywhere
+MAX_IMAGE_SIDE = 100_000  # pixels; a larger width or height in a label file is an error
+MAX_IMAGE_PIXELS = 178_956_970  # what Pillow opens without a decompression-bomb error
+FILE_NAME_BYTES = 120  # the longest file name export and --copy-images build from an item name
+_UNSAFE = re.compile(r"[^\w.\- ()+,=@]", re.UNICODE)
 
 
 def load_json(path: str | os.PathLike) -> Any:
@@ -28,13 +35,27 @@ def load_json(path: str | os.PathLike) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ContactLabError(f"cannot read the file ({exc})", file=path) from None
     try:
-        return json.loads(text, parse_constant=_refuse_constant)
+        return json.loads(text, parse_constant=_refuse_constant, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise ContactLabError(
             f"not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno}; truncated?)", file=path
         ) from None
     except ValueError as exc:
         raise ContactLabError(str(exc), file=path) from None
+    except RecursionError:
+        raise ContactLabError("the JSON is nested too deeply to read", file=path) from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """An object's dict; a key that appears twice is an error (``json`` would keep only the last)."""
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise ValueError(f"the key {key!r} appears twice in one object (only one can be kept)")
+            seen.add(key)
+    return out
 
 
 def _refuse_constant(name: str) -> Any:
@@ -71,6 +92,17 @@ class Checker:
                 self.fail(f"must be an integer, got {value!r}", entry, field)
         if (low is not None and value < low) or (high is not None and value > high):
             self.fail(f"{value} is out of range {low}..{high}", entry, field)
+        return value
+
+    def name(self, value: Any, entry: Any = None, field: str | None = None) -> str:
+        """An image or item name: a non-empty string, at most 255 bytes, no NUL or control characters."""
+        if not isinstance(value, str) or not value:
+            self.fail("must be a non-empty string", entry, field)
+        size = len(value.encode("utf-8", "surrogatepass"))
+        if size > MAX_NAME_BYTES:
+            self.fail(f"the name is {size} bytes long; at most {MAX_NAME_BYTES}", entry, field)
+        if any(ord(c) < 32 or ord(c) == 127 for c in value):
+            self.fail("the name holds a NUL or control character", entry, field)
         return value
 
     def number(self, value: Any, entry: Any = None, field: str | None = None) -> float:
@@ -114,23 +146,107 @@ def box_of_keypoints(points: list[list[float]]) -> list[float] | None:
 
 
 def image_size(path: Path) -> tuple[int | None, int | None]:
-    """(width, height) from the image header, or (None, None) when it cannot be read."""
+    """(width, height) from the image header, or (None, None) when it cannot be read.
+
+    An image too large to open safely (a decompression bomb) is refused.
+    """
     try:
         from PIL import Image
-
-        with Image.open(path) as image:
-            return image.size
-    except (OSError, ValueError, ImportError):
+    except ImportError:
         return None, None
+    try:
+        with Image.open(path) as image:
+            width, height = image.size
+    except Image.DecompressionBombError:
+        raise ContactLabError(f"the image is larger than {MAX_IMAGE_PIXELS} pixels; refusing to read it",
+                              file=path) from None
+    except (OSError, ValueError, SyntaxError):
+        return None, None
+    if width * height > MAX_IMAGE_PIXELS:
+        raise ContactLabError(f"the image is {width} x {height} pixels, more than the {MAX_IMAGE_PIXELS} "
+                              "ContactLab reads", file=path)
+    return width, height
 
 
 def find_image(folder: Path, stem: str) -> Path | None:
-    """The image called ``stem`` with any usual suffix in ``folder``."""
+    """The image called ``stem`` with any usual suffix in ``folder`` (never one outside it)."""
+    if not stem or os.sep in stem or (os.altsep and os.altsep in stem) or stem in (".", "..") or "\0" in stem:
+        return None
     for suffix in IMAGE_SUFFIXES:
         candidate = folder / f"{stem}{suffix}"
-        if candidate.is_file():
-            return candidate
+        try:
+            if candidate.is_file() and is_inside(candidate, folder):
+                return candidate
+        except (OSError, ValueError):  # a name too long for the file system
+            return None
     return None
+
+
+def find_named_image(check: "Checker", folder: Path, stem: str, entry: Any, field: str | None) -> Path | None:
+    """:func:`find_image` for a name read from a file: a name that is a path is refused."""
+    if Path(stem).name != stem or stem in (".", ".."):
+        check.fail(f"the image name {stem!r} is a path; it must be a plain file name", entry, field)
+    return find_image(folder, stem)
+
+
+def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
+    """True when ``path`` (symbolic links followed) lies inside ``folder``."""
+    try:
+        return Path(path).resolve().is_relative_to(Path(folder).resolve())
+    except (OSError, ValueError, RuntimeError):
+        return False
+
+
+def image_in(check: "Checker", folder: Path | None, relative: str, entry: Any, field: str | None) -> Path | None:
+    """The image ``folder/relative`` if it exists; refuses a name that leads outside ``folder``."""
+    parts = Path(relative).parts
+    if Path(relative).is_absolute() or ".." in parts or "\0" in relative:
+        check.fail(f"image path {relative!r} leads outside the image folder", entry, field)
+    if folder is None:
+        return None
+    candidate = folder / relative
+    try:
+        if not candidate.is_file():
+            return None
+    except (OSError, ValueError):
+        return None
+    if not is_inside(candidate, folder):
+        check.fail(f"image {relative!r} is a link to a file outside the image folder {str(folder)!r}", entry, field)
+    return candidate
+
+
+def safe_file_name(name: str) -> str:
+    """A file name made from an item name: no separators or odd characters, not hidden, at most
+    ``FILE_NAME_BYTES``; a name that had to change gets a short hash of the original (so two
+    names never meet). The original name stays in the label files."""
+    safe = _UNSAFE.sub("_", name).strip(" .")
+    if safe != name or not safe or len(safe.encode("utf-8")) > FILE_NAME_BYTES:
+        digest = hashlib.sha1(name.encode("utf-8", "surrogatepass")).hexdigest()[:10]
+        head = safe.encode("utf-8")[: FILE_NAME_BYTES - 11].decode("utf-8", "ignore").strip(" .")
+        safe = f"{head}-{digest}" if head else digest
+    return safe
+
+
+def unique_file_names(names: Iterable[str]) -> dict[str, str]:
+    """:func:`safe_file_name` of each name, made unique (case-insensitively) in sorted order."""
+    out: dict[str, str] = {}
+    taken: set[str] = set()
+    for name in sorted(set(names)):
+        safe = base = safe_file_name(name)
+        k = 1
+        while safe.casefold() in taken:
+            k += 1
+            safe = f"{base}-{k}"
+        taken.add(safe.casefold())
+        out[name] = safe
+    return out
+
+
+def inside(folder: Path, path: Path) -> Path:
+    """``path``, after checking that it stays inside ``folder`` (raises otherwise)."""
+    if not os.path.abspath(path).startswith(os.path.abspath(folder) + os.sep):
+        raise ContactLabError(f"refusing to write outside {folder}", file=path)
+    return path
 
 
 def list_images(folder: Path) -> list[Path]:

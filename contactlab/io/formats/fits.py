@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from contactlab.atomic import write_text_atomic
-from contactlab.io.formats.common import sample_names
+from contactlab.io.formats.common import inside, sample_names, unique_file_names
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
 from contactlab.io.store import Fit, Pair, Snapshot, current_fit
 
@@ -22,13 +22,14 @@ def export_fits(snapshot: Snapshot, out: Path, progress: Progress, options: Expo
     rows = list(sample_names(snapshot))
     advance = progress("fits", len(rows))
     written, index = [], []
+    folders = unique_file_names(item.name for item in snapshot.items)
     for name, item, pair in rows:
         advance(1)
         fit = current_fit(snapshot.fits.get(pair.id, []))
         if fit is None:
             continue
         a, b = pair.annotation.person_a, pair.annotation.person_b
-        path = out / "fits" / item.name / f"pair_{a}_{b}.npz"
+        path = inside(out, out / "fits" / folders[item.name] / f"pair_{a}_{b}.npz")
         fit_params(fit, pair).save_npz(path)
         written.append(path)
         index.append({"sample": name, "image": item.name, "person_ids": [a, b], "fit_id": fit.id,
@@ -42,5 +43,5 @@ def export_fits(snapshot: Snapshot, out: Path, progress: Progress, options: Expo
 register(ExportFormat(
     name="fits", order=4, write=export_fits,
     description="body parameters of each pair's current fit",
-    writes="`OUT/fits/<image>/pair_<a>_<b>.npz` (BodyParams of a then b: the latest accepted fit, else the latest) and `OUT/fits/fits.jsonl`",
+    writes="`OUT/fits/<image>/pair_<a>_<b>.npz` (BodyParams of a then b: the latest accepted fit, else the latest) and `OUT/fits/fits.jsonl` (the image's name as imported, and the `file` written)",
 ))

@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterable
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
 from contactlab.atomic import write_json_atomic
-from contactlab.io.formats.common import Checker, file_in, find_image, image_size, load_json
+from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, load_json
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
 
@@ -52,8 +52,9 @@ def read_file(path: Path, body_model: str, images: str | os.PathLike | None, lis
     image_dir = Path(images) if images else path.parent / "images"
     batch = ImportBatch(source=str(path), format=fmt)
     for name, entry in data.items():
+        check.name(name, name)
         item = _read_item(check, name, entry, list_key, body_model, read_pair)
-        image = find_image(image_dir, name)
+        image = find_named_image(check, image_dir, name, name, None)
         if image is None:
             batch.missing_images.append(name)
             item.image = os.path.abspath(image_dir / f"{name}.png")
@@ -80,10 +81,16 @@ def _read_item(check: Checker, name: str, entry: Any, list_key: str, body_model:
         extra["keys"] = unknown
     if list_key not in entry:
         check.fail("missing field", name, list_key)
-    pairs = []
+    pairs: list[PairIn] = []
+    listed: dict[frozenset, int] = {}
     for k, pair in enumerate(check.list(entry[list_key], name, list_key)):
         where = f"{name} {list_key}[{k}]"
         pairs.append(read_pair(check, where, pair, k, len(boxes), body_model))
+        persons_of = frozenset((pairs[-1].annotation.person_a, pairs[-1].annotation.person_b))
+        if persons_of in listed:
+            check.fail(f"persons {sorted(persons_of)} are already a pair in {list_key}[{listed[persons_of]}]; "
+                       "list each pair once", where, "person_ids")
+        listed[persons_of] = k
     status = "annotated" if list_key == "ci_sign" and pairs else None
     return ItemIn(name=name, status=status, extra=extra, persons=persons, pairs=pairs)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from contactlab.body.keypoints import BODY25
 from contactlab.io.formats.common import Checker, box_of_keypoints, load_json
 from contactlab.io.formats.images import add_image_folder
-from contactlab.io.formats.matching import assign_ids
+from contactlab.io.formats.matching import ExistingPerson, match_existing
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PersonIn
 
@@ -27,7 +27,7 @@ def image_name(path: Path) -> str:
 
 
 def read_openpose(source: str | os.PathLike, images: str | os.PathLike | None = None,
-                  existing: dict[str, list[tuple[int, list[float] | None]]] | None = None) -> ImportBatch:
+                  existing: dict[str, list[ExistingPerson]] | None = None) -> ImportBatch:
     """Validate a folder of OpenPose files (or one file) into an import.
 
     ``existing`` maps an image name to (person id, box) of persons the project
@@ -41,10 +41,14 @@ def read_openpose(source: str | os.PathLike, images: str | os.PathLike | None = 
     else:
         Checker(source).fail("keypoint folder or file not found")
     batch = ImportBatch(source=str(source), format="openpose")
+    seen: dict[str, Path] = {}
     for path in files:
         name = image_name(path)
+        if name in seen:
+            Checker(path).fail(f"a second keypoint file for image {name!r} (the first is {seen[name].name})")
+        seen[name] = path
         persons = read_people(path)
-        assign_ids(persons, (existing or {}).get(name, []))
+        match_existing(persons, (existing or {}).get(name, []))
         batch.items.append(ItemIn(name=name, persons=persons))
     add_image_folder(batch, images)
     return batch
@@ -70,7 +74,7 @@ def read_people(path: Path) -> list[PersonIn]:
 
 
 def _read(request: ImportRequest) -> ImportBatch:
-    return read_openpose(request.source, request.images, request.existing_boxes())
+    return read_openpose(request.source, request.images, request.existing_persons())
 
 
 register(ImportFormat(

@@ -26,12 +26,13 @@ Progress = Callable[[str, int], Callable[[int], None]]  # (label, total) -> adva
 @dataclasses.dataclass(frozen=True)
 class ImportRequest:
     """What an importer is given: the source, the ``--images`` folder, the project's body model, and
-    (for keypoint formats) a function returning the persons the project has, per image name."""
+    (for keypoint formats) a function returning (id, box, keypoints) of the persons the project
+    has, per image name."""
 
     source: Path
     images: Path | None
     body_model: str
-    existing_boxes: Callable[[], dict[str, list[tuple[int, list[float] | None]]]] = dict
+    existing_persons: Callable[[], dict[str, list[tuple[int, list[float] | None, list | None]]]] = dict
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import sqlite3
 import time
+from pathlib import Path
 
 from contactlab.io.store.records import ItemIn, PairIn, PersonIn, dumps, loads
 from contactlab.io.store.rows import PAIR_COLUMNS, read_pairs, store_pair
 
 
-def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None:
+def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int], folder: Path) -> None:
+    """Insert ``item`` or merge it into the item of the same name (an image that is there is kept
+    when the import's image is not: a re-import never points an item at a missing file)."""
     now = time.time()
-    row = cur.execute("SELECT id, extra FROM items WHERE name = ?", (item.name,)).fetchone()
+    row = cur.execute("SELECT id, extra, image FROM items WHERE name = ?", (item.name,)).fetchone()
     if row is None:
         cur.execute(
             "INSERT INTO items (name, image, width, height, status, extra, created, updated) VALUES (?,?,?,?,?,?,?,?)",
@@ -25,11 +28,13 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None
         stats["items"] += 1
     else:
         item_id = row[0]
+        image = item.image if _better_image(folder, row[2], item.image) else row[2]
         cur.execute(
             "UPDATE items SET image = COALESCE(?, image), width = COALESCE(?, width), height = COALESCE(?, height),"
             " status = CASE WHEN status = 'todo' THEN COALESCE(?, status) ELSE status END, extra = ?, updated = ?"
             " WHERE id = ?",
-            (item.image, item.width, item.height, item.status, dumps(loads(row[1]) | item.extra), now, item_id),
+            (image, item.width if image == item.image else None, item.height if image == item.image else None,
+             item.status, dumps(loads(row[1]) | item.extra), now, item_id),
         )
     for person in item.persons:
         _merge_person(cur, item_id, person)
@@ -37,6 +42,15 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None
     for pair in item.pairs:
         _merge_pair(cur, item_id, pair)
         stats["pairs"] += 1
+
+
+def _better_image(folder: Path, old: str | None, new: str | None) -> bool:
+    """Take the import's image unless it is missing while the item's current one is on disk."""
+    if new is None:
+        return False
+    if old is None or old == new:
+        return True
+    return (folder / new).is_file() or not (folder / old).is_file()
 
 
 def _merge_person(cur: sqlite3.Cursor, item_id: int, person: PersonIn) -> None:

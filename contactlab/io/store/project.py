@@ -39,7 +39,10 @@ from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import paused_gc
 from contactlab.io.store import history
 from contactlab.io.store.batches import merge_item
-from contactlab.io.store.connection import Database, Rows, connect
+from contactlab.atomic import os_errors
+from contactlab.io.store.connection import (
+    Database, Rows, backup, connect, database_error, full_check, quick_check, writable,
+)
 from contactlab.io.store.records import (
     FIT_KINDS, ITEM_STATUSES, REVIEW_STATUSES, Fit, HistoryEntry, ImportBatch, Item, Pair, Person, Review,
     Snapshot, current_fit, dumps,
@@ -47,17 +50,18 @@ from contactlab.io.store.records import (
 from contactlab.io.store.rows import (
     ITEM_COLUMNS, PERSON_COLUMNS, fit_record, item_record, person_record, read_pairs,
 )
-from contactlab.io.store.schema import DB_NAME, migrate
+from contactlab.io.store.schema import DB_NAME, check_version, migrate
 
 
 
 class Project:
     """An open project. Use :meth:`create` or :meth:`open`; close it (or use ``with``)."""
 
-    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str) -> None:
+    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str, *, read_only: bool = False) -> None:
         self.folder = folder
         self.actor = actor
-        self._db = Database(connection)
+        self.read_only = read_only
+        self._db = Database(connection, folder / DB_NAME, read_only=read_only)
         self.body_model = self._meta("body_model")
 
     # ------------------------------------------------------------ opening
@@ -66,28 +70,58 @@ class Project:
     def create(cls, folder: str | os.PathLike, body_model: str = "anny", *, actor: str | None = None) -> "Project":
         """Make a new project in ``folder`` (created if needed) for ``body_model``."""
         folder = Path(folder)
-        if (folder / DB_NAME).exists():
+        path = folder / DB_NAME
+        if path.exists():
             raise ContactLabError("a project already exists here", file=folder)
         if topology_size(body_model) is None:
             raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
-        folder.mkdir(parents=True, exist_ok=True)
-        connection = connect(folder / DB_NAME)
-        migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
+        with os_errors(folder):
+            folder.mkdir(parents=True, exist_ok=True)
+        try:
+            connection = connect(path)
+        except sqlite3.Error as exc:
+            raise database_error(path, exc) from None
+        try:
+            migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
+        except BaseException as exc:
+            connection.close()
+            for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):  # made just now, by this call
+                (folder / name).unlink(missing_ok=True)
+            if isinstance(exc, sqlite3.Error):
+                raise database_error(path, exc) from None
+            raise
         return cls(folder, connection, actor or _default_actor())
 
     @classmethod
-    def open(cls, folder: str | os.PathLike, *, actor: str | None = None) -> "Project":
-        """Open an existing project, upgrading an older schema; refuse a newer one."""
+    def open(cls, folder: str | os.PathLike, *, actor: str | None = None, check: bool = True) -> "Project":
+        """Open an existing project, upgrading an older schema; refuse a newer one or a damaged one.
+
+        A project whose folder or database cannot be written opens read-only
+        (reads work, edits raise). ``check`` runs SQLite's quick check within
+        a bounded time (:data:`~.connection.QUICK_CHECK_BUDGET_S`); ``contactlab
+        check`` opens with ``check=False`` and runs the full one.
+        """
         folder = Path(folder)
         path = folder / DB_NAME
         if not path.is_file():
             raise ContactLabError(f"not a ContactLab project (no {DB_NAME})", file=folder)
+        read_only = not writable(path)
+        connection = None
         try:
-            connection = connect(path)
-            migrate(connection, folder)
-        except sqlite3.DatabaseError as exc:
-            raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
-        return cls(folder, connection, actor or _default_actor())
+            connection = connect(path, read_only=read_only)
+            if check:
+                quick_check(connection, path)
+            if read_only:
+                check_version(connection, folder)
+            else:
+                migrate(connection, folder)
+            return cls(folder, connection, actor or _default_actor(), read_only=read_only)
+        except BaseException as exc:
+            if connection is not None:
+                connection.close()
+            if isinstance(exc, sqlite3.Error):
+                raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
+            raise
 
     @classmethod
     def open_or_create(cls, folder: str | os.PathLike, body_model: str = "anny", **kwargs: Any) -> "Project":
@@ -302,6 +336,41 @@ class Project:
         change = history.restoring(entry, expected, target, force)
         return self._edit(action, entry.entity, entry.entity_id, change, ref=entry.id)
 
+    # ------------------------------------------------------------ integrity
+
+    def check(self) -> list[str]:
+        """The full check of ``contactlab check``: SQLite's integrity and foreign-key checks, then every
+        stored value read back (JSON, annotations, fit parameters). Returns the problems found."""
+        with self._db.whole() as connection:
+            problems = full_check(connection)
+        if problems:
+            return problems
+        try:
+            snapshot = self.snapshot()
+            self.history()
+            for fits in snapshot.fits.values():
+                for fit in fits:
+                    _check_params(fit.params)
+            self.all_fits("reference")
+        except ContactLabError as exc:
+            problems.append(exc.message)
+        return problems
+
+    def backup(self, target: str | os.PathLike) -> None:
+        """Write a consistent copy of the database to ``target`` (a new file) with SQLite's online backup."""
+        from contactlab.atomic import atomic_path
+
+        target = Path(target)
+        if target.exists():
+            raise ContactLabError("already exists; choose a new file for the backup", file=target)
+        with atomic_path(target) as tmp, self._db.whole() as connection:
+            backup(connection, tmp)
+            connection = connect(tmp, read_only=True)  # the copy must read back sound before it is renamed
+            try:
+                quick_check(connection, target, budget_s=None)
+            finally:
+                connection.close()
+
     # ------------------------------------------------------------ edits
 
     def add_item(self, name: str, image: str | None = None, width: int | None = None,
@@ -435,9 +504,15 @@ class Project:
             if item.image is not None and os.path.isabs(item.image):
                 item.image = self.relative_path(item.image)
         stats = {"items": 0, "persons": 0, "pairs": 0}
+        with self._db.errors():  # a bulk write goes only into a database that passes the whole quick check
+            quick_check(self._db.connection, self.db_path, budget_s=None)
         with paused_gc(), self._tx(write=True) as cur:
             for item in batch.items:
-                merge_item(cur, item, stats)
+                try:
+                    merge_item(cur, item, stats, self.folder)
+                except (OverflowError, RecursionError, ValueError) as exc:
+                    raise ContactLabError(f"cannot store this entry ({exc})", file=batch.source,
+                                          entry=item.name) from None
                 if progress:
                     progress(1)
             self._log(cur, "import", "project", None, None,

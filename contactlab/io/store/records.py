@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from contactlab.annotate.signature import PairAnnotation
+from contactlab.errors import ContactLabError
 
 ITEM_STATUSES = ("todo", "in_progress", "annotated", "reviewed", "rejected", "skipped")
 REVIEW_STATUSES = ("unreviewed", "accepted", "needs_changes", "rejected")
@@ -25,7 +26,12 @@ def dumps(value: Any) -> str | None:
 
 
 def loads(text: str | None) -> Any:
-    return None if text is None else json.loads(text)
+    """A column's JSON; a value that does not parse means a damaged database page."""
+    try:
+        return None if text is None else json.loads(text)
+    except (ValueError, TypeError, RecursionError) as exc:
+        raise ContactLabError(f"the project database holds a damaged value ({exc}); "
+                              "run `contactlab check` on the project") from None
 
 
 @dataclasses.dataclass(frozen=True)

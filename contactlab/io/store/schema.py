@@ -67,10 +67,21 @@ def schema_version(connection: sqlite3.Connection) -> int:
     return int(connection.execute("PRAGMA user_version").fetchone()[0])
 
 
+def check_version(connection: sqlite3.Connection, folder: Path) -> None:
+    """For a read-only project: refuse a schema this ContactLab does not read as it is."""
+    version = schema_version(connection)
+    if version != SCHEMA_VERSION:
+        raise ContactLabError(f"the read-only project has schema {version}; this ContactLab reads schema "
+                              f"{SCHEMA_VERSION} and cannot upgrade a project it may not write", file=folder)
+
+
 def migrate(connection: sqlite3.Connection, folder: Path, initial_meta: dict | None = None,
             target: int = SCHEMA_VERSION) -> None:
     """Bring the schema up to ``target`` (each step in its own transaction)."""
     version = schema_version(connection)
+    if version < 0:
+        raise ContactLabError(f"the database has schema version {version}, which no ContactLab writes; "
+                              "it is damaged or not a ContactLab project", file=folder)
     if version > SCHEMA_VERSION:
         raise ContactLabError(
             f"the project was written by a newer ContactLab (schema {version}, this one reads up to "
@@ -92,5 +103,6 @@ def migrate(connection: sqlite3.Connection, folder: Path, initial_meta: dict | N
             connection.execute(f"PRAGMA user_version = {step}")
             connection.execute("COMMIT")
         except BaseException:
-            connection.execute("ROLLBACK")
+            if connection.in_transaction:
+                connection.execute("ROLLBACK")
             raise
