@@ -341,12 +341,11 @@ def test_contact_regions_json_missing_block_and_bad_file(tmp_path):
         RegionScheme.from_contact_regions_json(tmp_path / "absent.json", faces=OCTA_FACES)
 
 
-def test_vertex_pickle_loader_majority_vote(tmp_path):
-    path = tmp_path / "regions.pkl"
+def test_vertex_map_loader_majority_vote(tmp_path):
+    path = tmp_path / "regions.npz"
     # +x vertex 0 and the top vertex 2 are region 17, the rest 27.
-    with open(path, "wb") as fh:
-        pickle.dump({17: [0, 2], 27: np.array([1, 3, 4, 5])}, fh)
-    scheme = RegionScheme.from_vertex_pickle(path, OCTA_FACES, vertices=OCTA_VERTICES)
+    np.savez(path, **{"17": np.array([0, 2]), "27": np.array([1, 3, 4, 5])})
+    scheme = RegionScheme.from_vertex_map(path, OCTA_FACES, vertices=OCTA_VERTICES)
     assert scheme.vertex_region.tolist() == [17, 27, 17, 27, 27, 27]
     # Faces with two region-17 vertices ({0, 2, 4}, {0, 5, 2}) are 17; the others are 27.
     assert scheme.face_region.tolist() == [17, 27, 27, 17, 27, 27, 27, 27]
@@ -362,31 +361,41 @@ def test_vertex_pickle_loader_majority_vote(tmp_path):
         ("not a mapping", "must map region ids"),
     ],
 )
-def test_vertex_pickle_errors_name_the_file(tmp_path, mapping, message):
-    path = tmp_path / "bad.pkl"
-    with open(path, "wb") as fh:
-        pickle.dump(mapping, fh)
+def test_vertex_map_errors_name_the_file(tmp_path, mapping, message):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(mapping))
     with pytest.raises(ContactLabError, match=message) as info:
-        RegionScheme.from_vertex_pickle(path, OCTA_FACES)
+        RegionScheme.from_vertex_map(path, OCTA_FACES)
     assert info.value.file == str(path)
 
 
-def test_vertex_pickle_unlisted_vertices_take_their_faces_region(tmp_path):
-    path = tmp_path / "partial.pkl"
-    with open(path, "wb") as fh:
-        pickle.dump({"5": [0, 2, 3], 9: [1]}, fh)  # vertices 4 and 5 unlisted
-    scheme = RegionScheme.from_vertex_pickle(path, OCTA_FACES)
+def test_vertex_map_unlisted_vertices_take_their_faces_region(tmp_path):
+    path = tmp_path / "partial.json"
+    path.write_text(json.dumps({"5": [0, 2, 3], "9": [1]}))  # vertices 4 and 5 unlisted
+    scheme = RegionScheme.from_vertex_map(path, OCTA_FACES)
     assert scheme.vertex_region[:4].tolist() == [5, 9, 5, 5]
     assert scheme.face_region[:4].tolist() == [5, 5, 5, 5]  # faces around vertex 0
     assert scheme.vertex_region[4] == 5 and scheme.vertex_region[5] == 5
     assert any("in no region" in note for note in scheme.notes)
 
 
-def test_vertex_pickle_not_a_pickle(tmp_path):
-    path = tmp_path / "garbage.pkl"
-    path.write_bytes(b"\x00\x01 definitely not a pickle")
-    with pytest.raises(ContactLabError, match="not a readable pickle"):
-        RegionScheme.from_vertex_pickle(path, OCTA_FACES)
+def test_vertex_map_pickle_is_never_unpickled(tmp_path):
+    marker = tmp_path / "ran"
+
+    class Exploit:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    path = tmp_path / "regions.pkl"
+    with open(path, "wb") as fh:
+        pickle.dump({17: [0, 2], "x": Exploit()}, fh)
+    with pytest.raises(ContactLabError, match="pickle files are not read") as info:
+        RegionScheme.from_vertex_map(path, OCTA_FACES)
+    assert info.value.file == str(path) and not marker.exists()
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"\x00\x01 definitely not an npz")
+    with pytest.raises(ContactLabError, match="not a readable .npz"):
+        RegionScheme.from_vertex_map(garbage, OCTA_FACES)
 
 
 # -- real data -------------------------------------------------------------------

@@ -10,7 +10,7 @@ maps differ per topology. ``load_region_scheme("anny")`` reads the committed
 table ``contactlab/resources/regions_anny.npz`` (made by
 ``contactlab.annotate.build_regions``); SMPL-X users load the dataset's
 official map with :meth:`RegionScheme.from_contact_regions_json` or
-:meth:`RegionScheme.from_vertex_pickle`.
+:meth:`RegionScheme.from_vertex_map` (JSON or npz: pickles are never read).
 
 Reading of the region ids (``docs/regions-ci3d75.csv`` of the shared notes,
 ambiguous readings resolved as documented in ``docs/regions.md``):
@@ -44,7 +44,6 @@ import functools
 import io
 import json
 import os
-import pickle
 import zipfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -506,7 +505,7 @@ class RegionScheme:
         return cls(topology, face_region, vertex_region, face_mirror, vertex_mirror, source=path, notes=notes)
 
     @classmethod
-    def from_vertex_pickle(
+    def from_vertex_map(
         cls,
         path: str | os.PathLike,
         faces: np.ndarray,
@@ -514,15 +513,14 @@ class RegionScheme:
         topology: str = "smplx",
         vertices: np.ndarray | None = None,
     ) -> "RegionScheme":
-        """A pickle mapping region id to vertex ids; a face takes its vertices' majority region."""
+        """A map of region id to vertex ids (JSON object, or .npz with one array per region id);
+        a face takes its vertices' majority region.
+
+        Pickles are refused (:func:`read_vertex_map`): unpickling a file someone
+        sent runs whatever code it holds.
+        """
         path = Path(path)
-        try:
-            with open(path, "rb") as fh:
-                data = pickle.load(fh)
-        except FileNotFoundError:
-            raise ContactLabError("file not found", file=path) from None
-        except Exception as exc:  # pickle raises many kinds of errors on bad files
-            raise ContactLabError(f"not a readable pickle ({type(exc).__name__}: {exc})", file=path) from None
+        data = read_vertex_map(path)
         faces = _check_faces(faces, path)
         num_vertices = int(faces.max()) + 1 if vertices is None else len(vertices)
         mapping = _parse_region_map(data, num_vertices, path, None, what="vertex")
@@ -578,6 +576,29 @@ def _group_indices(labels: np.ndarray) -> list[np.ndarray]:
     order = np.argsort(labels, kind="stable")
     bounds = np.searchsorted(labels[order], np.arange(NUM_REGIONS + 1))
     return [_readonly(order[bounds[r]:bounds[r + 1]]) for r in range(NUM_REGIONS)]
+
+
+PICKLE_SUFFIXES = (".pkl", ".pickle")
+CONVERT_PICKLE = ("python -c \"import json, pickle, sys; m = pickle.load(open(sys.argv[1], 'rb')); "
+                  "json.dump({int(k): [int(v) for v in m[k]] for k in m}, open(sys.argv[2], 'w'))\" IN.pkl OUT.json")
+
+
+def read_vertex_map(path: Path) -> Any:
+    """Region id -> vertex ids from a .json object or an .npz (``allow_pickle=False``); never a pickle."""
+    suffix = path.suffix.lower()
+    if suffix in PICKLE_SUFFIXES:
+        raise ContactLabError(
+            "pickle files are not read: unpickling runs any code the file holds. If you trust the file, "
+            f"convert it to JSON once where you trust it, e.g. {CONVERT_PICKLE}", file=path)
+    if suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {key: data[key] for key in data.files}
+        except FileNotFoundError:
+            raise ContactLabError("file not found", file=path) from None
+        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+            raise ContactLabError(f"not a readable .npz of integer arrays ({exc})", file=path) from None
+    return _read_json(path)
 
 
 def _read_json(path: Path) -> Any:

@@ -5,6 +5,11 @@ SMPL-X files are licensed (https://smpl-x.is.tue.mpg.de) and never shipped:
 folder holding ``SMPLX_<GENDER>.npz`` or ``.pkl``, or the folder layout
 ``smplx.create`` accepts (``<folder>/smplx/SMPLX_<GENDER>.npz``).
 
+No code from data: an ``.npz`` model is read with ``allow_pickle=False``
+(its object entries, which smplx does not use, are dropped) and handed to
+smplx as a pickle-free copy; a ``.pkl`` model is a Python pickle, read only
+after :func:`trust_model_file` (``--trust-model-file`` on the command line).
+
 SMPL-X's own frame already is ContactLab's (y up, facing +z, left +x).
 ``global_orient`` is applied here, about the origin (SMPL-X's own rotates
 about the pelvis joint), then ``transl`` is added. Hands stay at SMPL-X's
@@ -15,6 +20,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
+import tempfile
+import zipfile
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -31,6 +39,19 @@ NAME = "smplx"
 NUM_BETAS = 10
 NUM_BODY_JOINTS = 21
 GENDERS = ("neutral", "female", "male")
+_TRUSTED: set[Path] = set()  # .pkl model files the user vouched for (--trust-model-file)
+
+
+def trust_model_file(model_path: str | Path) -> list[Path]:
+    """Allow the .pkl files ``model_path`` resolves to (every gender) to be unpickled; returns them."""
+    trusted = []
+    for gender in GENDERS:
+        with contextlib.suppress(ContactLabError):
+            path = resolve_model_file(model_path, gender)
+            if path.suffix.lower() == ".pkl" and path.resolve() not in _TRUSTED:
+                _TRUSTED.add(path.resolve())
+                trusted.append(path)
+    return trusted
 
 
 
@@ -54,6 +75,29 @@ def resolve_model_file(model_path: str | Path | None, gender: str = "neutral") -
         f"smplx/ sub-folder (as smplx.create accepts), downloaded from https://smpl-x.is.tue.mpg.de",
         file=root,
     )
+
+
+@contextlib.contextmanager
+def _pickle_free_copy(model_file: Path):
+    """A temporary .npz holding the model's plain arrays, read with ``allow_pickle=False``.
+
+    smplx reads .npz files with ``allow_pickle=True``; giving it this copy means
+    no object entry of the user's file is ever unpickled (smplx uses none).
+    """
+    arrays = {}
+    with np.load(model_file, allow_pickle=False) as data:
+        for key in data.files:
+            try:
+                arrays[key] = data[key]
+            except ValueError:  # an object array (a pickled dict such as joint2num): skipped unread
+                continue
+    fd, name = tempfile.mkstemp(prefix="contactlab-smplx-", suffix=".npz")
+    os.close(fd)
+    try:
+        np.savez(name, **arrays)
+        yield Path(name)
+    finally:
+        os.unlink(name)
 
 
 def _smplx_version() -> str:
@@ -101,13 +145,21 @@ class SmplxBody:
         ext = model_file.suffix.lstrip(".").lower()
         if ext not in ("npz", "pkl"):
             raise ContactLabError("SMPL-X model file must be .npz or .pkl", file=model_file)
+        if ext == "pkl" and model_file.resolve() not in _TRUSTED:
+            raise ContactLabError(
+                "this SMPL-X model file is a Python pickle, which can run any code when read; ContactLab "
+                "reads one only with --trust-model-file (use it only for a file you downloaded from "
+                "smpl-x.is.tue.mpg.de), or use the .npz model file", file=model_file)
         try:
-            with contextlib.redirect_stdout(io.StringIO()):
+            with contextlib.ExitStack() as stack:
+                source = stack.enter_context(_pickle_free_copy(model_file)) if ext == "npz" else model_file
+                stack.enter_context(contextlib.redirect_stdout(io.StringIO()))
                 return smplx.SMPLX(
-                    str(model_file), gender=gender, ext=ext, num_betas=NUM_BETAS, use_pca=False,
+                    str(source), gender=gender, ext=ext, num_betas=NUM_BETAS, use_pca=False,
                     flat_hand_mean=False, use_face_contour=False, dtype=dtype,
                 )
-        except (KeyError, AttributeError, ValueError, OSError, EOFError, IndexError, RuntimeError) as exc:
+        except (KeyError, AttributeError, ValueError, OSError, EOFError, IndexError, RuntimeError,
+                zipfile.BadZipFile) as exc:
             raise ContactLabError(f"not a readable SMPL-X model file ({type(exc).__name__}: {exc})",
                                   file=model_file) from None
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from contactlab.body import MODEL_NAMES
+from contactlab.cli.model_files import add_trust_option, trust_model_files
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -14,6 +15,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("out", help="output mesh file (.ply, .obj or .glb)")
     export.add_argument("--model", default="anny", choices=MODEL_NAMES)
     export.add_argument("--model-path", help="folder of the SMPL-X model files (for --model smplx)")
+    add_trust_option(export)
     export.set_defaults(func=run_export)
 
 
@@ -23,6 +25,7 @@ def run_export(args: argparse.Namespace) -> int:
     from contactlab.body import load_body_model
     from contactlab.atomic import atomic_path
 
+    trust_model_files(args)
     model = load_body_model(args.model, model_path=args.model_path)
     mesh = trimesh.Trimesh(model.neutral_vertices(), model.faces, process=False)
     suffix = args.out.rsplit(".", 1)[-1].lower()

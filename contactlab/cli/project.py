@@ -1,4 +1,4 @@
-"""``contactlab import``, ``contactlab export`` and ``contactlab status``: projects on the command line."""
+"""``contactlab import``, ``export``, ``status``, ``check`` and ``backup``: projects on the command line."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from contactlab.cli.model_files import add_trust_option, trust_model_files
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.meshes import MESH_FORMATS
 from contactlab.io.formats.registry import export_formats, import_formats
@@ -43,11 +44,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help=f"one or more of {', '.join(exports)}, comma-separated (listed below)")
     exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes (default ply)")
     exp.add_argument("--model-path", help="folder of the SMPL-X model files (for smplx fits)")
+    add_trust_option(exp)
     exp.set_defaults(func=run_export)
 
     status = subparsers.add_parser("status", help="count a project's items by status")
     status.add_argument("project", metavar="PROJECT", help="project folder")
     status.set_defaults(func=run_status)
+
+    check = subparsers.add_parser("check", help="check a project's database in full (pages, links, every value)")
+    check.add_argument("project", metavar="PROJECT", help="project folder")
+    check.set_defaults(func=run_check)
+
+    backup = subparsers.add_parser("backup", help="copy a project's database with SQLite's online backup "
+                                                  "(safe while the app is open)")
+    backup.add_argument("project", metavar="PROJECT", help="project folder")
+    backup.add_argument("out", metavar="OUT", help="the backup file to write (must not exist)")
+    backup.set_defaults(func=run_backup)
 
 
 class _Bars:
@@ -157,6 +169,7 @@ def run_export(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
     formats = parse_formats(args.format)
+    trust_model_files(args)
     bars = _Bars()
     with Project.open(args.project) as project:
         written = export_project(project, args.out, formats, progress=bars,
@@ -182,4 +195,34 @@ def run_status(args: argparse.Namespace) -> int:
         print(f"  review {status}: {count}")
     for contact_class, count in counts["pairs_by_class"].items():
         print(f"  contact class {contact_class}: {count}")
+    return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    import time
+
+    from contactlab.io.store import Project
+
+    start = time.perf_counter()
+    with Project.open(args.project, check=False) as project:
+        problems = project.check()
+        if problems:
+            listed = "; ".join(problems[:MAX_LISTED]) + (" ..." if len(problems) > MAX_LISTED else "")
+            raise ContactLabError(f"the project database is damaged: {listed}. Restore a backup "
+                                  "(`contactlab backup` makes one)", file=project.db_path)
+        counts = project.counts()
+        missing = len(project.missing_images())
+    print(f"{args.project}: ok ({counts['items']} items, {counts['pairs']} pairs, {counts['fits']} fits; "
+          f"{missing} without image file; checked in {time.perf_counter() - start:.2f} s)")
+    return 0
+
+
+def run_backup(args: argparse.Namespace) -> int:
+    from contactlab.io.store import Project
+
+    with Project.open(args.project) as project:
+        project.backup(args.out)
+    size = Path(args.out).stat().st_size
+    print(f"backed up {args.project} to {args.out} ({size / 1e6:.1f} MB, checked); to restore it, copy it to "
+          f"PROJECT/{DB_NAME} while no one has the project open")
     return 0

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contactlab.cli.model_files import add_trust_option, trust_model_files
 from contactlab.errors import ContactLabError
 
 MODELS = ("anny", "smplx")
@@ -36,9 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.set_defaults(func=run_render)
 
     imp = sub.add_parser("import", help="import the official region map of another topology (SMPL-X)")
-    imp.add_argument("source", help="the dataset's contact_regions.json, or a pickle of region id -> vertex ids")
+    imp.add_argument("source", help="the dataset's contact_regions.json, or a region id -> vertex ids map "
+                                    "(.json or .npz; pickles are refused)")
     imp.add_argument("--model", default="smplx", choices=("smplx",))
     imp.add_argument("--model-path", required=True, help="folder of your SMPL-X model files")
+    add_trust_option(imp)
     imp.set_defaults(func=run_import)
 
     stats = sub.add_parser("stats", help="print each region's area, the area ratio and connectivity")
@@ -57,15 +60,21 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def run_import(args: argparse.Namespace) -> int:
-    from contactlab.annotate.regions import RegionScheme, save_table, scheme_arrays, user_table_path
+    from contactlab.annotate.regions import (
+        PICKLE_SUFFIXES, RegionScheme, read_vertex_map, save_table, scheme_arrays, user_table_path,
+    )
     from contactlab.body import load_body_model
 
+    source = Path(args.source)
+    if source.suffix.lower() in PICKLE_SUFFIXES:
+        read_vertex_map(source)  # refuses before any model file is read
+    trust_model_files(args)
     model = load_body_model(args.model, model_path=args.model_path)
     vertices = model.neutral_vertices()
-    if Path(args.source).suffix.lower() in (".pkl", ".pickle"):
-        scheme = RegionScheme.from_vertex_pickle(args.source, model.faces, topology=args.model, vertices=vertices)
+    if source.suffix.lower() == ".npz" or _is_vertex_map(source):
+        scheme = RegionScheme.from_vertex_map(source, model.faces, topology=args.model, vertices=vertices)
     else:
-        scheme = RegionScheme.from_contact_regions_json(args.source, args.model, faces=model.faces, vertices=vertices)
+        scheme = RegionScheme.from_contact_regions_json(source, args.model, faces=model.faces, vertices=vertices)
     if not scheme.has_mirror:
         raise ContactLabError("the model's mesh is not left-right symmetric: no mirror map", file=args.source)
     out = user_table_path(args.model)
@@ -74,6 +83,14 @@ def run_import(args: argparse.Namespace) -> int:
     for note in scheme.notes:
         print(f"note: {note}")
     return 0
+
+
+def _is_vertex_map(path: Path) -> bool:
+    """A .json that is a region -> vertex ids map, not the dataset's contact_regions.json."""
+    from contactlab.annotate.regions import read_vertex_map
+
+    data = read_vertex_map(path)
+    return isinstance(data, dict) and not any(str(key).startswith("rid_to_") for key in data)
 
 
 def run_build(args: argparse.Namespace) -> int:
