@@ -71,7 +71,7 @@ class _Bars:
     def __call__(self, label: str, total: int) -> Callable[[int], None]:
         from tqdm import tqdm
 
-        bar = tqdm(total=total, desc=label, unit="item", file=sys.stderr, leave=False)
+        bar = tqdm(total=total, desc=label, unit="item", file=sys.stderr, leave=False, disable=None)  # off unless a TTY
         self.bars.append(bar)
         return bar.update
 

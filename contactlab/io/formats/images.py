@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from contactlab.io.formats.common import image_size, list_images
+from contactlab.io.formats.common import Checker, image_size, is_inside, list_images
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn
 
@@ -15,9 +15,14 @@ def read_images(folder: str | os.PathLike) -> ImportBatch:
     folder = Path(folder)
     batch = ImportBatch(source=str(folder), format="images")
     seen: dict[str, Path] = {}
+    check = Checker(folder)
     for path in list_images(folder):
         if path.stem in seen:
-            continue  # the same image in two formats: the first suffix wins
+            check.fail(f"{seen[path.stem].name} and {path.name} would both be item {path.stem!r}; rename one",
+                       path.name)
+        if not is_inside(path, folder):
+            check.fail(f"{path.name} is a link to a file outside the folder", path.name)
+        check.name(path.stem, path.name)
         seen[path.stem] = path
         width, height = image_size(path)
         batch.items.append(ItemIn(name=path.stem, image=str(path.resolve()), width=width, height=height))
