@@ -2,10 +2,13 @@
 
 Generates a signature file in that format (boxes, licences, ``ghum`` and
 ``smplx`` blocks with 3 to 18 correspondences per pair), then times: creating
-a project, importing the file, opening the project, reading it whole, single
-edits, and exporting it. Prints the figures and the database size.
+a project, importing the file, opening the project (and the quick check it
+runs), reading it whole, single edits, exporting it, and ``contactlab
+check``. Prints the figures and the database size. Then, unless ``--big-mb
+0``, the peak memory of ``contactlab import`` and ``contactlab export`` (run
+as processes) on a signature file of about ``--big-mb`` MB.
 
-    .venv/bin/python benchmarks/bench_store.py [--images 10000] [--pairs 15000]
+    .venv/bin/python benchmarks/bench_store.py [--images 10000] [--pairs 15000] [--big-mb 200]
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import gc
 import json
 import os
 import random
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,8 +28,11 @@ from contactlab.annotate.signature import Correspondence
 from contactlab.io.export import export_project
 from contactlab.io.importer import import_source
 from contactlab.io.store import DB_NAME, Project
+from contactlab.io.store.connection import QUICK_CHECK_BUDGET_S, quick_check
 
-TARGETS = {"open": 1.0, "import": 30.0, "export": 10.0}
+TARGETS = {"open": 1.0, "import": 30.0, "export": 10.0, "quick_check": 0.2}
+MEMORY_TARGET_MB = 1000
+IMAGES_PER_MB = 10000 / 17.0  # the default file is 17 MB
 
 
 def block(rng: random.Random, count: int, faces: int, vertices: int) -> dict:
@@ -73,6 +81,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=int, default=10000)
     parser.add_argument("--pairs", type=int, default=15000)
+    parser.add_argument("--big-mb", type=float, default=200, help="size of the memory test file (0: skip)")
     args = parser.parse_args()
     figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,6 +96,8 @@ def main() -> None:
         del batch  # what follows runs as in a fresh session, without the import's objects
         gc.collect()
         project = timed("open", figures, lambda: Project.open(folder))
+        timed("quick_check", figures, lambda: quick_check(project._db.connection, folder / DB_NAME))
+        timed("quick_check_full", figures, lambda: quick_check(project._db.connection, folder / DB_NAME, None))
         counts = timed("open_counts", figures, project.counts)
         timed("open_items", figures, project.items)
         timed("read_all", figures, project.snapshot)
@@ -98,19 +109,50 @@ def main() -> None:
         figures["edit_ms"] = (time.perf_counter() - start) / edits * 1000
         formats = ["flickrci3d", "classification", "contact-maps", "descriptions", "summary"]
         timed("export", figures, lambda: export_project(project, tmp / "out", formats))
+        problems = timed("check", figures, project.check)
+        assert not problems, problems
         project.close()
         db_size = sum(p.stat().st_size for p in folder.iterdir() if p.name.startswith(DB_NAME))
         sig_size = (tmp / "out" / "interaction_contact_signature.json").stat().st_size
         print(f"project of {counts['items']} images, {counts['pairs']} pairs, {counts['correspondences']} "
               f"correspondences, {counts['persons']} persons (source file {source.stat().st_size / 1e6:.1f} MB)")
-        for label in ("create", "import", "open", "open_counts", "open_items", "read_all", "export"):
+        for label in ("create", "import", "open", "quick_check", "quick_check_full", "open_counts", "open_items",
+                      "read_all", "export", "check"):
             target = TARGETS.get(label)
-            note = f"  (target < {target:.0f} s: {'ok' if figures[label] < target else 'MISSED'})" if target else ""
+            note = f"  (target < {target:g} s: {'ok' if figures[label] < target else 'MISSED'})" if target else ""
             print(f"{label:12s} {figures[label]:7.3f} s wall, {figures[label + '_cpu']:7.3f} s CPU{note}")
         print(f"{'edit':12s} {figures['edit_ms']:7.1f} ms per edit (one transaction + history row, fsync)")
         print(f"database     {db_size / 1e6:7.1f} MB; exported signature file {sig_size / 1e6:.1f} MB")
         print(f"missing images reported: {missing}")
+        print(f"  (quick_check: the open-time check, budget {QUICK_CHECK_BUDGET_S} s; quick_check_full: without "
+              "budget, as a bulk import runs it; check: `contactlab check`)")
         print(f"machine load average during the run: {os.getloadavg()[0]:.1f} (wall > CPU when cores are shared)")
+        if args.big_mb:
+            peak_memory(tmp, args.big_mb)
+
+
+def peak_memory(tmp: Path, size_mb: float) -> None:
+    """Peak resident memory of `contactlab import` and `export` (processes) on a ~``size_mb`` MB file."""
+    source = tmp / "big" / "interaction_contact_signature.json"
+    source.parent.mkdir()
+    images = int(size_mb * IMAGES_PER_MB)
+    make_signatures(source, images, int(images * 1.5), seed=1)
+    command = [sys.executable, "-m", "contactlab"]
+    folder, out = tmp / "big_project", tmp / "big_out"
+    figures = {}
+    for label, argv in (("import", ["import", str(folder), str(source), "--format", "flickrci3d"]),
+                        ("export", ["export", str(folder), str(out), "--format",
+                                    "flickrci3d,classification,contact-maps,summary"])):
+        start = time.perf_counter()
+        process = subprocess.Popen(command + argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(process.pid, 0)
+        if status:
+            raise SystemExit(f"{label} failed: {process.stderr.read().decode()}")
+        figures[label] = (time.perf_counter() - start, usage.ru_maxrss / 1024)
+    print(f"peak memory on a {source.stat().st_size / 1e6:.0f} MB signature file ({images} images):")
+    for label, (seconds, peak) in figures.items():
+        verdict = "ok" if peak <= MEMORY_TARGET_MB else "MISSED"
+        print(f"  {label:8s} {peak:7.0f} MB peak RSS, {seconds:6.1f} s  (target <= {MEMORY_TARGET_MB} MB: {verdict})")
 
 
 if __name__ == "__main__":

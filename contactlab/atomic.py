@@ -14,7 +14,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
 from contactlab.errors import ContactLabError
 
@@ -104,3 +104,14 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 
 def write_json_atomic(path: str | os.PathLike, data: Any, *, indent: int | None = None) -> None:
     write_text_atomic(path, json.dumps(data, indent=indent))
+
+
+def write_json_entries_atomic(path: str | os.PathLike, entries: Iterable[tuple[str, Any]]) -> None:
+    """A JSON object written one (key, value) at a time: the bytes of ``json.dumps(dict(entries))``
+    without holding the whole text (or the whole object) in memory."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write("{")
+            for k, (key, value) in enumerate(entries):
+                fh.write((", " if k else "") + json.dumps(key) + ": " + json.dumps(value))
+            fh.write("}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -14,24 +15,28 @@ from contactlab.io.store import Snapshot
 
 
 def export_contact_maps(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
+    """Write ``contact_maps.npz``; the maps are streamed into the archive one pair at a time."""
     rows = list(sample_names(snapshot))
     advance = progress("contact-maps", len(rows))
-    maps = np.zeros((len(rows), NUM_REGIONS, NUM_REGIONS), dtype=bool)
-    for k, (_, _, pair) in enumerate(rows):
-        maps[k] = pair.annotation.contact_map()
-        advance(1)
     path = out / "contact_maps.npz"
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(
-                fh,
-                maps=maps,
-                samples=np.array([name for name, _, _ in rows], dtype=str),
-                person_ids=np.array([[p.annotation.person_a, p.annotation.person_b] for _, _, p in rows],
-                                    dtype=np.int64).reshape(-1, 2),
-                contact_class=np.array([p.annotation.contact_class for _, _, p in rows], dtype=np.int64),
-                body_model=np.array(snapshot.body_model),
-            )
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as archive:
+        with archive.open("maps.npy", "w", force_zip64=True) as member:
+            header = {"descr": np.lib.format.dtype_to_descr(np.dtype(bool)), "fortran_order": False,
+                      "shape": (len(rows), NUM_REGIONS, NUM_REGIONS)}
+            np.lib.format.write_array_header_1_0(member, header)
+            for _, _, pair in rows:
+                member.write(np.ascontiguousarray(pair.annotation.contact_map(), dtype=bool).tobytes())
+                advance(1)
+        arrays = {
+            "samples": np.array([name for name, _, _ in rows], dtype=str),
+            "person_ids": np.array([[p.annotation.person_a, p.annotation.person_b] for _, _, p in rows],
+                                   dtype=np.int64).reshape(-1, 2),
+            "contact_class": np.array([p.annotation.contact_class for _, _, p in rows], dtype=np.int64),
+            "body_model": np.array(snapshot.body_model),
+        }
+        for name, array in arrays.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, array, allow_pickle=False)
     return [path]
 
 

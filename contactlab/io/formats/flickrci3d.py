@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
-from contactlab.atomic import write_json_atomic
+from contactlab.atomic import write_json_entries_atomic
 from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, load_json
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
@@ -185,8 +185,12 @@ def _block_correspondences(block: dict, *, facets: bool) -> tuple[Correspondence
 
 
 def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_signature.json`` content: pairs of class 2, with every block."""
-    out: dict[str, Any] = {}
+    """The whole file's content as one dict (:func:`signature_entries` streams it)."""
+    return dict(signature_entries(snapshot, progress))
+
+
+def signature_entries(snapshot: Snapshot, progress: Any = None) -> Iterator[tuple[str, dict]]:
+    """The ``interaction_contact_signature.json`` entries, one image at a time: pairs of class 2, with every block."""
     for item in snapshot.items:
         pairs = [p for p in snapshot.pairs.get(item.id, []) if p.annotation.contact_class == 2]
         if progress:
@@ -196,8 +200,7 @@ def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
         entry = item_head(snapshot, item)
         entry["ci_sign"] = [_signature_entry(pair, snapshot.body_model) for pair in pairs]
         entry.update(item.extra.get("keys", {}))
-        out[item.name] = entry
-    return out
+        yield item.name, entry
 
 
 def item_head(snapshot: Snapshot, item: Any) -> dict[str, Any]:
@@ -244,7 +247,7 @@ def _import(request: ImportRequest) -> ImportBatch:
 
 def export_signatures(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
     path = out / SIGNATURE_FILE
-    write_json_atomic(path, signature_json(snapshot, progress("flickrci3d", len(snapshot.items))))
+    write_json_entries_atomic(path, signature_entries(snapshot, progress("flickrci3d", len(snapshot.items))))
     return [path]
 
 

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from contactlab.annotate.signature import PairAnnotation
-from contactlab.atomic import write_json_atomic
+from contactlab.atomic import write_json_entries_atomic
 from contactlab.io.formats.common import Checker, file_in
 from contactlab.io.formats.flickrci3d import CLASSIFICATION_FILE, item_head, person_ids, read_file
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
@@ -38,8 +38,12 @@ def _read_classification_pair(check: Checker, where: str, pair: Any, index: int,
 
 
 def classification_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_classification.json`` content: every pair with its ``contact_type``."""
-    out: dict[str, Any] = {}
+    """The whole file's content as one dict (:func:`classification_entries` streams it)."""
+    return dict(classification_entries(snapshot, progress))
+
+
+def classification_entries(snapshot: Snapshot, progress: Any = None) -> Iterator[tuple[str, dict]]:
+    """The ``interaction_contact_classification.json`` entries, one image at a time: every pair with its ``contact_type``."""
     for item in snapshot.items:
         pairs = snapshot.pairs.get(item.id, [])
         if progress:
@@ -53,8 +57,7 @@ def classification_json(snapshot: Snapshot, progress: Any = None) -> dict[str, A
             for p in pairs
         ]
         entry.update(item.extra.get("keys", {}))
-        out[item.name] = entry
-    return out
+        yield item.name, entry
 
 
 def _import(request: ImportRequest) -> ImportBatch:
@@ -63,7 +66,7 @@ def _import(request: ImportRequest) -> ImportBatch:
 
 def export_classification(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
     path = out / CLASSIFICATION_FILE
-    write_json_atomic(path, classification_json(snapshot, progress("classification", len(snapshot.items))))
+    write_json_entries_atomic(path, classification_entries(snapshot, progress("classification", len(snapshot.items))))
     return [path]
 
 

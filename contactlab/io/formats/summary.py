@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import csv
-import io
 import json
 from pathlib import Path
+from typing import Any, Callable
 
-from contactlab.atomic import write_text_atomic
+from contactlab.atomic import atomic_path
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
 from contactlab.io.store import Snapshot, current_fit
 
@@ -18,8 +18,13 @@ SUMMARY_COLUMNS = ["item", "image", "image_found", "item_status", "persons", "pa
 
 def export_summary(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
     advance = progress("summary", len(snapshot.items))
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
+    path = out / "summary.csv"
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+        _write_rows(csv.writer(fh), snapshot, advance)
+    return [path]
+
+
+def _write_rows(writer: Any, snapshot: Snapshot, advance: Callable[[int], None]) -> None:
     writer.writerow(SUMMARY_COLUMNS)
     for item in snapshot.items:
         advance(1)
@@ -37,9 +42,6 @@ def export_summary(snapshot: Snapshot, out: Path, progress: Progress, options: E
                 "" if fit is None else fit.id, "" if fit is None else int(fit.accepted),
                 "" if fit is None else json.dumps(fit.metrics, sort_keys=True),
             ])
-    path = out / "summary.csv"
-    write_text_atomic(path, buffer.getvalue())
-    return [path]
 
 
 register(ExportFormat(
