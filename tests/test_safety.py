@@ -401,3 +401,24 @@ def test_temporaries_of_killed_writers_are_cleaned_on_the_next_run(tmp_path):
     alive.write_text("in progress")
     assert main(["export", str(folder), str(out), "--format", "summary"]) == 0
     assert not dead.exists() and alive.exists() and (out / "summary.csv").is_file()
+
+
+def test_streamed_json_reads_and_refuses_like_the_whole_file_reader(tmp_path, monkeypatch):
+    """The signature importer parses one image at a time; pieces of 7 characters show the seams."""
+    from contactlab.io.formats import common
+
+    monkeypatch.setattr(common, "STREAM_CHUNK", 7)
+    doc = {"a": {"x": [1, 2, 3], "y": "s\u00e9"}, "b": 12345678, "c": [], "d": {"k": 1.5}}
+    texts = [json.dumps(doc), json.dumps(doc, indent=2), "{}", " { } ", json.dumps(doc)[:-1], json.dumps(doc) + "x",
+             '{"a":1,"a":2}', '{"a": NaN}', '{"a" 1}', '{"a":1 "b":2}', '{"a":{"b":1,"b":2}}', "", "[1]"]
+    path = tmp_path / "f.json"
+    for text in texts:
+        path.write_text(text)
+        try:
+            expected = list(common.load_json(path).items())
+        except ContactLabError as exc:
+            with pytest.raises(ContactLabError) as info:
+                list(common.iter_json_object(path))
+            assert str(info.value) == str(exc) or text == "[1]"
+        else:
+            assert list(common.iter_json_object(path)) == expected

@@ -23,9 +23,10 @@ from typing import Any, Callable, Iterable, Iterator
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
 from contactlab.atomic import write_json_entries_atomic
-from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, load_json
+from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, iter_json_object
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
+from contactlab.io.store.records import EncodedJSON
 
 BLOCK_LISTS = ("face_id", "vertex_id", "region_id")
 REGION_SOURCES = ("smplx", "ghum")  # preferred blocks for region-level import into another topology
@@ -48,10 +49,9 @@ def read_file(path: Path, body_model: str, images: str | os.PathLike | None, lis
               read_pair: PairReader) -> ImportBatch:
     """A FlickrCI3D file whose items list their pairs under ``list_key``, each read by ``read_pair``."""
     check = Checker(path)
-    data = check.obj(load_json(path))
     image_dir = Path(images) if images else path.parent / "images"
     batch = ImportBatch(source=str(path), format=fmt)
-    for name, entry in data.items():
+    for name, entry in iter_json_object(path):  # one image at a time: the file is never in memory whole
         check.name(name, name)
         item = _read_item(check, name, entry, list_key, body_model, read_pair)
         image = find_named_image(check, image_dir, name, name, None)
@@ -124,7 +124,7 @@ def _read_signature_pair(check: Checker, where: str, pair: Any, index: int, num_
     if keys:
         extra["keys"] = keys
     annotation = PairAnnotation(a, b, contact_class=2, correspondences=correspondences)
-    return PairIn(annotation, ord=index, extra=extra, fields=("contact_class", "correspondences"))
+    return PairIn(annotation, ord=index, extra=EncodedJSON(extra), fields=("contact_class", "correspondences"))
 
 
 def check_block(check: Checker, where: str, topology: str, block: dict) -> dict:

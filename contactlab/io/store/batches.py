@@ -10,7 +10,7 @@ import sqlite3
 import time
 from pathlib import Path
 
-from contactlab.io.store.records import ItemIn, PairIn, PersonIn, dumps, loads
+from contactlab.io.store.records import ItemIn, PairIn, PersonIn, decoded, dumps, loads
 from contactlab.io.store.rows import PAIR_COLUMNS, read_pairs, store_pair
 
 
@@ -81,4 +81,4 @@ def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> None:
     merged = old.replace(**{name: getattr(a, name) for name in pair.fields})
     if "correspondences" in pair.fields:
         merged = merged.replace(person_a=a.person_a, person_b=a.person_b)
-    store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | pair.extra, existing.review_status)
+    store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | decoded(pair.extra), existing.review_status)

@@ -22,7 +22,29 @@ FIT_KINDS = ("fit", "reference")
 
 def dumps(value: Any) -> str | None:
     """JSON for a column (compact; NaN and infinity refused)."""
+    if isinstance(value, EncodedJSON):
+        return value.text
     return None if value is None else json.dumps(value, separators=(",", ":"), allow_nan=False)
+
+
+class EncodedJSON:
+    """An import's ``extra`` kept as its compact JSON text until it is written.
+
+    A 200 MB FlickrCI3D file keeps every other topology's blocks: held as
+    text they cost their bytes, not ten times that in Python lists.
+    """
+
+    __slots__ = ("text",)
+
+    def __init__(self, value: dict) -> None:
+        self.text = dumps(value)
+
+    def decode(self) -> dict:
+        return json.loads(self.text)
+
+
+def decoded(extra: "dict | EncodedJSON") -> dict:
+    return extra.decode() if isinstance(extra, EncodedJSON) else extra
 
 
 def loads(text: str | None) -> Any:
@@ -164,7 +186,7 @@ class PairIn:
 
     annotation: PairAnnotation
     ord: int = 0
-    extra: dict = dataclasses.field(default_factory=dict)
+    extra: "dict | EncodedJSON" = dataclasses.field(default_factory=dict)
     fields: tuple[str, ...] = ("contact_class", "description", "comment", "correspondences", "annotator")
 
 
