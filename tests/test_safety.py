@@ -410,7 +410,7 @@ def test_streamed_json_reads_and_refuses_like_the_whole_file_reader(tmp_path, mo
     monkeypatch.setattr(common, "STREAM_CHUNK", 7)
     doc = {"a": {"x": [1, 2, 3], "y": "s\u00e9"}, "b": 12345678, "c": [], "d": {"k": 1.5}}
     texts = [json.dumps(doc), json.dumps(doc, indent=2), "{}", " { } ", json.dumps(doc)[:-1], json.dumps(doc) + "x",
-             '{"a":1,"a":2}', '{"a": NaN}', '{"a" 1}', '{"a":1 "b":2}', '{"a":{"b":1,"b":2}}', "", "[1]"]
+             '{"a":1,"a":2}', '{"a": NaN}', '{"a" 1}', '{"a":1 "b":2}', '{"a":{"b":1,"b":2}}', ""]
     path = tmp_path / "f.json"
     for text in texts:
         path.write_text(text)
@@ -419,6 +419,9 @@ def test_streamed_json_reads_and_refuses_like_the_whole_file_reader(tmp_path, mo
         except ContactLabError as exc:
             with pytest.raises(ContactLabError) as info:
                 list(common.iter_json_object(path))
-            assert str(info.value) == str(exc) or text == "[1]"
+            assert str(info.value) == str(exc)
         else:
             assert list(common.iter_json_object(path)) == expected
+    path.write_text("[1]")
+    with pytest.raises(ContactLabError, match="must be an object, got a list"):
+        list(common.iter_json_object(path))
