@@ -248,7 +248,7 @@ class Project:
             ):
                 persons.setdefault(row[1], []).append(person_record(row))
             pairs: dict[int, list[Pair]] = {}
-            for pair in read_pairs(cur, None):
+            for pair in read_pairs(cur, None, lazy_extra=True):
                 pairs.setdefault(pair.item_id, []).append(pair)
             fits: dict[int, list[Fit]] = {}
             for row in cur.execute("SELECT * FROM fits WHERE kind = 'fit' ORDER BY id"):
@@ -347,6 +347,9 @@ class Project:
             return problems
         try:
             snapshot = self.snapshot()
+            for pairs in snapshot.pairs.values():
+                for pair in pairs:
+                    dict(pair.extra)  # a snapshot decodes extras lazily; the check reads every one
             self.history()
             for fits in snapshot.fits.values():
                 for fit in fits:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from contactlab.annotate.signature import PairAnnotation
@@ -41,6 +42,34 @@ class EncodedJSON:
 
     def decode(self) -> dict:
         return json.loads(self.text)
+
+
+class LazyJSON(Mapping):
+    """A read-only JSON object decoded on each access (a snapshot's ``Pair.extra``): a whole-project
+    export holds each pair's kept blocks as text, not as Python lists."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def _value(self) -> dict:
+        return loads(self.text)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._value()[key]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self._value().get(key, default)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._value())
+
+    def __len__(self) -> int:
+        return len(self._value())
+
+    def __or__(self, other: Mapping) -> dict:
+        return self._value() | dict(other)
 
 
 def decoded(extra: "dict | EncodedJSON") -> dict:
@@ -223,7 +252,7 @@ class Snapshot:
     """A consistent read of a whole project, for exporters.
 
     ``persons`` and ``pairs`` are keyed by item id; ``fits`` (kind "fit" only)
-    by pair id.
+    by pair id. A pair's ``extra`` here is a read-only :class:`LazyJSON`.
     """
 
     body_model: str

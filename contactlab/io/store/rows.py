@@ -11,7 +11,7 @@ import time
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation
 from contactlab.errors import ContactLabError
-from contactlab.io.store.records import Fit, Item, Pair, Person, dumps, loads
+from contactlab.io.store.records import Fit, Item, LazyJSON, Pair, Person, dumps, loads
 
 ITEM_COLUMNS = "id, name, image, width, height, status, extra"
 PERSON_COLUMNS = "id, item_id, idx, box, keypoints, layout, source, extra"
@@ -33,7 +33,9 @@ def fit_record(row: sqlite3.Row | tuple) -> Fit:
 PAIR_COLUMNS = "id, item_id, ord, person_a, person_b, contact_class, description, comment, annotator, review_status, extra"
 
 
-def read_pairs(cur: sqlite3.Cursor, item_id: int | None, pair_id: int | None = None) -> list[Pair]:
+def read_pairs(cur: sqlite3.Cursor, item_id: int | None, pair_id: int | None = None, *,
+               lazy_extra: bool = False) -> list[Pair]:
+    """Pairs with their correspondences; ``lazy_extra`` leaves each ``extra`` as text (:class:`LazyJSON`)."""
     if pair_id is not None:
         pair_where, corr_where, args = " WHERE id = ?", " WHERE pair_id = ?", (pair_id,)
     elif item_id is not None:
@@ -48,13 +50,13 @@ def read_pairs(cur: sqlite3.Cursor, item_id: int | None, pair_id: int | None = N
         " ORDER BY pair_id, ord", args
     ):
         corrs.setdefault(row[0], []).append(Correspondence.trusted(*row[1:]))
-    return [pair_record(row, corrs.get(row[0], [])) for row in rows]
+    return [pair_record(row, corrs.pop(row[0], []), lazy_extra) for row in rows]
 
 
-def pair_record(row: tuple, corrs: list[Correspondence]) -> Pair:
+def pair_record(row: tuple, corrs: list[Correspondence], lazy_extra: bool = False) -> Pair:
     (pair_id, item_id, ord_, a, b, cls_, description, comment, annotator, review_status, extra) = row
     annotation = PairAnnotation(a, b, cls_, description, comment, tuple(corrs), annotator)
-    return Pair(pair_id, item_id, ord_, annotation, review_status, loads(extra))
+    return Pair(pair_id, item_id, ord_, annotation, review_status, LazyJSON(extra) if lazy_extra else loads(extra))
 
 
 def store_pair(cur: sqlite3.Cursor, pair_id: int | None, item_id: int, ord_: int, annotation: PairAnnotation,
