@@ -43,18 +43,19 @@ def auto_pair(project: Project, item_id: int) -> int | None:
     return project.add_pair(item_id, PairAnnotation(*ids, contact_class=UNSET_CLASS))
 
 
-def add_auto_pairs(project: Project, batch: ImportBatch) -> int:
+def add_auto_pairs(project: Project | None, batch: ImportBatch) -> int:
     """Add the automatic pair to each item of ``batch`` that brings persons and will have exactly two, no pair.
 
     Counts the persons the project already has for the item together with the
     batch's (same id = same person), so that keypoints imported onto two boxed
-    persons pair them too. Returns how many pairs were added to the batch.
+    persons pair them too (``project`` None: a first import, nothing stored yet).
+    Returns how many pairs were added to the batch.
     """
     added = 0
     for item_in in batch.items:
         if item_in.pairs or not item_in.persons:
             continue  # an import that brings no persons leaves the item's pairs alone
-        stored = project.item_by_name(item_in.name)
+        stored = None if project is None else project.item_by_name(item_in.name)
         stored_ids = [p.idx for p in project.persons(stored.id)] if stored else []
         has_pairs = bool(stored and project.pairs(stored.id))
         ids = two_person_pair(stored_ids + [p.idx for p in item_in.persons], has_pairs)

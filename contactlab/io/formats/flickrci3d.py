@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
-from contactlab.atomic import write_json_atomic
-from contactlab.io.formats.common import Checker, file_in, find_image, image_size, load_json
+from contactlab.atomic import write_json_entries_atomic
+from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, iter_json_object
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
+from contactlab.io.store.records import EncodedJSON
 
 BLOCK_LISTS = ("face_id", "vertex_id", "region_id")
 REGION_SOURCES = ("smplx", "ghum")  # preferred blocks for region-level import into another topology
@@ -48,12 +49,12 @@ def read_file(path: Path, body_model: str, images: str | os.PathLike | None, lis
               read_pair: PairReader) -> ImportBatch:
     """A FlickrCI3D file whose items list their pairs under ``list_key``, each read by ``read_pair``."""
     check = Checker(path)
-    data = check.obj(load_json(path))
     image_dir = Path(images) if images else path.parent / "images"
     batch = ImportBatch(source=str(path), format=fmt)
-    for name, entry in data.items():
+    for name, entry in iter_json_object(path):  # one image at a time: the file is never in memory whole
+        check.name(name, name)
         item = _read_item(check, name, entry, list_key, body_model, read_pair)
-        image = find_image(image_dir, name)
+        image = find_named_image(check, image_dir, name, name, None)
         if image is None:
             batch.missing_images.append(name)
             item.image = os.path.abspath(image_dir / f"{name}.png")
@@ -80,10 +81,16 @@ def _read_item(check: Checker, name: str, entry: Any, list_key: str, body_model:
         extra["keys"] = unknown
     if list_key not in entry:
         check.fail("missing field", name, list_key)
-    pairs = []
+    pairs: list[PairIn] = []
+    listed: dict[frozenset, int] = {}
     for k, pair in enumerate(check.list(entry[list_key], name, list_key)):
         where = f"{name} {list_key}[{k}]"
         pairs.append(read_pair(check, where, pair, k, len(boxes), body_model))
+        persons_of = frozenset((pairs[-1].annotation.person_a, pairs[-1].annotation.person_b))
+        if persons_of in listed:
+            check.fail(f"persons {sorted(persons_of)} are already a pair in {list_key}[{listed[persons_of]}]; "
+                       "list each pair once", where, "person_ids")
+        listed[persons_of] = k
     status = "annotated" if list_key == "ci_sign" and pairs else None
     return ItemIn(name=name, status=status, extra=extra, persons=persons, pairs=pairs)
 
@@ -117,7 +124,7 @@ def _read_signature_pair(check: Checker, where: str, pair: Any, index: int, num_
     if keys:
         extra["keys"] = keys
     annotation = PairAnnotation(a, b, contact_class=2, correspondences=correspondences)
-    return PairIn(annotation, ord=index, extra=extra, fields=("contact_class", "correspondences"))
+    return PairIn(annotation, ord=index, extra=EncodedJSON(extra), fields=("contact_class", "correspondences"))
 
 
 def check_block(check: Checker, where: str, topology: str, block: dict) -> dict:
@@ -178,8 +185,12 @@ def _block_correspondences(block: dict, *, facets: bool) -> tuple[Correspondence
 
 
 def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
-    """The ``interaction_contact_signature.json`` content: pairs of class 2, with every block."""
-    out: dict[str, Any] = {}
+    """The whole file's content as one dict (:func:`signature_entries` streams it)."""
+    return dict(signature_entries(snapshot, progress))
+
+
+def signature_entries(snapshot: Snapshot, progress: Any = None) -> Iterator[tuple[str, dict]]:
+    """The ``interaction_contact_signature.json`` entries, one image at a time: pairs of class 2, with every block."""
     for item in snapshot.items:
         pairs = [p for p in snapshot.pairs.get(item.id, []) if p.annotation.contact_class == 2]
         if progress:
@@ -189,8 +200,7 @@ def signature_json(snapshot: Snapshot, progress: Any = None) -> dict[str, Any]:
         entry = item_head(snapshot, item)
         entry["ci_sign"] = [_signature_entry(pair, snapshot.body_model) for pair in pairs]
         entry.update(item.extra.get("keys", {}))
-        out[item.name] = entry
-    return out
+        yield item.name, entry
 
 
 def item_head(snapshot: Snapshot, item: Any) -> dict[str, Any]:
@@ -237,7 +247,7 @@ def _import(request: ImportRequest) -> ImportBatch:
 
 def export_signatures(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
     path = out / SIGNATURE_FILE
-    write_json_atomic(path, signature_json(snapshot, progress("flickrci3d", len(snapshot.items))))
+    write_json_entries_atomic(path, signature_entries(snapshot, progress("flickrci3d", len(snapshot.items))))
     return [path]
 
 

@@ -10,9 +10,11 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from contactlab.annotate.signature import PairAnnotation
+from contactlab.errors import ContactLabError
 
 ITEM_STATUSES = ("todo", "in_progress", "annotated", "reviewed", "rejected", "skipped")
 REVIEW_STATUSES = ("unreviewed", "accepted", "needs_changes", "rejected")
@@ -21,11 +23,66 @@ FIT_KINDS = ("fit", "reference")
 
 def dumps(value: Any) -> str | None:
     """JSON for a column (compact; NaN and infinity refused)."""
+    if isinstance(value, EncodedJSON):
+        return value.text
     return None if value is None else json.dumps(value, separators=(",", ":"), allow_nan=False)
 
 
+class EncodedJSON:
+    """An import's ``extra`` kept as its compact JSON text until it is written.
+
+    A 200 MB FlickrCI3D file keeps every other topology's blocks: held as
+    text they cost their bytes, not ten times that in Python lists.
+    """
+
+    __slots__ = ("text",)
+
+    def __init__(self, value: dict) -> None:
+        self.text = dumps(value)
+
+    def decode(self) -> dict:
+        return json.loads(self.text)
+
+
+class LazyJSON(Mapping):
+    """A read-only JSON object decoded on each access (a snapshot's ``Pair.extra``): a whole-project
+    export holds each pair's kept blocks as text, not as Python lists."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def _value(self) -> dict:
+        return loads(self.text)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._value()[key]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self._value().get(key, default)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._value())
+
+    def __len__(self) -> int:
+        return len(self._value())
+
+    def __or__(self, other: Mapping) -> dict:
+        return self._value() | dict(other)
+
+
+def decoded(extra: "dict | EncodedJSON") -> dict:
+    return extra.decode() if isinstance(extra, EncodedJSON) else extra
+
+
 def loads(text: str | None) -> Any:
-    return None if text is None else json.loads(text)
+    """A column's JSON; a value that does not parse means a damaged database page."""
+    try:
+        return None if text is None else json.loads(text)
+    except (ValueError, TypeError, RecursionError) as exc:
+        raise ContactLabError(f"the project database holds a damaged value ({exc}); "
+                              "run `contactlab check` on the project") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,7 +215,7 @@ class PairIn:
 
     annotation: PairAnnotation
     ord: int = 0
-    extra: dict = dataclasses.field(default_factory=dict)
+    extra: "dict | EncodedJSON" = dataclasses.field(default_factory=dict)
     fields: tuple[str, ...] = ("contact_class", "description", "comment", "correspondences", "annotator")
 
 
@@ -195,7 +252,7 @@ class Snapshot:
     """A consistent read of a whole project, for exporters.
 
     ``persons`` and ``pairs`` are keyed by item id; ``fits`` (kind "fit" only)
-    by pair id.
+    by pair id. A pair's ``extra`` here is a read-only :class:`LazyJSON`.
     """
 
     body_model: str
