@@ -26,3 +26,26 @@ def anny():
     from contactlab.body import load_body_model
 
     return load_body_model("anny")
+
+
+@pytest.fixture(scope="session")
+def pg_server():
+    """A throwaway PostgreSQL cluster for the session (Unix socket only; as ``postgres`` when root), stopped at the end."""
+    from contactlab.io.store.local_server import LocalServer, server_bin_dir
+
+    if server_bin_dir() is None:
+        pytest.skip("no PostgreSQL server tools (initdb, pg_ctl): install the postgresql package")
+    pytest.importorskip("psycopg", reason="psycopg 3 is not installed (pip install 'psycopg[binary]')")
+    server = LocalServer(fsync=False, password_user=("annotator_pw", "right-password")).start()
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_location(request, tmp_path):
+    """Where a new project goes, on each back end: a folder, or the URL of a new empty database."""
+    if request.param == "sqlite":
+        return str(tmp_path / "proj")
+    return request.getfixturevalue("pg_server").create_database()

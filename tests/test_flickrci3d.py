@@ -55,10 +55,10 @@ def test_round_trip_keeps_every_block(tmp_path, body_model):
         assert again.pairs()[0].annotation == Project.open(tmp_path / "p").pairs()[0].annotation
 
 
-def test_real_sample_imports_and_exports_losslessly(tmp_path, shared_dir):
+def test_real_sample_imports_and_exports_losslessly(tmp_path, shared_dir, store_location):
     folder = shared_dir / "fixtures" / "flickrci3d-signatures-sample"
     original = json.loads((folder / "interaction_contact_signature.json").read_text())
-    project_dir = tmp_path / "p"
+    project_dir = store_location
     assert main(["import", str(project_dir), str(folder / "interaction_contact_signature.json"),
                  "--format", "flickrci3d"]) == 0
     assert main(["import", str(project_dir), str(folder / "keypoints"), "--format", "openpose"]) == 0
@@ -133,6 +133,19 @@ def test_failed_first_import_leaves_no_project(tmp_path):
     source.write_text("{")
     assert main(["import", str(tmp_path / "new"), str(source), "--format", "flickrci3d"]) == 1
     assert not (tmp_path / "new").exists()
+
+
+def test_failed_first_import_leaves_an_empty_server_database(tmp_path, pg_server):
+    from contactlab.io.store.postgres import PostgresDatabase
+
+    source = tmp_path / "bad.json"
+    source.write_text("{")
+    url = pg_server.create_database()
+    assert main(["import", url, str(source), "--format", "flickrci3d"]) == 1
+    db = PostgresDatabase(url)
+    assert db.is_empty() and db.schema_version() == 0
+    db.close()
+    assert main(["import", url, str(source), "--format", "flickrci3d", "--copy-images"]) == 1
 
 
 def test_reimport_keeps_a_reviewed_status(tmp_path):

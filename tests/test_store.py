@@ -1,8 +1,7 @@
-"""The project store: edits, history and undo, schema migrations, reopening."""
+"""The project store on both back ends (SQLite folder, PostgreSQL URL): edits, history and undo, schema migrations, reopening."""
 
 from __future__ import annotations
 
-import sqlite3
 
 import pytest
 
@@ -10,14 +9,25 @@ from contactlab.annotate.signature import Correspondence, PairAnnotation
 from contactlab.errors import ContactLabError
 from contactlab.io import store
 from contactlab.io.store import Project
-from contactlab.io.store.connection import connect
+from contactlab.io.store.connection import Database, connect
+from contactlab.io.store.postgres import PostgresDatabase, is_url
 from contactlab.io.store.schema import migrate
 
 
 @pytest.fixture
-def project(tmp_path):
-    with Project.create(tmp_path / "proj", actor="tester") as p:
+def project(store_location):
+    with Project.create(store_location, actor="tester") as p:
         yield p
+
+
+def _database(location: str) -> Database:
+    """The bare database of a location (a new folder's file, or the URL's database)."""
+    if is_url(location):
+        return PostgresDatabase(location)
+    from pathlib import Path
+
+    Path(location).mkdir(parents=True, exist_ok=True)
+    return Database(connect(Path(location) / store.DB_NAME))
 
 
 def _pair(project: Project) -> int:
@@ -39,30 +49,42 @@ def test_create_open_and_wal(tmp_path):
         Project.open(tmp_path / "nothing")
 
 
-def test_edits_persist_across_reopen(project, tmp_path):
+def test_create_and_open_on_a_server(pg_server):
+    url = pg_server.create_database()
+    Project.create(url, body_model="anny").close()
+    with Project.open(url) as p:
+        assert p.body_model == "anny" and p.is_server
+        assert p.schema_version == store.SCHEMA_VERSION
+    with pytest.raises(ContactLabError, match="already exists"):
+        Project.create(url)
+    with pytest.raises(ContactLabError, match="not a ContactLab project"):
+        Project.open(pg_server.create_database())
+
+
+def test_edits_persist_across_reopen(project, store_location):
     pair_id = _pair(project)
     project.add_correspondence(pair_id, Correspondence(3, 4, 10, 20, 1, 2))
     project.set_contact_class(pair_id, 1)
     project.close()
-    with Project.open(tmp_path / "proj") as again:
+    with Project.open(store_location) as again:
         annotation = again.annotation(pair_id)
         assert annotation.contact_class == 1
         assert annotation.correspondences == (Correspondence(3, 4, 10, 20, 1, 2),)
         assert annotation.description == "person A hugs person B"
 
 
-def test_history_rebuilds_undo_stack_after_restart(project, tmp_path):
+def test_history_rebuilds_undo_stack_after_restart(project, store_location):
     pair_id = _pair(project)
     project.add_correspondence(pair_id, Correspondence(1, 2))
     project.add_correspondence(pair_id, Correspondence(5, 6, 7, 8))
     project.close()
-    with Project.open(tmp_path / "proj") as again:
+    with Project.open(store_location) as again:
         done, undone = again.undo_stack(pair_id)
         assert [e.action for e in done] == ["pair.add", "pair.add_correspondence", "pair.add_correspondence"]
         assert undone == []
         again.revert(done[-1])
         assert again.annotation(pair_id).correspondences == (Correspondence(1, 2),)
-    with Project.open(tmp_path / "proj") as third:
+    with Project.open(store_location) as third:
         done, undone = third.undo_stack(pair_id)
         assert len(done) == 2 and len(undone) == 1
         third.apply(undone[-1])
@@ -132,27 +154,31 @@ def test_fits_keep_kind_and_acceptance(project):
         project.add_fit(pair_id, {0: nan, 1: params})
 
 
-def test_migration_from_version_1(tmp_path):
-    folder = tmp_path / "old"
-    folder.mkdir()
-    connection = connect(folder / store.DB_NAME)
-    migrate(connection, folder, initial_meta={"body_model": "anny", "created": "0"}, target=1)
-    connection.execute("INSERT INTO items (name, status, extra, created, updated) VALUES ('x', 'todo', '{}', 0, 0)")
-    connection.execute("INSERT INTO pairs (item_id, person_a, person_b, created, updated) VALUES (1, 0, 1, 0, 0)")
-    connection.close()
-    with Project.open(folder) as p:
+def test_migration_from_version_1(store_location):
+    db = _database(store_location)
+    migrate(db, store_location, initial_meta={"body_model": "anny", "created": "0"}, target=1)
+    with db.transaction(write=True) as cur:
+        cur.execute("INSERT INTO items (name, status, extra, created, updated) VALUES ('x', 'todo', '{}', 0, 0)")
+        cur.execute("INSERT INTO pairs (item_id, person_a, person_b, created, updated) VALUES (1, 0, 1, 0, 0)")
+    assert db.schema_version() == 1
+    db.close()
+    with Project.open(store_location) as p:
         assert p.schema_version == store.SCHEMA_VERSION
         assert p.pairs()[0].review_status == "unreviewed"
         assert p.fits(1) == []
 
 
-def test_newer_schema_is_refused(tmp_path):
-    Project.create(tmp_path / "p").close()
-    connection = sqlite3.connect(tmp_path / "p" / store.DB_NAME)
-    connection.execute(f"PRAGMA user_version = {store.SCHEMA_VERSION + 1}")
-    connection.close()
+def test_newer_schema_is_refused(store_location):
+    Project.create(store_location).close()
+    db = _database(store_location)
+    with db.transaction(write=True) as cur:
+        db.set_schema_version(cur, store.SCHEMA_VERSION + 1)
+    db.close()
     with pytest.raises(ContactLabError, match="newer ContactLab"):
-        Project.open(tmp_path / "p")
+        Project.open(store_location)
+    db = _database(store_location)
+    assert db.schema_version() == store.SCHEMA_VERSION + 1  # nothing written
+    db.close()
 
 
 def test_one_project_shared_by_threads(project):

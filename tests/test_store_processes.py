@@ -1,4 +1,4 @@
-"""The store under real processes: kill -9 in the middle of edits, two concurrent writers."""
+"""The store under real processes, on both back ends: kill -9 in the middle of edits, two concurrent writers."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import time
 
 from contactlab.annotate.signature import PairAnnotation
 from contactlab.io.store import DB_NAME, Project
+from contactlab.io.store.postgres import is_url
 
 WRITER = """
 import sys
@@ -43,8 +44,8 @@ def _writer(folder, pair_id: int, count: int, region: int, go=None) -> subproces
     return subprocess.Popen([sys.executable, "-c", WRITER, *args], stdout=subprocess.PIPE, text=True)
 
 
-def test_kill_9_loses_no_committed_edit(tmp_path):
-    folder = tmp_path / "p"
+def test_kill_9_loses_no_committed_edit(store_location):
+    folder = store_location
     pair_id = _project_with_pair(folder)
     rng = random.Random(3)
     reported: list[int] = []
@@ -57,9 +58,10 @@ def test_kill_9_loses_no_committed_edit(tmp_path):
         writer.wait()
         reported += [int(line) for line in writer.stdout.read().split()]
         writer.stdout.close()
-        check = sqlite3.connect(folder / DB_NAME)
-        assert check.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        check.close()
+        if not is_url(folder):
+            check = sqlite3.connect(os.path.join(folder, DB_NAME))
+            assert check.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+            check.close()
         with Project.open(folder) as project:
             logged = [e.id for e in project.history(pair_id) if e.action == "pair.add_correspondence"]
             assert set(reported) <= set(logged)
@@ -68,8 +70,8 @@ def test_kill_9_loses_no_committed_edit(tmp_path):
         reported = logged  # the one committed but unreported edit counts from now on
 
 
-def test_two_writers_lose_nothing(tmp_path):
-    folder = tmp_path / "p"
+def test_two_writers_lose_nothing(store_location, tmp_path):
+    folder = store_location
     pair_id = _project_with_pair(folder)
     count = 100
     go = tmp_path / "go"

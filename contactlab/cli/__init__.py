@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from contactlab import __version__
+from contactlab.cli.common import EDITING_COMMANDS
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
@@ -28,6 +29,11 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"contactlab.cli.{name}").register(subparsers)
+    for name in EDITING_COMMANDS:
+        if name in subparsers.choices:
+            subparsers.choices[name].add_argument(
+                "--user", metavar="NAME", help="annotator the edits are attributed to (default: CONTACTLAB_USER, "
+                "else the login name)")
     return parser
 
 
@@ -41,7 +47,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        from contactlab.io.store.project import acting_as
+
+        with acting_as(getattr(args, "user", None)):
+            return int(args.func(args) or 0)
     except ContactLabError as exc:
         print(f"contactlab: error: {exc}", file=sys.stderr)
         return 1

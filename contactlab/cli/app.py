@@ -25,7 +25,8 @@ SCREENSHOT_TIMEOUT_MS = 300_000  # a cold Anny build takes up to ~3 minutes
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("open", help="open a project in the annotation window")
-    parser.add_argument("project", nargs="?", help="project folder (default: the last one opened)")
+    parser.add_argument("project", nargs="?",
+                        help="project folder or postgresql://host/db (default: the last one opened)")
     parser.add_argument("--screenshot", metavar="OUT.png",
                         help="save a picture of the window once the first item is shown, then quit")
     parser.add_argument("--review", action="store_true", help="open in review mode")
@@ -59,26 +60,32 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def run_open(args: argparse.Namespace) -> int:
-    return open_window(None if args.project is None else Path(args.project), args.screenshot, review=args.review)
+    from contactlab.cli.common import project_location
+
+    return open_window(None if args.project is None else project_location(args.project), args.screenshot,
+                       review=args.review)
 
 
 def _choose_folder(settings) -> Path | None:
     """The last project opened, else one the user picks."""
+    from contactlab.io.store.postgres import is_url
+
     last = settings.value("recent/project")
-    if last and Path(str(last)).is_dir():
-        return Path(str(last))
+    if last and (is_url(str(last)) or Path(str(last)).is_dir()):
+        return str(last)
     from PySide6.QtWidgets import QFileDialog
 
     chosen = QFileDialog.getExistingDirectory(None, "ContactLab: open or create a project folder")
     return Path(chosen) if chosen else None
 
 
-def open_window(folder: Path | None, screenshot: str | None, *, review: bool = False) -> int:
+def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False) -> int:
     """Run the window on ``folder`` until it closes (or the screenshot is saved)."""
     from PySide6.QtCore import QSettings, QTimer
     from PySide6.QtWidgets import QApplication
 
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
+    from contactlab.io.store.postgres import is_url
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("ContactLab")
@@ -87,8 +94,8 @@ def open_window(folder: Path | None, screenshot: str | None, *, review: bool = F
     folder = folder if folder is not None else _choose_folder(settings)
     if folder is None:
         return 0
-    project = Project.open_or_create(folder)
-    settings.setValue("recent/project", str(Path(folder).resolve()))
+    project = open_project(folder, create=True)
+    settings.setValue("recent/project", str(folder) if is_url(folder) else str(Path(folder).resolve()))
     from contactlab.app.main_window import MainWindow
 
     window = MainWindow(project, settings, quiet=bool(screenshot), review=review)

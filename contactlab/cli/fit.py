@@ -11,13 +11,13 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     fit = subparsers.add_parser("fit", help="fit the bodies of every pair (or one item's) and store the fits")
-    fit.add_argument("project", metavar="PROJECT", help="project folder")
+    fit.add_argument("project", metavar="PROJECT", help="project folder or postgresql://host/db")
     fit.add_argument("--item", metavar="NAME", help="only the pairs of this item")
     fit.add_argument("--workers", type=int, default=None, metavar="N",
                      help="parallel worker processes (default: all cores)")
     fit.set_defaults(func=run_fit)
     evaluate = subparsers.add_parser("evaluate", help="metrics of the stored fits, per pair and averaged")
-    evaluate.add_argument("project", metavar="PROJECT", help="project folder")
+    evaluate.add_argument("project", metavar="PROJECT", help="project folder or postgresql://host/db")
     evaluate.add_argument("--json", metavar="OUT", help="also write the metrics as JSON")
     evaluate.set_defaults(func=run_evaluate)
 
@@ -38,9 +38,9 @@ def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from contactlab.fit.jobs import run_job, worker_init
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
 
-    project = Project.open(args.project)
+    project = open_project(args.project)
     try:
         jobs = _jobs(project, args.item)
         workers = max(1, min(args.workers or os.cpu_count() or 1, len(jobs) or 1))
@@ -70,9 +70,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from contactlab.body.proxy import load_proxy
     from contactlab.fit.jobs import averaged, evaluate_pair
     from contactlab.atomic import write_json_atomic
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
 
-    project = Project.open(args.project)
+    project = open_project(args.project)
     try:
         model = load_body_model(project.body_model)
         scheme, proxy = load_region_scheme(project.body_model), load_proxy(model)

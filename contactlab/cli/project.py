@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from contactlab.cli.common import PROJECT_HELP, open_project, project_location
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.meshes import MESH_FORMATS
 from contactlab.io.formats.registry import export_formats, import_formats
@@ -26,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project",
                                 epilog=_format_list(imports, "source"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    imp.add_argument("project", metavar="PROJECT", help="project folder (created when it does not exist)")
+    imp.add_argument("project", metavar="PROJECT", help=PROJECT_HELP + " (created when it does not exist)")
     imp.add_argument("source", metavar="SOURCE", help="file or folder to import")
     imp.add_argument("--format", required=True, choices=list(imports), help="format of SOURCE (listed below)")
     imp.add_argument("--images", metavar="DIR", help="folder of the images (keypoint and annotation formats)")
@@ -37,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes",
                                 epilog=_format_list(exports, "description"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    exp.add_argument("project", metavar="PROJECT", help="project folder")
+    exp.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     exp.add_argument("out", metavar="OUT", help="output folder")
     exp.add_argument("--format", required=True, metavar="F[,F...]",
                      help=f"one or more of {', '.join(exports)}, comma-separated (listed below)")
@@ -46,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     exp.set_defaults(func=run_export)
 
     status = subparsers.add_parser("status", help="count a project's items by status")
-    status.add_argument("project", metavar="PROJECT", help="project folder")
+    status.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     status.set_defaults(func=run_status)
 
 
@@ -73,9 +74,13 @@ def run_import(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
     bars = _Bars()
-    is_new = not (Path(args.project) / DB_NAME).exists()
-    project = Project.open_or_create(args.project, body_model=args.body_model)
+    is_new = not Project.exists(project_location(args.project))
+    project = open_project(args.project, create=True, body_model=args.body_model)
     try:
+        if args.copy_images and project.is_server:
+            raise ContactLabError("--copy-images needs a project folder; a server project keeps the absolute "
+                                  "paths of the images (put them where every annotator sees the same path)",
+                                  field="--copy-images")
         batch = read_source(project, args.source, args.format, args.images)
         if args.copy_images:
             copy_images(project, batch, bars("copy images", len(batch.items)))
@@ -83,7 +88,7 @@ def run_import(args: argparse.Namespace) -> int:
     except ContactLabError:
         project.close()
         if is_new:
-            _remove_new_project(Path(args.project))
+            _remove_new_project(project_location(args.project))
         raise
     bars.close()
     project.close()
@@ -93,8 +98,14 @@ def run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-def _remove_new_project(folder: Path) -> None:
-    """Undo the creation of a project whose first import failed (only the files it made)."""
+def _remove_new_project(location: str) -> None:
+    """Undo the creation of a project whose first import failed (only the files or tables it made)."""
+    from contactlab.io.store.postgres import drop_project, is_url
+
+    if is_url(location):
+        drop_project(location)
+        return
+    folder = Path(location)
     for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
         (folder / name).unlink(missing_ok=True)
     with contextlib.suppress(OSError):
@@ -114,7 +125,7 @@ def run_export(args: argparse.Namespace) -> int:
 
     formats = parse_formats(args.format)
     bars = _Bars()
-    with Project.open(args.project) as project:
+    with open_project(args.project) as project:
         written = export_project(project, args.out, formats, progress=bars,
                                  mesh_format=args.mesh_format, model_path=args.model_path)
     bars.close()
@@ -125,7 +136,7 @@ def run_export(args: argparse.Namespace) -> int:
 def run_status(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
-    with Project.open(args.project) as project:
+    with open_project(args.project) as project:
         counts = project.counts()
         missing = len(project.missing_images())
         print(f"project {args.project}: body model {project.body_model}, schema {project.schema_version}")

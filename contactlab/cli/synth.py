@@ -9,7 +9,7 @@ import time
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "synth", help="write synthetic two-person scenes with ground-truth contact into a project")
-    parser.add_argument("project", help="project folder (created if missing)")
+    parser.add_argument("project", help="project folder or postgresql://host/db (created if missing)")
     parser.add_argument("--scenes", type=int, default=6, help="number of scenes (cycling through the kinds)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first scene; scene i uses seed + i")
     parser.add_argument("--kinds", help="comma-separated kinds (default: all)")
@@ -36,14 +36,14 @@ def run(args: argparse.Namespace) -> int:
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.body import load_body_model
     from contactlab.errors import ContactLabError
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
     from contactlab.synth.project import write_scene
     from contactlab.synth.scene import generate_scene, scene_name
 
     if args.scenes < 1:
         raise ContactLabError(f"--scenes must be at least 1, got {args.scenes}", field="--scenes")
     kinds = _kinds(args.kinds)
-    project = Project.open_or_create(args.project, body_model="anny")
+    project = open_project(args.project, create=True, body_model="anny")
     if project.body_model != "anny":
         raise ContactLabError(f"synthetic scenes use the anny body model; this project uses {project.body_model!r}",
                               file=args.project)

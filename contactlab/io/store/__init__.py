@@ -12,7 +12,7 @@ Everything callers need is re-exported here: ``from contactlab.io.store import P
 All SQL of the project lives in this package.
 """
 
-from contactlab.io.store.project import Project
+from contactlab.io.store.project import Project, acting_as, default_actor
 from contactlab.io.store.records import (
     FIT_KINDS,
     ITEM_STATUSES,
@@ -35,5 +35,5 @@ from contactlab.io.store.schema import DB_NAME, MIGRATIONS, SCHEMA_VERSION
 __all__ = [
     "DB_NAME", "FIT_KINDS", "ITEM_STATUSES", "MIGRATIONS", "REVIEW_STATUSES", "SCHEMA_VERSION",
     "Fit", "HistoryEntry", "ImportBatch", "Item", "ItemIn", "Pair", "PairIn", "Person", "PersonIn",
-    "Project", "Review", "Snapshot", "current_fit",
+    "Project", "Review", "Snapshot", "acting_as", "current_fit", "default_actor",
 ]

@@ -42,9 +42,9 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None
 def _merge_person(cur: sqlite3.Cursor, item_id: int, person: PersonIn) -> None:
     cur.execute(
         "INSERT INTO persons (item_id, idx, box, keypoints, layout, source, extra) VALUES (?,?,?,?,?,?,?)"
-        " ON CONFLICT (item_id, idx) DO UPDATE SET box = COALESCE(excluded.box, box),"
-        " keypoints = COALESCE(excluded.keypoints, keypoints), layout = COALESCE(excluded.layout, layout),"
-        " source = COALESCE(excluded.source, source), extra = json_patch(extra, excluded.extra)",
+        " ON CONFLICT (item_id, idx) DO UPDATE SET box = COALESCE(excluded.box, persons.box),"
+        " keypoints = COALESCE(excluded.keypoints, persons.keypoints), layout = COALESCE(excluded.layout, persons.layout),"
+        " source = COALESCE(excluded.source, persons.source), extra = json_patch(persons.extra, excluded.extra)",
         (item_id, person.idx, dumps(person.box), dumps(person.keypoints), person.layout, person.source,
          dumps(person.extra)),
     )

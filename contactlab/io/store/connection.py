@@ -1,10 +1,12 @@
-"""The SQLite connection of an open project and its transactions, in one place.
+"""The database connection of an open project and its transactions, in one place.
 
-:func:`connect` opens the database file with the settings every write
-relies on (WAL, ``synchronous=FULL``, a long busy timeout, foreign keys);
-:class:`Database` guards the connection with a lock so that threads can
-share it, and :meth:`Database.transaction` is the only place a transaction
-begins, commits or rolls back.
+:class:`Database` is the small interface every store module talks to: it
+guards one connection with a lock so that threads can share it,
+:meth:`Database.transaction` is the only place a transaction begins,
+commits or rolls back, and the few things SQL dialects disagree on (the
+schema version, DDL, new ids, notifications) are its methods. This module
+is the SQLite back end (:func:`connect`, :class:`Database`);
+:mod:`.postgres` is the PostgreSQL one (:class:`~.postgres.PostgresDatabase`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import contextlib
 import sqlite3
 import threading
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from contactlab.errors import ContactLabError
 
@@ -43,9 +45,13 @@ def connect(path: Path) -> sqlite3.Connection:
 
 
 class Database:
-    """One connection, shared by threads; nested transactions join the outer one."""
+    """One SQLite connection, shared by threads; nested transactions join the outer one."""
 
-    def __init__(self, connection: sqlite3.Connection) -> None:
+    dialect = "sqlite"
+    integrity_errors: tuple[type[BaseException], ...] = (sqlite3.IntegrityError,)
+    database_errors: tuple[type[BaseException], ...] = (sqlite3.DatabaseError,)
+
+    def __init__(self, connection: Any) -> None:
         self.connection = connection
         self._lock = threading.RLock()
         self._depth = 0
@@ -53,26 +59,37 @@ class Database:
     def close(self) -> None:
         self.connection.close()
 
+    # ---- transactions
+
+    def _begin(self, write: bool) -> None:
+        self.connection.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+
+    def _end(self, commit: bool) -> None:
+        self.connection.execute("COMMIT" if commit else "ROLLBACK")
+
+    def cursor(self) -> Any:
+        return self.connection.cursor()
+
     @contextlib.contextmanager
-    def transaction(self, write: bool) -> Iterator[sqlite3.Cursor]:
-        """One transaction (IMMEDIATE for writes, so writers queue instead of failing)."""
+    def transaction(self, write: bool) -> Iterator[Any]:
+        """One transaction (writes take the project's write lock first, so writers queue instead of failing)."""
         with self._lock:
             if self._depth:
                 self._depth += 1
                 try:
-                    yield self.connection.cursor()
+                    yield self.cursor()
                 finally:
                     self._depth -= 1
                 return
-            self.connection.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+            self._begin(write)
             self._depth = 1
             try:
-                yield self.connection.cursor()
+                yield self.cursor()
             except BaseException:
-                self.connection.execute("ROLLBACK")
+                self._end(commit=False)
                 raise
             else:
-                self.connection.execute("COMMIT")
+                self._end(commit=True)
             finally:
                 self._depth = 0
 
@@ -80,3 +97,25 @@ class Database:
         """One read statement under the connection lock (safe from several threads)."""
         with self._lock:
             return Rows(self.connection.execute(sql, args).fetchall())
+
+    # ---- what the dialects disagree on
+
+    def schema_version(self) -> int:
+        return int(self.run("PRAGMA user_version")[0][0])
+
+    def set_schema_version(self, cur: Any, version: int) -> None:
+        cur.execute(f"PRAGMA user_version = {int(version)}")
+
+    def schema_sql(self, sql: str) -> list[str]:
+        """The statements that run one migration statement (written in SQLite's dialect) here."""
+        return [sql]
+
+    def is_empty(self) -> bool:
+        """True when the database holds no table at all (a new file, an empty server database)."""
+        return not self.run("SELECT name FROM sqlite_master WHERE type = 'table'")
+
+    def notify(self, cur: Any, history_id: int) -> None:
+        """Tell other sessions that history row ``history_id`` was written (SQLite: they poll)."""
+
+    def reset_ids(self, cur: Any) -> None:
+        """After rows were copied in with their ids, let new rows continue after them (SQLite does so itself)."""

@@ -1,12 +1,15 @@
-"""The project store: one folder, one SQLite database (WAL), the images it names.
+"""The project store: one folder with one SQLite database (WAL), or one PostgreSQL database; the images it names.
 
 A project folder holds ``contactlab.db`` and, when images were copied in,
-``images/``. The database keeps items (images), persons (box, keypoints),
+``images/``. A team's project is a URL ``postgresql://host/db`` instead
+(:mod:`.postgres`): the same schema, history and guarantees, its images
+kept as absolute paths. The database keeps items (images), persons (box, keypoints),
 pairs (a :class:`~contactlab.annotate.signature.PairAnnotation` each, with
 its correspondences on the project's body model topology), fits, reviews
 and an append-only history of edits.
 
-Every edit method is one ``BEGIN IMMEDIATE`` transaction that also appends a
+Every edit method is one write transaction (SQLite's ``BEGIN IMMEDIATE``,
+PostgreSQL's advisory write lock) that also appends a
 history row holding the entity's state before and after, so that
 
 - a process killed at any moment leaves every completed edit on disk;
@@ -27,17 +30,19 @@ have their own module in this package.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import getpass
 import os
 import sqlite3
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation, topology_size
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import paused_gc
-from contactlab.io.store import history
+from contactlab.io.store import history, postgres
 from contactlab.io.store.batches import merge_item
 from contactlab.io.store.connection import Database, Rows, connect
 from contactlab.io.store.records import (
@@ -54,47 +59,87 @@ from contactlab.io.store.schema import DB_NAME, migrate
 class Project:
     """An open project. Use :meth:`create` or :meth:`open`; close it (or use ``with``)."""
 
-    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str) -> None:
+    def __init__(self, folder: Path, db: Database, actor: str, location: str | None = None) -> None:
         self.folder = folder
+        self.location = location or str(folder)
         self.actor = actor
-        self._db = Database(connection)
+        self._db = db
+        self._own_history: set[int] = set()
         self.body_model = self._meta("body_model")
 
     # ------------------------------------------------------------ opening
 
     @classmethod
     def create(cls, folder: str | os.PathLike, body_model: str = "anny", *, actor: str | None = None) -> "Project":
-        """Make a new project in ``folder`` (created if needed) for ``body_model``."""
+        """Make a new project in ``folder`` (created if needed; or in an empty PostgreSQL database) for ``body_model``."""
+        if topology_size(body_model) is None:
+            raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
+        meta = {"body_model": body_model, "created": str(time.time())}
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            if db.schema_version() > 0:
+                db.close()
+                raise ContactLabError("a project already exists in this database", file=postgres.redacted(folder))
+            return cls._opened(folder, db, actor, meta)
         folder = Path(folder)
         if (folder / DB_NAME).exists():
             raise ContactLabError("a project already exists here", file=folder)
-        if topology_size(body_model) is None:
-            raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
         folder.mkdir(parents=True, exist_ok=True)
-        connection = connect(folder / DB_NAME)
-        migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
-        return cls(folder, connection, actor or _default_actor())
+        return cls._opened(folder, Database(connect(folder / DB_NAME)), actor, meta)
 
     @classmethod
     def open(cls, folder: str | os.PathLike, *, actor: str | None = None) -> "Project":
-        """Open an existing project, upgrading an older schema; refuse a newer one."""
+        """Open an existing project (a folder or a ``postgresql://`` URL), upgrading an older schema; refuse a newer one."""
+        if postgres.is_url(folder):
+            return cls._opened(folder, postgres.PostgresDatabase(folder), actor)
         folder = Path(folder)
         path = folder / DB_NAME
         if not path.is_file():
             raise ContactLabError(f"not a ContactLab project (no {DB_NAME})", file=folder)
         try:
-            connection = connect(path)
-            migrate(connection, folder)
+            db = Database(connect(path))
         except sqlite3.DatabaseError as exc:
             raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
-        return cls(folder, connection, actor or _default_actor())
+        return cls._opened(folder, db, actor)
+
+    @classmethod
+    def _opened(cls, location: str | Path, db: Database, actor: str | None, meta: dict | None = None) -> "Project":
+        """Migrate ``db`` (creating the schema when ``meta`` is given) and wrap it; closes it on failure."""
+        url = postgres.is_url(location)
+        shown = postgres.redacted(location) if url else str(location)
+        try:
+            migrate(db, shown, initial_meta=meta)
+            folder = Path.cwd() if url else Path(location)
+            return cls(folder, db, actor or default_actor(), shown)
+        except db.database_errors as exc:
+            db.close()
+            raise ContactLabError(f"the project database cannot be read ({' '.join(str(exc).split())})",
+                                  file=shown) from None
+        except BaseException:
+            db.close()
+            raise
+
+    @classmethod
+    def exists(cls, folder: str | os.PathLike) -> bool:
+        """True when ``folder`` (or the database of a URL) already holds a ContactLab project."""
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            try:
+                return db.schema_version() > 0
+            finally:
+                db.close()
+        return (Path(folder) / DB_NAME).exists()
 
     @classmethod
     def open_or_create(cls, folder: str | os.PathLike, body_model: str = "anny", **kwargs: Any) -> "Project":
-        folder = Path(folder)
-        if (folder / DB_NAME).exists():
+        if cls.exists(folder):
             return cls.open(folder, **kwargs)
         return cls.create(folder, body_model, **kwargs)
+
+    @property
+    def is_server(self) -> bool:
+        """True for a project on a PostgreSQL server (images are then kept as absolute paths)."""
+        return self._db.dialect == "postgresql"
 
     def close(self) -> None:
         self._db.close()
@@ -107,7 +152,7 @@ class Project:
 
     @property
     def schema_version(self) -> int:
-        return int(self._run("PRAGMA user_version").fetchone()[0])
+        return self._db.schema_version()
 
     @property
     def db_path(self) -> Path:
@@ -129,9 +174,12 @@ class Project:
         row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]
 
-    def _log(self, cur: sqlite3.Cursor, action: str, entity: str, entity_id: int | None,
+    def _log(self, cur: Any, action: str, entity: str, entity_id: int | None,
              before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
-        return history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        entry = history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        self._db.notify(cur, entry.id)
+        self._own_history.add(entry.id)
+        return entry
 
     def _edit(self, action: str, entity: str, entity_id: int | None,
               change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
@@ -157,7 +205,7 @@ class Project:
             f"SELECT {ITEM_COLUMNS} FROM items WHERE id = ?", (item_id,)
         ).fetchone()
         if row is None:
-            raise ContactLabError(f"no item {item_id}", file=self.folder)
+            raise ContactLabError(f"no item {item_id}", file=self.location)
         return item_record(row)
 
     def item_by_name(self, name: str) -> Item | None:
@@ -171,7 +219,9 @@ class Project:
         return None if item.image is None else (self.folder / item.image)
 
     def relative_path(self, path: str | os.PathLike) -> str:
-        """``path`` relative to the project folder (absolute when on another drive)."""
+        """``path`` relative to the project folder (absolute when on another drive or on a server project)."""
+        if self.is_server:
+            return os.path.abspath(path)
         try:
             return os.path.relpath(os.path.abspath(path), os.path.abspath(self.folder))
         except ValueError:
@@ -197,7 +247,7 @@ class Project:
         with self._tx(write=False) as cur:
             found = read_pairs(cur, None, pair_id=pair_id)
         if not found:
-            raise ContactLabError(f"no pair {pair_id}", file=self.folder)
+            raise ContactLabError(f"no pair {pair_id}", file=self.location)
         return found[0]
 
     def annotation(self, pair_id: int) -> PairAnnotation:
@@ -449,11 +499,30 @@ class Project:
 # ---------------------------------------------------------------- helpers
 
 
-def _default_actor() -> str:
+_ACTING_AS: contextvars.ContextVar[str | None] = contextvars.ContextVar("contactlab_actor", default=None)
+
+
+def default_actor() -> str:
+    """Who edits when no ``actor`` is given: ``--user`` (:func:`acting_as`), else ``CONTACTLAB_USER``, else the login name."""
+    name = _ACTING_AS.get() or os.environ.get("CONTACTLAB_USER")
+    if name:
+        return name
     try:
         return getpass.getuser()
     except (KeyError, OSError):
         return "unknown"
+
+
+@contextlib.contextmanager
+def acting_as(user: str | None) -> Iterator[None]:
+    """Attribute the edits of projects opened inside the block to ``user`` (None: leave the default)."""
+    if user is not None and not user.strip():
+        raise ContactLabError("an annotator name cannot be empty", field="--user")
+    token = _ACTING_AS.set(user.strip() if user else None)
+    try:
+        yield
+    finally:
+        _ACTING_AS.reset(token)
 
 
 

@@ -1,14 +1,16 @@
 """The database schema: its version, the migrations that build it, and the one function that runs them.
 
-A project database carries its schema version in ``PRAGMA user_version``.
+A project database carries its schema version (SQLite: ``PRAGMA
+user_version``; PostgreSQL: the table ``contactlab_schema``).
 ``MIGRATIONS[n]`` takes a database of version ``n - 1`` to ``n``; opening an
-older project upgrades it step by step, a newer one is refused.
+older project upgrades it step by step, a newer one is refused. The
+statements are written in SQLite's dialect; each back end's
+:meth:`~.connection.Database.schema_sql` says how it runs them.
 """
 
 from __future__ import annotations
 
-import sqlite3
-from pathlib import Path
+from typing import Any
 
 from contactlab.errors import ContactLabError
 
@@ -63,34 +65,27 @@ MIGRATIONS: dict[int, list[str]] = {
 }
 
 
-def schema_version(connection: sqlite3.Connection) -> int:
-    return int(connection.execute("PRAGMA user_version").fetchone()[0])
-
-
-def migrate(connection: sqlite3.Connection, folder: Path, initial_meta: dict | None = None,
-            target: int = SCHEMA_VERSION) -> None:
-    """Bring the schema up to ``target`` (each step in its own transaction)."""
-    version = schema_version(connection)
+def migrate(db: Any, location: Any, initial_meta: dict | None = None, target: int = SCHEMA_VERSION) -> None:
+    """Bring the schema of ``db`` (a :class:`~.connection.Database`) up to ``target``, each step in its own transaction."""
+    version = db.schema_version()
     if version > SCHEMA_VERSION:
         raise ContactLabError(
             f"the project was written by a newer ContactLab (schema {version}, this one reads up to "
             f"{SCHEMA_VERSION}); upgrade ContactLab to open it",
-            file=folder,
+            file=location,
         )
     if version == 0 and initial_meta is None:
-        raise ContactLabError("the database is not a ContactLab project", file=folder)
+        raise ContactLabError("the database is not a ContactLab project", file=location)
+    if version == 0 and not db.is_empty():
+        raise ContactLabError("the database holds tables of another program, not a ContactLab project; "
+                              "use an empty database", file=location)
     for step in range(version + 1, target + 1):
-        connection.execute("BEGIN IMMEDIATE")
-        try:
-            if schema_version(connection) >= step:
-                connection.execute("ROLLBACK")  # another process migrated meanwhile
-                continue
+        with db.transaction(write=True) as cur:
+            if db.schema_version() >= step:
+                continue  # another process migrated meanwhile
             for sql in MIGRATIONS[step]:
-                connection.execute(sql)
+                for statement in db.schema_sql(sql):
+                    cur.execute(statement)
             if step == 1:
-                connection.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", sorted(initial_meta.items()))
-            connection.execute(f"PRAGMA user_version = {step}")
-            connection.execute("COMMIT")
-        except BaseException:
-            connection.execute("ROLLBACK")
-            raise
+                cur.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", sorted(initial_meta.items()))
+            db.set_schema_version(cur, step)

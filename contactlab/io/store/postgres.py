@@ -1,0 +1,280 @@
+"""The PostgreSQL back end of the project store: a project that is a URL, ``postgresql://host/db``.
+
+A team shares one project on a PostgreSQL server. The URL names the server
+and the database (any libpq form: ``postgresql://host/db``,
+``postgresql://host:5433/db``, ``postgresql:///db?host=/run/sock``); the
+user name and password come from libpq's environment variables
+(``PGUSER``, ``PGPASSWORD``, ...) or its password file (``~/.pgpass``), so
+a URL holding a password is refused: nothing secret is ever stored in a
+project, the app's settings or the shell history.
+
+:class:`PostgresDatabase` is the same :class:`~.connection.Database` the
+SQLite back end is, so that every store module runs unchanged SQL:
+
+- ``?`` placeholders become ``%s``; an ``INSERT`` into a table with an
+  ``id`` gets ``RETURNING id`` so ``cursor.lastrowid`` works; constraint
+  violations raise :class:`sqlite3.IntegrityError` (the one exception the
+  store modules catch on both back ends);
+- the DDL of :data:`~.schema.MIGRATIONS` is translated (``REAL`` is
+  ``DOUBLE PRECISION``, ids are ``BIGINT`` filled from a sequence by a
+  trigger when inserted as NULL, as SQLite does), and two helper functions
+  (``contactlab_fill_id``, ``json_patch``) are created with the first step;
+- the schema version lives in the table ``contactlab_schema``;
+- a write transaction takes one transaction-level advisory lock first, so
+  writers queue exactly like SQLite's ``BEGIN IMMEDIATE`` and a
+  read-modify-write edit never loses a concurrent one; a read transaction
+  is ``REPEATABLE READ READ ONLY`` (one consistent snapshot);
+- every history row is announced with ``NOTIFY contactlab, '<id>'`` on
+  commit (:func:`listen` waits for them).
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+import sqlite3
+from typing import Any, Iterator
+
+from contactlab.errors import ContactLabError
+from contactlab.io.store.connection import Database, Rows
+
+URL_SCHEMES = ("postgresql://", "postgres://")
+NOTIFY_CHANNEL = "contactlab"
+CONNECT_TIMEOUT_S = 10
+# pg_advisory_xact_lock key of a project's write lock ("CLab").
+WRITE_LOCK_KEY = 0x434C6162
+ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits")
+PROJECT_TABLES = ("correspondences", "reviews", "fits", "pairs", "persons", "items", "history", "meta",
+                  "contactlab_schema")
+
+_FUNCTIONS = [
+    """CREATE OR REPLACE FUNCTION contactlab_fill_id() RETURNS trigger LANGUAGE plpgsql AS $$
+    BEGIN
+        IF NEW.id IS NULL THEN NEW.id := nextval(TG_TABLE_NAME || '_id_seq'); END IF;
+        RETURN NEW;
+    END $$""",
+    # SQLite's json_patch (RFC 7396 merge patch) on JSON text, as batches.py uses it.
+    """CREATE OR REPLACE FUNCTION json_patch(target text, patch text) RETURNS text LANGUAGE plpgsql
+    IMMUTABLE AS $$
+    DECLARE
+        result jsonb := COALESCE(target, 'null')::jsonb;
+        change jsonb := COALESCE(patch, 'null')::jsonb;
+        k text;
+        v jsonb;
+    BEGIN
+        IF jsonb_typeof(change) IS DISTINCT FROM 'object' THEN RETURN change::text; END IF;
+        IF jsonb_typeof(result) IS DISTINCT FROM 'object' THEN result := '{}'::jsonb; END IF;
+        FOR k, v IN SELECT * FROM jsonb_each(change) LOOP
+            IF jsonb_typeof(v) = 'null' THEN
+                result := result - k;
+            ELSE
+                result := jsonb_set(result, ARRAY[k], json_patch((result -> k)::text, v::text)::jsonb);
+            END IF;
+        END LOOP;
+        RETURN result::text;
+    END $$""",
+]
+
+
+def is_url(location: Any) -> bool:
+    """True when ``location`` names a PostgreSQL project rather than a folder."""
+    return isinstance(location, str) and location.startswith(URL_SCHEMES)
+
+
+def _psycopg():
+    try:
+        import psycopg
+    except ImportError:
+        raise ContactLabError("PostgreSQL projects need psycopg 3: pip install 'psycopg[binary]'") from None
+    return psycopg
+
+
+def check_url(url: str) -> None:
+    """Refuse a URL that carries a password (it belongs in PGPASSWORD or ~/.pgpass)."""
+    from psycopg.conninfo import conninfo_to_dict
+
+    try:
+        params = conninfo_to_dict(url)
+    except _psycopg().ProgrammingError as exc:
+        raise ContactLabError(f"not a PostgreSQL URL ({_one_line(exc)})", file=url) from None
+    if params.get("password"):
+        raise ContactLabError("the URL holds a password; put it in PGPASSWORD or ~/.pgpass instead "
+                              "(a project never stores credentials)", file=redacted(url))
+    if not params.get("dbname"):
+        raise ContactLabError("the URL names no database (postgresql://host/DATABASE)", file=url)
+
+
+def redacted(url: str) -> str:
+    """``url`` without a password, for messages."""
+    return re.sub(r"^(postgres(?:ql)?://[^:/@]*):[^@]*@", r"\1:***@", url)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _connection_error(url: str, exc: BaseException) -> ContactLabError:
+    """One clear line for a failed connection: unreachable server, refused login, missing database."""
+    text = _one_line(exc)
+    user = re.search(r'for user "([^"]+)"', text)
+    if "password authentication failed" in text:
+        message = (f"the PostgreSQL server refused the password of user {user.group(1) if user else '?'}; "
+                   "set PGPASSWORD or add the server to ~/.pgpass")
+    elif "no password supplied" in text:
+        message = "the PostgreSQL server asks for a password; set PGPASSWORD or add the server to ~/.pgpass"
+    elif re.search(r'database "[^"]+" does not exist', text):
+        message = "the database does not exist on the PostgreSQL server (an administrator creates it: createdb NAME)"
+    elif "authentication failed" in text or "no pg_hba.conf entry" in text:
+        message = f"the PostgreSQL server refused the login ({text.split('FATAL:')[-1].strip()})"
+    else:
+        reason = text.split("failed:")[-1].split(" Is the server")[0].strip()
+        message = f"cannot reach the PostgreSQL server ({reason})"
+    return ContactLabError(message, file=redacted(url))
+
+
+def connect(url: str) -> Any:
+    """A psycopg connection to ``url`` in autocommit mode (transactions are begun explicitly)."""
+    psycopg = _psycopg()
+    check_url(url)
+    try:
+        return psycopg.connect(url, autocommit=True, connect_timeout=CONNECT_TIMEOUT_S,
+                               application_name="contactlab")
+    except psycopg.OperationalError as exc:
+        raise _connection_error(url, exc) from None
+
+
+@functools.lru_cache(maxsize=512)
+def _translate(sql: str) -> tuple[str, bool]:
+    """SQLite-style SQL to psycopg's: placeholders, and whether ``RETURNING id`` was added."""
+    text = sql.replace("%", "%%").replace("?", "%s")
+    returning = bool(re.match(rf"\s*INSERT INTO ({'|'.join(ID_TABLES)})\b", text)) and "RETURNING" not in text
+    return (text + " RETURNING id" if returning else text), returning
+
+
+class Cursor:
+    """A psycopg cursor that takes the store's SQLite-style statements."""
+
+    def __init__(self, cursor: Any) -> None:
+        self._cursor = cursor
+        self.lastrowid: int | None = None
+
+    def execute(self, sql: str, args: tuple | list = ()) -> "Cursor":
+        statement, returning = _translate(sql)
+        psycopg = _psycopg()
+        try:
+            self._cursor.execute(statement, tuple(args))
+        except psycopg.IntegrityError as exc:
+            raise sqlite3.IntegrityError(_one_line(exc)) from exc
+        if returning:
+            row = self._cursor.fetchone()
+            self.lastrowid = None if row is None else row[0]
+        return self
+
+    def executemany(self, sql: str, rows: Any) -> None:
+        rows = [tuple(row) for row in rows]
+        if not rows:
+            return
+        try:
+            self._cursor.executemany(_translate(sql)[0].removesuffix(" RETURNING id"), rows)
+        except _psycopg().IntegrityError as exc:
+            raise sqlite3.IntegrityError(_one_line(exc)) from exc
+
+    def fetchone(self) -> tuple | None:
+        return self._cursor.fetchone()
+
+    def fetchall(self) -> list[tuple]:
+        return self._cursor.fetchall()
+
+    def __iter__(self) -> Iterator[tuple]:
+        return iter(self._cursor)
+
+
+class PostgresDatabase(Database):
+    """The store's :class:`~.connection.Database` on a PostgreSQL server."""
+
+    dialect = "postgresql"
+
+    def __init__(self, url: str) -> None:
+        super().__init__(connect(url))
+        self.url = url
+        psycopg = _psycopg()
+        self.integrity_errors = (sqlite3.IntegrityError, psycopg.IntegrityError)
+        self.database_errors = (psycopg.DatabaseError,)
+
+    def _begin(self, write: bool) -> None:
+        if write:
+            self.connection.execute("BEGIN ISOLATION LEVEL READ COMMITTED")
+            self.connection.execute("SELECT pg_advisory_xact_lock(%s)", (WRITE_LOCK_KEY,))
+        else:
+            self.connection.execute("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+
+    def _end(self, commit: bool) -> None:
+        self.connection.execute("COMMIT" if commit else "ROLLBACK")
+
+    def cursor(self) -> Cursor:
+        return Cursor(self.connection.cursor())
+
+    def run(self, sql: str, args: tuple | list = ()) -> Rows:
+        with self._lock:
+            return Rows(self.cursor().execute(sql, args).fetchall())
+
+    def schema_version(self) -> int:
+        if self.run("SELECT to_regclass('contactlab_schema')")[0][0] is None:
+            return 0
+        row = self.run("SELECT MAX(version) FROM contactlab_schema").fetchone()
+        return int(row[0] or 0)
+
+    def set_schema_version(self, cur: Any, version: int) -> None:
+        cur.execute("CREATE TABLE IF NOT EXISTS contactlab_schema (version INTEGER NOT NULL)")
+        cur.execute("DELETE FROM contactlab_schema")
+        cur.execute("INSERT INTO contactlab_schema (version) VALUES (?)", (int(version),))
+
+    def schema_sql(self, sql: str) -> list[str]:
+        text = re.sub(r"\bINTEGER PRIMARY KEY( AUTOINCREMENT)?", "BIGINT PRIMARY KEY", sql)
+        text = re.sub(r"\bINTEGER\b", "BIGINT", text)
+        text = re.sub(r"\bREAL\b", "DOUBLE PRECISION", text)
+        statements = list(_FUNCTIONS) if re.match(r"\s*CREATE TABLE meta\b", sql) else []
+        statements.append(text)
+        table = re.match(r"\s*CREATE TABLE (\w+) \(\s*id BIGINT PRIMARY KEY", text)
+        if table:
+            name = table.group(1)
+            statements += [
+                f"CREATE SEQUENCE {name}_id_seq OWNED BY {name}.id",
+                f"ALTER TABLE {name} ALTER COLUMN id SET DEFAULT nextval('{name}_id_seq')",
+                f"CREATE TRIGGER {name}_fill_id BEFORE INSERT ON {name} FOR EACH ROW EXECUTE FUNCTION contactlab_fill_id()",
+            ]
+        return statements
+
+    def is_empty(self) -> bool:
+        return not self.run("SELECT tablename FROM pg_tables WHERE schemaname = current_schema()")
+
+    def notify(self, cur: Any, history_id: int) -> None:
+        cur.execute("SELECT pg_notify(?, ?)", (NOTIFY_CHANNEL, str(history_id)))
+
+    def reset_ids(self, cur: Any) -> None:
+        for table in ID_TABLES:
+            top = cur.execute(f"SELECT MAX(id) FROM {table}").fetchone()[0]
+            cur.execute("SELECT setval(?, ?, ?)", (f"{table}_id_seq", max(top or 1, 1), top is not None))
+
+
+def drop_project(url: str) -> None:
+    """Remove a ContactLab project's tables and functions from a database (a new project whose import failed)."""
+    db = PostgresDatabase(url)
+    try:
+        with db.transaction(write=True) as cur:
+            for table in PROJECT_TABLES:
+                cur.execute(f"DROP TABLE IF EXISTS {table} CASCADE")
+            cur.execute("DROP FUNCTION IF EXISTS contactlab_fill_id() CASCADE")
+            cur.execute("DROP FUNCTION IF EXISTS json_patch(text, text)")
+    finally:
+        db.close()
+
+
+def listen(url: str, timeout: float) -> list[int]:
+    """Wait up to ``timeout`` seconds for history rows written by anyone; returns their ids (maybe none)."""
+    connection = connect(url)
+    try:
+        connection.execute(f"LISTEN {NOTIFY_CHANNEL}")
+        return [int(n.payload) for n in connection.notifies(timeout=timeout, stop_after=1)]
+    finally:
+        connection.close()
