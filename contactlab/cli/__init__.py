@@ -17,7 +17,7 @@ from contactlab.cli.common import EDITING_COMMANDS
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
-COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app"]
+COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app", "team"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -59,6 +59,12 @@ class Database:
     def close(self) -> None:
         self.connection.close()
 
+    def __enter__(self) -> "Database":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     # ---- transactions
 
     def _begin(self, write: bool) -> None:
@@ -113,6 +119,10 @@ class Database:
     def is_empty(self) -> bool:
         """True when the database holds no table at all (a new file, an empty server database)."""
         return not self.run("SELECT name FROM sqlite_master WHERE type = 'table'")
+
+    def columns(self, table: str) -> list[str]:
+        """The columns of ``table`` in their order."""
+        return [row[1] for row in self.run(f"PRAGMA table_info({table})")]
 
     def notify(self, cur: Any, history_id: int) -> None:
         """Tell other sessions that history row ``history_id`` was written (SQLite: they poll)."""

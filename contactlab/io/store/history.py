@@ -194,9 +194,31 @@ def _write_fit(cur: sqlite3.Cursor, fit_id: int | None, state: dict | None) -> i
     return fit_id if fit_id is not None else cur.lastrowid
 
 
+def _read_version(cur: sqlite3.Cursor, version_id: int) -> dict | None:
+    row = cur.execute("SELECT pair_id, annotator, annotation FROM pair_versions WHERE id = ?", (version_id,)).fetchone()
+    return None if row is None else {"pair_id": row[0], "annotator": row[1], "annotation": loads(row[2])}
+
+
+def _write_version(cur: sqlite3.Cursor, version_id: int | None, state: dict | None) -> int | None:
+    if state is None:
+        cur.execute("DELETE FROM pair_versions WHERE id = ?", (version_id,))
+        return version_id
+    now = time.time()
+    try:
+        cur.execute(
+            "INSERT INTO pair_versions (id, pair_id, annotator, annotation, created, updated) VALUES (?,?,?,?,?,?)"
+            " ON CONFLICT (id) DO UPDATE SET annotation=excluded.annotation, updated=excluded.updated",
+            (version_id, state["pair_id"], state["annotator"], dumps(state["annotation"]), now, now),
+        )
+    except sqlite3.IntegrityError as exc:
+        raise ContactLabError(f"cannot store {state['annotator']}'s version of pair {state['pair_id']} ({exc})") from None
+    return version_id if version_id is not None else cur.lastrowid
+
+
 STATES = {
     "item": (_read_item, _write_item),
     "person": (_read_person, _write_person),
     "pair": (_read_pair, _write_pair),
     "fit": (_read_fit, _write_fit),
+    "version": (_read_version, _write_version),  # an annotator's own version of a double-annotated pair
 }

@@ -43,9 +43,9 @@ NOTIFY_CHANNEL = "contactlab"
 CONNECT_TIMEOUT_S = 10
 # pg_advisory_xact_lock key of a project's write lock ("CLab").
 WRITE_LOCK_KEY = 0x434C6162
-ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits")
-PROJECT_TABLES = ("correspondences", "reviews", "fits", "pairs", "persons", "items", "history", "meta",
-                  "contactlab_schema")
+ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits", "pair_versions")
+PROJECT_TABLES = ("pair_versions", "assignments", "correspondences", "reviews", "fits", "pairs", "persons", "items",
+                  "history", "meta", "contactlab_schema")
 
 _FUNCTIONS = [
     """CREATE OR REPLACE FUNCTION contactlab_fill_id() RETURNS trigger LANGUAGE plpgsql AS $$
@@ -247,6 +247,11 @@ class PostgresDatabase(Database):
 
     def is_empty(self) -> bool:
         return not self.run("SELECT tablename FROM pg_tables WHERE schemaname = current_schema()")
+
+    def columns(self, table: str) -> list[str]:
+        return [row[0] for row in self.run(
+            "SELECT column_name FROM information_schema.columns WHERE table_schema = current_schema()"
+            " AND table_name = ? ORDER BY ordinal_position", (table,))]
 
     def notify(self, cur: Any, history_id: int) -> None:
         cur.execute("SELECT pg_notify(?, ?)", (NOTIFY_CHANNEL, str(history_id)))

@@ -170,6 +170,10 @@ class Project:
     def _run(self, sql: str, args: tuple | list = ()) -> Rows:
         return self._db.run(sql, args)
 
+    def meta_keys(self) -> list[str]:
+        """The keys of the project's ``meta`` table (what a project records about itself)."""
+        return [row[0] for row in self._run("SELECT key FROM meta ORDER BY key")]
+
     def _meta(self, key: str) -> str | None:
         row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]

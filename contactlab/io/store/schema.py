@@ -15,7 +15,7 @@ from typing import Any
 from contactlab.errors import ContactLabError
 
 DB_NAME = "contactlab.db"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 # Each migration takes a database of version N-1 to version N.
 MIGRATIONS: dict[int, list[str]] = {
@@ -61,6 +61,17 @@ MIGRATIONS: dict[int, list[str]] = {
             created REAL NOT NULL, updated REAL NOT NULL)""",
         "CREATE INDEX reviews_pair ON reviews(pair_id)",
         "CREATE INDEX fits_pair ON fits(pair_id)",
+    ],
+    # Teams: who annotates which item; the second annotator's own version of a double-annotated pair.
+    3: [
+        """CREATE TABLE assignments (
+            item_id INTEGER NOT NULL REFERENCES items(id) ON DELETE CASCADE, annotator TEXT NOT NULL,
+            role TEXT NOT NULL DEFAULT 'primary', created REAL NOT NULL, PRIMARY KEY (item_id, annotator))""",
+        """CREATE TABLE pair_versions (
+            id INTEGER PRIMARY KEY, pair_id INTEGER NOT NULL REFERENCES pairs(id) ON DELETE CASCADE,
+            annotator TEXT NOT NULL, annotation TEXT NOT NULL, created REAL NOT NULL, updated REAL NOT NULL,
+            UNIQUE (pair_id, annotator))""",
+        "CREATE INDEX assignments_annotator ON assignments(annotator)",
     ],
 }
 
