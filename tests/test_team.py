@@ -200,3 +200,32 @@ def test_agreement_command(store_location, tmp_path, capsys):
     assert overall["regions"]["75"]["f1"] == 1.0 and overall["facets"]["f1"] == 1.0
     assert set(report["per_annotator"]) == {"ann", "ben"}
     assert report["per_pair"][0]["contact_class"] == [2, 1]
+
+
+def test_a_watcher_sees_edits_by_others(store_location):
+    import threading
+    import time
+
+    from contactlab.io.store.watch import ChangeWatcher, touched
+
+    with Project.create(store_location, actor="ann") as mine:
+        pairs = _fill(mine, items=3)
+        watcher = ChangeWatcher(mine)
+        mine.set_comment(pairs[0], "my own edit")
+        assert watcher.poll() == []  # own edits are not news
+        with Project.open(store_location, actor="ben") as theirs:
+            def edit() -> None:
+                time.sleep(0.3)
+                theirs.add_correspondence(pairs[1], Correspondence(7, 8))
+
+            thread = threading.Thread(target=edit)
+            start = time.monotonic()
+            thread.start()
+            seen = []
+            while not seen and time.monotonic() - start < 10:
+                seen = watcher.wait(2.0)
+            thread.join()
+        assert [(e.actor, e.action) for e in seen] == [("ben", "pair.add_correspondence")]
+        items, changed = touched(mine, seen)
+        assert changed == {pairs[1]} and items == {mine.pair(pairs[1]).item_id}
+        watcher.close()

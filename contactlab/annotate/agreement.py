@@ -13,7 +13,7 @@ persons) and over a set of them:
   to one when both ends lie within ``tolerance`` metres of each other along
   the body surface (:class:`SurfaceDistances`: shortest paths between face
   centres over shared edges of the rest-pose mesh, an upper bound of the
-  geodesic distance); F1 = 2 * matched / (facets of one + facets of the other).
+  geodesic distance, cached per body model and tolerance); F1 = 2 * matched / (facets of one + facets of the other).
 
 :func:`pair_agreement` scores one pair (what the review view shows for the
 open pair); :func:`agreement_report` scores many, overall and per annotator.
@@ -22,6 +22,7 @@ No Qt, no store: callers pass annotations.
 
 from __future__ import annotations
 
+import functools
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -63,14 +64,21 @@ def _counts(a: np.ndarray, b: np.ndarray) -> tuple[int, int, int, int]:
     return tp, fp, fn, int(a.size) - tp - fp - fn
 
 
-def level_maps(contact_map: np.ndarray) -> dict[str, np.ndarray]:
-    """A 75x75 contact map at every level: {"75": map, "37": ..., "17": ..., "9": ...}."""
+@functools.lru_cache(maxsize=1)
+def _level_onehots() -> dict[str, np.ndarray]:
+    """(75, K) membership matrix of each level."""
     result = {}
     for key, level in region_levels().items():
         onehot = np.zeros((NUM_REGIONS, level.num_regions))
         onehot[np.arange(NUM_REGIONS), level.fine_to_coarse] = 1
-        result[key] = (onehot.T @ contact_map.astype(float) @ onehot) > 0
+        result[key] = onehot
     return result
+
+
+def level_maps(contact_map: np.ndarray) -> dict[str, np.ndarray]:
+    """A 75x75 contact map at every level: {"75": map, "37": ..., "17": ..., "9": ...}."""
+    fine = contact_map.astype(float)
+    return {key: (onehot.T @ fine @ onehot) > 0 for key, onehot in _level_onehots().items()}
 
 
 def _aligned(first: PairAnnotation, second: PairAnnotation) -> PairAnnotation:
@@ -86,54 +94,116 @@ def _facet_pairs(annotation: PairAnnotation) -> np.ndarray:
 
 
 class SurfaceDistances:
-    """Distances along a body's surface between faces, within a tolerance (cached per source face)."""
+    """Distances along a body's surface between faces, up to a tolerance: a sparse (F, F) matrix of neighbourhoods.
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, tolerance: float = DEFAULT_TOLERANCE_M) -> None:
-        from scipy.sparse import coo_matrix
+    Computing every face's neighbourhood takes seconds (one bounded Dijkstra
+    per face); :meth:`for_body_model` keeps the result in the cache folder,
+    beside the neutral mesh, so later runs load it.
+    """
 
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, tolerance: float = DEFAULT_TOLERANCE_M,
+                 near=None) -> None:
         self.tolerance = float(tolerance)
-        faces = np.asarray(faces, dtype=np.int64)
-        centres = np.asarray(vertices, dtype=np.float64)[faces].mean(axis=1)
-        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-        owner = np.tile(np.arange(len(faces)), 3)
-        order = np.lexsort((edges[:, 1], edges[:, 0]))
-        edges, owner = edges[order], owner[order]
-        same = np.all(edges[1:] == edges[:-1], axis=1)
-        a, b = owner[:-1][same], owner[1:][same]
-        weight = np.linalg.norm(centres[a] - centres[b], axis=1) + 1e-9
-        n = len(faces)
-        self.graph = coo_matrix((np.r_[weight, weight], (np.r_[a, b], np.r_[b, a])), shape=(n, n)).tocsr()
-        self._rows: dict[int, dict[int, float]] = {}
+        self.near = near if near is not None else _neighbourhoods(_face_graph(vertices, faces), self.tolerance)
 
     @classmethod
     def for_body_model(cls, body_model: str, tolerance: float = DEFAULT_TOLERANCE_M) -> "SurfaceDistances":
-        """From the body model's rest-pose mesh (the cached neutral mesh when there is one)."""
-        from contactlab.body.neutral_mesh import read_neutral_mesh
+        """From the body model's rest-pose mesh (the cached neutral mesh when there is one), neighbourhoods cached."""
+        from contactlab.body.neutral_mesh import neutral_mesh_path, package_version, read_neutral_mesh
 
         mesh = read_neutral_mesh(body_model)
-        if mesh is not None:
-            return cls(mesh.vertices, mesh.faces, tolerance)
-        from contactlab.body import load_body_model
+        if mesh is None:
+            from contactlab.body import load_body_model
 
-        model = load_body_model(body_model)
-        return cls(np.asarray(model.neutral_vertices()), np.asarray(model.faces), tolerance)
+            model = load_body_model(body_model)
+            vertices, faces = np.asarray(model.neutral_vertices()), np.asarray(model.faces)
+        else:
+            vertices, faces = mesh.vertices, mesh.faces
+        version = package_version(body_model)
+        if version is None:
+            return cls(vertices, faces, tolerance)
+        path = neutral_mesh_path(body_model, version).with_name(
+            f"{body_model}-{version}-surface-{int(round(tolerance * 1e4))}e-4m.npz")
+        near = _read_neighbourhoods(path, len(faces))
+        if near is None:
+            near = _neighbourhoods(_face_graph(vertices, faces), float(tolerance))
+            _write_neighbourhoods(path, near)
+        return cls(vertices, faces, tolerance, near)
 
-    def prepare(self, sources: Iterable[int], batch: int = 128) -> None:
-        """Compute the neighbourhoods of ``sources`` not cached yet (batched shortest paths)."""
-        from scipy.sparse.csgraph import dijkstra
-
-        missing = sorted({int(s) for s in sources} - self._rows.keys())
-        for start in range(0, len(missing), batch):
-            chunk = missing[start:start + batch]
-            dist = dijkstra(self.graph, indices=chunk, limit=self.tolerance * (1 + 1e-9))
-            for source, row in zip(chunk, dist):
-                near = np.flatnonzero(np.isfinite(row))
-                self._rows[source] = dict(zip(near.tolist(), row[near].tolist()))
+    def distances(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(len(sources), len(targets)) surface distances, infinity beyond the tolerance."""
+        targets = np.asarray(targets)
+        out = np.full((len(sources), len(targets)), np.inf)
+        indptr, indices, data = self.near.indptr, self.near.indices, self.near.data
+        for row, source in enumerate(np.asarray(sources)):
+            near = indices[indptr[source]:indptr[source + 1]]
+            pos = np.minimum(np.searchsorted(near, targets), max(len(near) - 1, 0))
+            hit = (near[pos] == targets) if len(near) else np.zeros(len(targets), bool)
+            out[row, hit] = data[indptr[source] + pos[hit]] - _SELF
+        return out
 
     def distance(self, a: int, b: int) -> float:
         """Surface distance from face ``a`` to face ``b``, or infinity beyond the tolerance."""
-        self.prepare([a])
-        return self._rows[int(a)].get(int(b), float("inf"))
+        return float(self.distances(np.array([a]), np.array([b]))[0, 0])
+
+
+# Stored distances are shifted by this so that a face's distance to itself is not an implicit zero.
+_SELF = 1e-6
+
+
+def _face_graph(vertices: np.ndarray, faces: np.ndarray):
+    """Faces as nodes, shared edges as links weighted by the distance between face centres."""
+    from scipy.sparse import coo_matrix
+
+    faces = np.asarray(faces, dtype=np.int64)
+    centres = np.asarray(vertices, dtype=np.float64)[faces].mean(axis=1)
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    owner = np.tile(np.arange(len(faces)), 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    edges, owner = edges[order], owner[order]
+    same = np.all(edges[1:] == edges[:-1], axis=1)
+    a, b = owner[:-1][same], owner[1:][same]
+    weight = np.linalg.norm(centres[a] - centres[b], axis=1) + 1e-9
+    n = len(faces)
+    return coo_matrix((np.r_[weight, weight], (np.r_[a, b], np.r_[b, a])), shape=(n, n)).tocsr()
+
+
+def _neighbourhoods(graph, tolerance: float, batch: int = 512):
+    """Sparse (F, F) float32 matrix: distance + _SELF for every face within ``tolerance`` of each face."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n = graph.shape[0]
+    rows, cols, values = [], [], []
+    for start in range(0, n, batch):
+        dist = dijkstra(graph, indices=np.arange(start, min(n, start + batch)), limit=tolerance * (1 + 1e-9))
+        r, c = np.nonzero(dist <= tolerance)
+        rows.append(r + start)
+        cols.append(c)
+        values.append(dist[r, c] + _SELF)
+    near = csr_matrix((np.concatenate(values).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n))
+    near.sort_indices()
+    return near
+
+
+def _read_neighbourhoods(path, num_faces: int):
+    from scipy.sparse import csr_matrix
+
+    try:
+        with np.load(path) as data:
+            near = csr_matrix((data["data"], data["indices"], data["indptr"]), shape=(num_faces, num_faces))
+    except (OSError, KeyError, ValueError):
+        return None
+    return near
+
+
+def _write_neighbourhoods(path, near) -> None:
+    from contactlab.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez(handle, data=near.data, indices=near.indices, indptr=near.indptr)
 
 
 def match_facets(first: np.ndarray, second: np.ndarray, distances: SurfaceDistances) -> int:
@@ -142,13 +212,7 @@ def match_facets(first: np.ndarray, second: np.ndarray, distances: SurfaceDistan
         return 0
     from scipy.optimize import linear_sum_assignment
 
-    distances.prepare(first.ravel())
-    cost = np.full((len(first), len(second)), np.inf)
-    for i, (fa, fb) in enumerate(first):
-        for j, (sa, sb) in enumerate(second):
-            da, db = distances.distance(fa, sa), distances.distance(fb, sb)
-            if da <= distances.tolerance and db <= distances.tolerance:
-                cost[i, j] = da + db
+    cost = distances.distances(first[:, 0], second[:, 0]) + distances.distances(first[:, 1], second[:, 1])
     if not np.isfinite(cost).any():
         return 0
     big = 1e6
@@ -206,8 +270,6 @@ def agreement_report(doubles: Iterable[tuple[str, PairAnnotation, str, PairAnnot
     ``info`` (e.g. pair id and item name) is copied into each per-pair entry.
     """
     doubles = list(doubles)
-    if distances is not None:
-        distances.prepare(int(f) for _, first, _, _, _ in doubles for f in _facet_pairs(first).ravel())
     per_pair, by_annotator = [], {}
     for first_name, first, second_name, second, info in doubles:
         scored = pair_agreement(first, second, distances)

@@ -25,7 +25,7 @@ SQLite back end is, so that every store module runs unchanged SQL:
   read-modify-write edit never loses a concurrent one; a read transaction
   is ``REPEATABLE READ READ ONLY`` (one consistent snapshot);
 - every history row is announced with ``NOTIFY contactlab, '<id>'`` on
-  commit (:func:`listen` waits for them).
+  commit (:class:`Listener` waits for them).
 """
 
 from __future__ import annotations
@@ -275,11 +275,18 @@ def drop_project(url: str) -> None:
         db.close()
 
 
-def listen(url: str, timeout: float) -> list[int]:
-    """Wait up to ``timeout`` seconds for history rows written by anyone; returns their ids (maybe none)."""
-    connection = connect(url)
-    try:
-        connection.execute(f"LISTEN {NOTIFY_CHANNEL}")
-        return [int(n.payload) for n in connection.notifies(timeout=timeout, stop_after=1)]
-    finally:
-        connection.close()
+class Listener:
+    """A connection of its own that LISTENs for the project's history notifications."""
+
+    def __init__(self, url: str) -> None:
+        self.connection = connect(url)
+        self.connection.execute(f"LISTEN {NOTIFY_CHANNEL}")
+
+    def wait(self, timeout: float) -> list[int]:
+        """History ids announced within ``timeout`` seconds (returns at the first one; maybe none)."""
+        ids = [int(n.payload) for n in self.connection.notifies(timeout=timeout, stop_after=1)]
+        ids += [int(n.payload) for n in self.connection.notifies(timeout=0)]  # the rest already queued
+        return ids
+
+    def close(self) -> None:
+        self.connection.close()
