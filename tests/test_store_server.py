@@ -99,3 +99,8 @@ def test_newer_schema_on_the_command_line(pg_server, tmp_path):
     with PostgresDatabase(url) as db:
         assert db.schema_version() == 99
         assert db.run("SELECT COUNT(*) FROM history")[0][0] == 0
+
+
+def test_missing_database(pg_server):
+    line = _one_error_line(_cli("status", pg_server.url("no_such_database")))
+    assert "does not exist" in line
