@@ -3,8 +3,8 @@
 Starts a throwaway local PostgreSQL server (fsync on, Unix socket; see
 contactlab.io.store.local_server), then measures:
 
-1. ten annotator processes adding correspondences to shared pairs for 60 s
-   (a short pause between edits): every edit they were told is committed
+1. ten annotator processes adding correspondences to 200 shared pairs for
+   60 s (0.5 s between one annotator's edits, ``--think``): every edit they were told is committed
    must be in the history and in the pairs (no edit lost), and the edit
    latency (p50, p95, max) seen by the annotators;
 2. importing a FlickrCI3D-sized signature file (10,000 images, 15,000
@@ -13,7 +13,7 @@ contactlab.io.store.local_server), then measures:
    then the second annotators' versions perturbed; facets matched on the
    Anny surface).
 
-    .venv/bin/python benchmarks/bench_team.py [--annotators 10] [--seconds 60] [--think 0.05]
+    .venv/bin/python benchmarks/bench_team.py [--annotators 10] [--seconds 60] [--think 0.5] [--shared-pairs 200]
                                               [--images 10000] [--pairs 15000] [--doubles 2000]
 """
 
@@ -67,11 +67,11 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))] if ordered else float("nan")
 
 
-def concurrent_edits(server: LocalServer, annotators: int, seconds: float, think: float) -> dict:
+def concurrent_edits(server: LocalServer, annotators: int, seconds: float, think: float, pair_count: int) -> dict:
     url = server.create_database("team_edits")
     with Project.create(url, actor="lead") as project:
         pairs = []
-        for k in range(20):
+        for k in range(pair_count):
             item = project.add_item(f"img{k}")
             project.add_person(item)
             project.add_person(item)
@@ -121,7 +121,7 @@ def double_annotate(url: str, doubles: int, seed: int = 0) -> int:
     rng = random.Random(seed)
     with Project.open(url, actor="lead") as project:
         counts = project.counts()
-        overlap = min(1.0, 1.3 * doubles / counts["pairs"])
+        overlap = min(1.0, doubles / counts["pairs"])
         team.assign(project, ["ann", "ben", "cat", "dan"], overlap=overlap, seed=seed)
         faces = project.topology_size()[0]
         found = team.double_annotated(project)[:doubles]
@@ -145,7 +145,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--annotators", type=int, default=10)
     parser.add_argument("--seconds", type=float, default=60.0)
-    parser.add_argument("--think", type=float, default=0.05, help="pause between one annotator's edits (s)")
+    parser.add_argument("--think", type=float, default=0.5,
+                        help="pause between one annotator's edits (s; 0.5: two clicks a second each)")
+    parser.add_argument("--shared-pairs", type=int, default=200, help="pairs the annotators edit (all share them)")
     parser.add_argument("--images", type=int, default=10000)
     parser.add_argument("--pairs", type=int, default=15000)
     parser.add_argument("--doubles", type=int, default=2000)
@@ -155,7 +157,7 @@ def main() -> None:
         return f"(target <= {TARGETS[key]:g}: {'ok' if value <= TARGETS[key] else 'MISSED'})"
 
     with LocalServer(fsync=True) as server, tempfile.TemporaryDirectory() as tmp:
-        edits = concurrent_edits(server, args.annotators, args.seconds, args.think)
+        edits = concurrent_edits(server, args.annotators, args.seconds, args.think, args.shared_pairs)
         print(f"{args.annotators} annotators x {args.seconds:.0f} s: {edits['edits']} edits "
               f"({edits['edits_per_s']:.0f}/s), lost {edits['lost']}, correspondences stored {edits['stored']} "
               f"({'all' if edits['stored'] == edits['edits'] else 'MISMATCH'})")

@@ -104,3 +104,19 @@ def test_newer_schema_on_the_command_line(pg_server, tmp_path):
 def test_missing_database(pg_server):
     line = _one_error_line(_cli("status", pg_server.url("no_such_database")))
     assert "does not exist" in line
+
+
+def test_a_dropped_connection_reconnects_and_loses_no_committed_edit(pg_server):
+    from contactlab.annotate.signature import Correspondence, PairAnnotation
+
+    url = pg_server.create_database()
+    with Project.create(url, actor="ann") as project:
+        item = project.add_item("img")
+        project.add_person(item)
+        project.add_person(item)
+        pair = project.add_pair(item, PairAnnotation(0, 1))
+        project.add_correspondence(pair, Correspondence(1, 2))
+        pg_server.admin(f"SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                        f"WHERE datname = '{url.split('///')[1].split('?')[0]}' AND pid <> pg_backend_pid()")
+        project.add_correspondence(pair, Correspondence(3, 4))  # the next transaction reconnects
+        assert len(project.annotation(pair).correspondences) == 2

@@ -154,8 +154,9 @@ def _translate(sql: str) -> tuple[str, bool]:
 class Cursor:
     """A psycopg cursor that takes the store's SQLite-style statements."""
 
-    def __init__(self, cursor: Any) -> None:
+    def __init__(self, cursor: Any, location: str = "") -> None:
         self._cursor = cursor
+        self._location = location
         self.lastrowid: int | None = None
 
     def execute(self, sql: str, args: tuple | list = ()) -> "Cursor":
@@ -165,6 +166,11 @@ class Cursor:
             self._cursor.execute(statement, tuple(args))
         except psycopg.IntegrityError as exc:
             raise sqlite3.IntegrityError(_one_line(exc)) from exc
+        except psycopg.OperationalError as exc:
+            if not self._cursor.connection.broken:
+                raise
+            raise ContactLabError(f"lost the connection to the PostgreSQL server ({_one_line(exc)})",
+                                  file=self._location) from None
         if returning:
             row = self._cursor.fetchone()
             self.lastrowid = None if row is None else row[0]
@@ -201,22 +207,45 @@ class PostgresDatabase(Database):
         self.integrity_errors = (sqlite3.IntegrityError, psycopg.IntegrityError)
         self.database_errors = (psycopg.DatabaseError,)
 
+    def _reconnected(self, action):
+        """Run ``action`` (nothing begun yet); when the server dropped the connection, reconnect once and rerun."""
+        psycopg = _psycopg()
+        try:
+            return action()
+        except psycopg.OperationalError:
+            if not self.connection.broken and not self.connection.closed:
+                raise
+        self.connection = connect(self.url)
+        return action()
+
     def _begin(self, write: bool) -> None:
-        if write:
-            self.connection.execute("BEGIN ISOLATION LEVEL READ COMMITTED")
-            self.connection.execute("SELECT pg_advisory_xact_lock(%s)", (WRITE_LOCK_KEY,))
-        else:
-            self.connection.execute("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+        def begin() -> None:
+            if write:
+                self.connection.execute("BEGIN ISOLATION LEVEL READ COMMITTED")
+                self.connection.execute("SELECT pg_advisory_xact_lock(%s)", (WRITE_LOCK_KEY,))
+            else:
+                self.connection.execute("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+
+        self._reconnected(begin)
 
     def _end(self, commit: bool) -> None:
-        self.connection.execute("COMMIT" if commit else "ROLLBACK")
+        psycopg = _psycopg()
+        try:
+            self.connection.execute("COMMIT" if commit else "ROLLBACK")
+        except psycopg.OperationalError as exc:
+            if commit:
+                raise ContactLabError(f"lost the connection to the PostgreSQL server; the last edit was not saved "
+                                      f"({_one_line(exc)})", file=redacted(self.url)) from None
+            # a rollback on a dropped connection: the server already discarded the transaction
 
     def cursor(self) -> Cursor:
-        return Cursor(self.connection.cursor())
+        return Cursor(self.connection.cursor(), redacted(self.url))
 
     def run(self, sql: str, args: tuple | list = ()) -> Rows:
         with self._lock:
-            return Rows(self.cursor().execute(sql, args).fetchall())
+            if self._depth:
+                return Rows(self.cursor().execute(sql, args).fetchall())
+            return self._reconnected(lambda: Rows(self.cursor().execute(sql, args).fetchall()))
 
     def schema_version(self) -> int:
         if self.run("SELECT to_regclass('contactlab_schema')")[0][0] is None:
