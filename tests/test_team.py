@@ -134,6 +134,9 @@ def test_second_annotator_edits_their_own_version_and_adjudication(store_locatio
         assert Correspondence(40, 41) in mine.correspondences and mine.contact_class == 2
         entry = project.history(entity="version")[-1]
         assert entry.actor == "lead" and entry.action == "version.update"
+        done, _ = team.undo_stack_for(project, pair_id, second)
+        assert [e.action for e in done] == ["version.add", "version.update"]
+        assert team.undo_stack_for(project, pair_id, first)[0][-1].action == "pair.update"
         project.revert(entry)  # version edits undo like any other
         assert Correspondence(40, 41) not in team.annotation_for(project, pair_id, second).correspondences
         project.apply(entry)

@@ -76,7 +76,7 @@ def agreement_of_project(project, tolerance: float) -> dict:
     from contactlab.io.store.team import double_annotated
 
     doubles = double_annotated(project)
-    names = {item.id: item.name for item in project.items()}
+    names = project.item_names()
     needs_surface = any(c.face_a is not None for d in doubles for c in d.first_annotation.correspondences)
     distances = SurfaceDistances.for_body_model(project.body_model, tolerance) if needs_surface else None
     return agreement_report(

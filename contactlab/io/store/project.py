@@ -204,6 +204,10 @@ class Project:
                                 (status,) if status else ()).fetchall()
         return [item_record(row) for row in rows]
 
+    def item_names(self) -> dict[int, str]:
+        """item id -> name, for every item (without reading the rest)."""
+        return dict(self._run("SELECT id, name FROM items"))
+
     def item(self, item_id: int) -> Item:
         row = self._run(
             f"SELECT {ITEM_COLUMNS} FROM items WHERE id = ?", (item_id,)

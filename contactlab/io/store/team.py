@@ -14,8 +14,9 @@ How the store keeps a team's work (docs/store.md, "Teams"):
   the primary's annotation, take the second's, merge the two, or send both
   back; the result is the pair itself, so export, fits and review read it.
 
-:func:`annotation_for` and :func:`update_for` are what an editor calls: they
-read and write the pair or the version depending on who edits.
+:func:`annotation_for`, :func:`update_for` and :func:`undo_stack_for` are what
+an editor calls: they read, write and undo the pair or the version depending
+on who edits.
 """
 
 from __future__ import annotations
@@ -166,11 +167,22 @@ def update_for(project: Project, pair_id: int, change: Callable[[PairAnnotation]
     return project._edit(action.replace("pair.", "version.", 1), "version", version_id, edit)
 
 
+def undo_stack_for(project: Project, pair_id: int, annotator: str | None = None):
+    """(done, undone) edits of what ``annotator`` works on (their version, or the pair): see :meth:`Project.undo_stack`."""
+    from contactlab.io.store import history
+
+    annotator = annotator or project.actor
+    version_id = _version_id(project, pair_id, annotator) if _role(project, pair_id, annotator) == "second" else None
+    if version_id is None:
+        return project.undo_stack(pair_id)
+    return history.undo_stack(project.history(entity="version", entity_id=version_id))
+
+
 def double_annotated(project: Project) -> list[DoubleAnnotation]:
     """Every pair with a second annotator's version, with both annotations, in item order."""
     roles = assignments(project)
     primaries = {item_id: next((a for a, r in names.items() if r == "primary"), "") for item_id, names in roles.items()}
-    pairs = {pair.id: pair for pair in project.pairs()}
+    pairs = {pair.id: pair for pair in _versioned_pairs(project)}
     result = []
     for version_id, pair_id, annotator, annotation in project._run(
             "SELECT v.id, v.pair_id, v.annotator, v.annotation FROM pair_versions v ORDER BY v.pair_id, v.id"):
@@ -180,6 +192,22 @@ def double_annotated(project: Project) -> list[DoubleAnnotation]:
         result.append(DoubleAnnotation(pair, primaries.get(pair.item_id, pair.annotation.annotator),
                                        pair.annotation, annotator, PairAnnotation.from_dict(loads(annotation))))
     return result
+
+
+def _versioned_pairs(project: Project) -> list[Pair]:
+    """The pairs that have a version, without their ``extra`` (kept blocks are not compared, and slow to parse)."""
+    from contactlab.annotate.signature import Correspondence
+    from contactlab.io.store.rows import PAIR_COLUMNS, pair_record
+
+    columns = PAIR_COLUMNS.replace("extra", "'{}'")
+    where = "IN (SELECT pair_id FROM pair_versions)"
+    with project._tx(write=False) as cur:
+        rows = cur.execute(f"SELECT {columns} FROM pairs WHERE id {where} ORDER BY item_id, ord, id").fetchall()
+        corrs: dict[int, list[Correspondence]] = {}
+        for row in cur.execute("SELECT pair_id, region_a, region_b, face_a, face_b, vertex_a, vertex_b"
+                               f" FROM correspondences WHERE pair_id {where} ORDER BY pair_id, ord"):
+            corrs.setdefault(row[0], []).append(Correspondence.trusted(*row[1:]))
+    return [pair_record(row, corrs.get(row[0], [])) for row in rows]
 
 
 def merged(first: PairAnnotation, second: PairAnnotation) -> PairAnnotation:
