@@ -121,7 +121,7 @@ def double_annotate(url: str, doubles: int, seed: int = 0) -> int:
     rng = random.Random(seed)
     with Project.open(url, actor="lead") as project:
         counts = project.counts()
-        overlap = min(1.0, doubles / counts["pairs"])
+        overlap = min(1.0, 1.2 * doubles / counts["pairs"])  # items hold 1.5 pairs on average, unevenly
         team.assign(project, ["ann", "ben", "cat", "dan"], overlap=overlap, seed=seed)
         faces = project.topology_size()[0]
         found = team.double_annotated(project)[:doubles]
