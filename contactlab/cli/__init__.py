@@ -13,13 +13,12 @@ import importlib
 import sys
 
 from contactlab import __version__
+from contactlab.cli.common import EDITING_COMMANDS
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
-COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "app"]
-COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "pair")
-COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "relink")
-COMMAND_MODULES.insert(COMMAND_MODULES.index("app"), "detect")
+COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "pair", "relink", "detect",
+                   "app", "team"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,6 +30,11 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"contactlab.cli.{name}").register(subparsers)
+    for name in EDITING_COMMANDS:
+        if name in subparsers.choices:
+            subparsers.choices[name].add_argument(
+                "--user", metavar="NAME", help="annotator the edits are attributed to (default: CONTACTLAB_USER, "
+                "else the login name)")
     return parser
 
 
@@ -44,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        from contactlab.io.store.project import acting_as
+
+        with acting_as(getattr(args, "user", None)):
+            return int(args.func(args) or 0)
     except ContactLabError as exc:
         print(f"contactlab: error: {exc}", file=sys.stderr)
         return 1

@@ -9,10 +9,12 @@ from pathlib import Path
 from typing import Callable
 
 from contactlab.cli.model_files import add_trust_option, trust_model_files
+from contactlab.cli.common import PROJECT_HELP, open_project, project_location
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.meshes import MESH_FORMATS
 from contactlab.io.formats.registry import export_formats, import_formats
 from contactlab.io.store import DB_NAME
+from contactlab.io.store.postgres import is_url
 
 MAX_LISTED = 10
 
@@ -27,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     imp = subparsers.add_parser("import", help="import images, keypoints or contact annotations into a project",
                                 epilog=_format_list(imports, "source"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    imp.add_argument("project", metavar="PROJECT", help="project folder (created when it does not exist)")
+    imp.add_argument("project", metavar="PROJECT", help=PROJECT_HELP + " (created when it does not exist)")
     imp.add_argument("source", metavar="SOURCE", help="file or folder to import")
     imp.add_argument("--format", required=True, choices=list(imports), help="format of SOURCE (listed below)")
     imp.add_argument("--images", metavar="DIR", help="folder of the images (keypoint and annotation formats)")
@@ -38,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     exp = subparsers.add_parser("export", help="write a project's annotations, fits and meshes",
                                 epilog=_format_list(exports, "description"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    exp.add_argument("project", metavar="PROJECT", help="project folder")
+    exp.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     exp.add_argument("out", metavar="OUT", help="output folder")
     exp.add_argument("--format", required=True, metavar="F[,F...]",
                      help=f"one or more of {', '.join(exports)}, comma-separated (listed below)")
@@ -48,11 +50,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     exp.set_defaults(func=run_export)
 
     status = subparsers.add_parser("status", help="count a project's items by status")
-    status.add_argument("project", metavar="PROJECT", help="project folder")
+    status.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     status.set_defaults(func=run_status)
 
     check = subparsers.add_parser("check", help="check a project's database in full (pages, links, every value)")
-    check.add_argument("project", metavar="PROJECT", help="project folder")
+    check.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     check.set_defaults(func=run_check)
 
     backup = subparsers.add_parser("backup", help="copy a project's database with SQLite's online backup "
@@ -85,21 +87,25 @@ def run_import(args: argparse.Namespace) -> int:
     from contactlab.io.importer import copy_images, read_source
     from contactlab.io.store import Project
 
-    folder = Path(args.project)
     bars = _Bars()
-    if (folder / DB_NAME).exists():
-        project, made = Project.open(folder), None
+    location = project_location(args.project)
+    if Project.exists(location):
+        project, made = open_project(location), None
         batch = _closing_on_error(project, lambda: read_source(project, args.source, args.format, args.images))
     else:  # validate first: a bad source never leaves a new project behind
         if topology_size(args.body_model) is None:
             raise ContactLabError(f"unknown body model {args.body_model!r}", field="--body-model")
         batch = read_source(None, args.source, args.format, args.images, body_model=args.body_model)
-        made = _missing_parents(folder)
-        project = Project.open_or_create(folder, body_model=args.body_model)
+        made = [] if is_url(location) else _missing_parents(Path(location))
+        project = open_project(location, create=True, body_model=args.body_model)
         if project.history():  # another process created it meanwhile: it is not ours to remove
             made = None
     copied: list[Path] = []
     try:
+        if args.copy_images and project.is_server:
+            raise ContactLabError("--copy-images needs a project folder; a server project keeps the absolute "
+                                  "paths of the images (put them where every annotator sees the same path)",
+                                  field="--copy-images")
         if args.copy_images:
             copy_images(project, batch, bars("copy images", len(batch.items)), created=copied)
         stats = project.import_batch(batch, bars("import", len(batch.items)))
@@ -138,8 +144,9 @@ def _roll_back(project, copied: list[Path], made: list[Path] | None) -> None:
     nothing else has written there since (no history row, no other process connected)."""
     for path in copied:
         path.unlink(missing_ok=True)
-    with contextlib.suppress(OSError):
-        (project.folder / "images").rmdir()  # only when empty
+    if not project.is_server:
+        with contextlib.suppress(OSError):
+            (project.folder / "images").rmdir()  # only when empty
     if made is None:
         project.close()
         return
@@ -148,13 +155,27 @@ def _roll_back(project, copied: list[Path], made: list[Path] | None) -> None:
     except ContactLabError:
         untouched = False
     project.close()
-    folder = project.folder
-    if untouched and not (folder / f"{DB_NAME}-wal").exists():  # SQLite removes it when the last connection closes
-        for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
-            (folder / name).unlink(missing_ok=True)
+    if not untouched:
+        return
+    if project.is_server:
+        remove_new_project(project.location)
+        return
+    if not (project.folder / f"{DB_NAME}-wal").exists():  # SQLite removes it when the last connection closes
+        remove_new_project(str(project.folder))
         for path in made:
             with contextlib.suppress(OSError):
                 path.rmdir()  # only when empty: it was made for this project
+
+
+def remove_new_project(location: str) -> None:
+    """Undo the creation of a project (only the files or tables it made): a failed first import or migrate."""
+    if is_url(location):
+        from contactlab.io.store.postgres import drop_project
+
+        drop_project(location)
+        return
+    for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):
+        (Path(location) / name).unlink(missing_ok=True)
 
 
 def _report_missing(missing: list[str]) -> None:
@@ -166,12 +187,11 @@ def _report_missing(missing: list[str]) -> None:
 
 def run_export(args: argparse.Namespace) -> int:
     from contactlab.io.export import export_project, parse_formats
-    from contactlab.io.store import Project
 
     formats = parse_formats(args.format)
     trust_model_files(args)
     bars = _Bars()
-    with Project.open(args.project) as project:
+    with open_project(args.project) as project:
         written = export_project(project, args.out, formats, progress=bars,
                                  mesh_format=args.mesh_format, model_path=args.model_path)
     bars.close()
@@ -180,9 +200,7 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def run_status(args: argparse.Namespace) -> int:
-    from contactlab.io.store import Project
-
-    with Project.open(args.project) as project:
+    with open_project(args.project) as project:
         counts = project.counts()
         missing = len(project.missing_images())
         print(f"project {args.project}: body model {project.body_model}, schema {project.schema_version}")
@@ -204,12 +222,12 @@ def run_check(args: argparse.Namespace) -> int:
     from contactlab.io.store import Project
 
     start = time.perf_counter()
-    with Project.open(args.project, check=False) as project:
+    with Project.open(project_location(args.project), check=False) as project:
         problems = project.check()
         if problems:
             listed = "; ".join(problems[:MAX_LISTED]) + (" ..." if len(problems) > MAX_LISTED else "")
             raise ContactLabError(f"the project database is damaged: {listed}. Restore a backup "
-                                  "(`contactlab backup` makes one)", file=project.db_path)
+                                  "(`contactlab backup` makes one)", file=project.location)
         counts = project.counts()
         missing = len(project.missing_images())
     print(f"{args.project}: ok ({counts['items']} items, {counts['pairs']} pairs, {counts['fits']} fits; "
@@ -218,9 +236,7 @@ def run_check(args: argparse.Namespace) -> int:
 
 
 def run_backup(args: argparse.Namespace) -> int:
-    from contactlab.io.store import Project
-
-    with Project.open(args.project) as project:
+    with open_project(args.project) as project:
         project.backup(args.out)
     size = Path(args.out).stat().st_size
     print(f"backed up {args.project} to {args.out} ({size / 1e6:.1f} MB, checked); to restore it, copy it to "

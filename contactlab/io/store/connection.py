@@ -1,15 +1,19 @@
-"""The SQLite connection of an open project and its transactions, in one place.
+"""The database connection of an open project and its transactions, in one place.
 
-:func:`connect` opens the database file with the settings every write
-relies on (WAL, ``synchronous=FULL``, a long busy timeout, foreign keys),
-or read-only when the folder or file cannot be written; :class:`Database`
-guards the connection with a lock so that threads can share it, and
-:meth:`Database.transaction` is the only place a transaction begins, commits
-or rolls back. Every SQLite error leaves here as one
+:class:`Database` is the small interface every store module talks to: it
+guards one connection with a lock so that threads can share it,
+:meth:`Database.transaction` is the only place a transaction begins,
+commits or rolls back, and the few things SQL dialects disagree on (the
+schema version, DDL, new ids, notifications) are its methods. This module
+is the SQLite back end: :func:`connect` opens the database file with the
+settings every write relies on (WAL, ``synchronous=FULL``, a long busy
+timeout, foreign keys), or read-only when the folder or file cannot be
+written. Every SQLite error leaves here as one
 :class:`~contactlab.errors.ContactLabError` naming the database file and
 the cause (a full disk, a damaged page, a read-only file). The integrity
 checks (:func:`quick_check`, :func:`full_check`) and the online backup
-(:func:`backup`) live here too.
+(:func:`backup`) live here too. :mod:`.postgres` is the PostgreSQL back end
+(:class:`~.postgres.PostgresDatabase`).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import threading
 import time
 import urllib.parse
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from contactlab.errors import ContactLabError
 
@@ -134,13 +138,17 @@ def database_error(path: Path, exc: sqlite3.Error) -> ContactLabError:
 
 
 class Database:
-    """One connection, shared by threads; nested transactions join the outer one.
+    """One SQLite connection, shared by threads; nested transactions join the outer one.
 
     An SQLite error in a transaction or a read becomes a ContactLabError
     naming ``path`` (IntegrityError is left to the callers, who name the entity).
     """
 
-    def __init__(self, connection: sqlite3.Connection, path: Path, *, read_only: bool = False) -> None:
+    dialect = "sqlite"
+    integrity_errors: tuple[type[BaseException], ...] = (sqlite3.IntegrityError,)
+    database_errors: tuple[type[BaseException], ...] = (sqlite3.DatabaseError,)
+
+    def __init__(self, connection: Any, path: Any = None, *, read_only: bool = False) -> None:
         self.connection = connection
         self.path = path
         self.read_only = read_only
@@ -150,14 +158,28 @@ class Database:
     def close(self) -> None:
         self.connection.close()
 
+    def __enter__(self) -> "Database":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- transactions
+
+    def _begin(self, write: bool) -> None:
+        self.connection.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+
+    def cursor(self) -> Any:
+        return self.connection.cursor()
+
     @contextlib.contextmanager
-    def transaction(self, write: bool) -> Iterator[sqlite3.Cursor]:
-        """One transaction (IMMEDIATE for writes, so writers queue instead of failing)."""
+    def transaction(self, write: bool) -> Iterator[Any]:
+        """One transaction (writes take the project's write lock first, so writers queue instead of failing)."""
         with self._lock:
             if self._depth:
                 self._depth += 1
                 try:
-                    yield self.connection.cursor()
+                    yield self.cursor()
                 finally:
                     self._depth -= 1
                 return
@@ -165,20 +187,23 @@ class Database:
                 raise ContactLabError("the project is read-only (open it where you may write to change it)",
                                       file=self.path)
             with self.errors():
-                self.connection.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+                self._begin(write)
             self._depth = 1
             try:
                 with self.errors():
-                    yield self.connection.cursor()
-                    self.connection.execute("COMMIT")
+                    yield self.cursor()
+                    self._end(commit=True)
             except BaseException:
-                self._rollback()
+                self._end(commit=False)
                 raise
             finally:
                 self._depth = 0
 
-    def _rollback(self) -> None:
-        """Roll back if a transaction is still open (SQLite may have ended it itself, e.g. on a full disk)."""
+    def _end(self, commit: bool) -> None:
+        if commit:
+            self.connection.execute("COMMIT")
+            return
+        # Roll back if a transaction is still open (SQLite may have ended it itself, e.g. on a full disk).
         if self.connection.in_transaction:
             with contextlib.suppress(sqlite3.Error):
                 self.connection.execute("ROLLBACK")
@@ -203,3 +228,29 @@ class Database:
         """One read statement under the connection lock (safe from several threads)."""
         with self._lock, self.errors():
             return Rows(self.connection.execute(sql, args).fetchall())
+
+    # ---- what the dialects disagree on
+
+    def schema_version(self) -> int:
+        return int(self.run("PRAGMA user_version")[0][0])
+
+    def set_schema_version(self, cur: Any, version: int) -> None:
+        cur.execute(f"PRAGMA user_version = {int(version)}")
+
+    def schema_sql(self, sql: str) -> list[str]:
+        """The statements that run one migration statement (written in SQLite's dialect) here."""
+        return [sql]
+
+    def is_empty(self) -> bool:
+        """True when the database holds no table at all (a new file, an empty server database)."""
+        return not self.run("SELECT name FROM sqlite_master WHERE type = 'table'")
+
+    def columns(self, table: str) -> list[str]:
+        """The columns of ``table`` in their order."""
+        return [row[1] for row in self.run(f"PRAGMA table_info({table})")]
+
+    def notify(self, cur: Any, history_id: int) -> None:
+        """Tell other sessions that history row ``history_id`` was written (SQLite: they poll)."""
+
+    def reset_ids(self, cur: Any) -> None:
+        """After rows were copied in with their ids, let new rows continue after them (SQLite does so itself)."""

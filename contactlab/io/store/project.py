@@ -1,12 +1,15 @@
-"""The project store: one folder, one SQLite database (WAL), the images it names.
+"""The project store: one folder with one SQLite database (WAL), or one PostgreSQL database; the images it names.
 
 A project folder holds ``contactlab.db`` and, when images were copied in,
-``images/``. The database keeps items (images), persons (box, keypoints),
+``images/``. A team's project is a URL ``postgresql://host/db`` instead
+(:mod:`.postgres`): the same schema, history and guarantees, its images
+kept as absolute paths. The database keeps items (images), persons (box, keypoints),
 pairs (a :class:`~contactlab.annotate.signature.PairAnnotation` each, with
 its correspondences on the project's body model topology), fits, reviews
 and an append-only history of edits.
 
-Every edit method is one ``BEGIN IMMEDIATE`` transaction that also appends a
+Every edit method is one write transaction (SQLite's ``BEGIN IMMEDIATE``,
+PostgreSQL's advisory write lock) that also appends a
 history row holding the entity's state before and after, so that
 
 - a process killed at any moment leaves every completed edit on disk;
@@ -28,6 +31,7 @@ have their own module in this package.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import getpass
 import os
 import sqlite3
@@ -38,7 +42,7 @@ from typing import Any, Callable, Iterator
 from contactlab.annotate.signature import Correspondence, PairAnnotation, topology_size
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import paused_gc
-from contactlab.io.store import history
+from contactlab.io.store import history, postgres
 from contactlab.io.store.batches import merge_item
 from contactlab.atomic import os_errors
 from contactlab.io.store.connection import (
@@ -58,78 +62,118 @@ from contactlab.io.store.schema import DB_NAME, check_version, migrate
 class Project:
     """An open project. Use :meth:`create` or :meth:`open`; close it (or use ``with``)."""
 
-    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str, *, read_only: bool = False) -> None:
+    def __init__(self, folder: Path, db: Database, actor: str, location: str | None = None) -> None:
         self.folder = folder
+        self.location = location or str(folder)
         self.actor = actor
-        self.read_only = read_only
-        self._db = Database(connection, folder / DB_NAME, read_only=read_only)
+        self.read_only = db.read_only
+        self._db = db
+        self._own_history: set[int] = set()
         self.body_model = self._meta("body_model")
 
     # ------------------------------------------------------------ opening
 
     @classmethod
     def create(cls, folder: str | os.PathLike, body_model: str = "anny", *, actor: str | None = None) -> "Project":
-        """Make a new project in ``folder`` (created if needed) for ``body_model``."""
+        """Make a new project in ``folder`` (created if needed; or in an empty PostgreSQL database) for ``body_model``."""
+        if topology_size(body_model) is None:
+            raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
+        meta = {"body_model": body_model, "created": str(time.time())}
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            if db.schema_version() > 0:
+                db.close()
+                raise ContactLabError("a project already exists in this database", file=postgres.redacted(folder))
+            return cls._opened(folder, db, actor, meta)
         folder = Path(folder)
         path = folder / DB_NAME
         if path.exists():
             raise ContactLabError("a project already exists here", file=folder)
-        if topology_size(body_model) is None:
-            raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
         with os_errors(folder):
             folder.mkdir(parents=True, exist_ok=True)
         try:
-            connection = connect(path)
+            db = Database(connect(path), path)
         except sqlite3.Error as exc:
             raise database_error(path, exc) from None
         try:
-            migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
-        except BaseException as exc:
-            connection.close()
+            return cls._opened(folder, db, actor, meta)
+        except BaseException:
             for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):  # made just now, by this call
                 (folder / name).unlink(missing_ok=True)
-            if isinstance(exc, sqlite3.Error):
-                raise database_error(path, exc) from None
             raise
-        return cls(folder, connection, actor or _default_actor())
 
     @classmethod
     def open(cls, folder: str | os.PathLike, *, actor: str | None = None, check: bool = True) -> "Project":
-        """Open an existing project, upgrading an older schema; refuse a newer one or a damaged one.
+        """Open an existing project (a folder or a ``postgresql://`` URL), upgrading an older schema;
+        refuse a newer one or a damaged one.
 
         A project whose folder or database cannot be written opens read-only
         (reads work, edits raise). ``check`` runs SQLite's quick check within
         a bounded time (:data:`~.connection.QUICK_CHECK_BUDGET_S`); ``contactlab
         check`` opens with ``check=False`` and runs the full one.
         """
+        if postgres.is_url(folder):
+            return cls._opened(folder, postgres.PostgresDatabase(folder), actor)
         folder = Path(folder)
         path = folder / DB_NAME
         if not path.is_file():
             raise ContactLabError(f"not a ContactLab project (no {DB_NAME})", file=folder)
         read_only = not writable(path)
-        connection = None
         try:
-            connection = connect(path, read_only=read_only)
-            if check:
-                quick_check(connection, path)
-            if read_only:
-                check_version(connection, folder)
+            db = Database(connect(path, read_only=read_only), path, read_only=read_only)
+        except sqlite3.Error as exc:
+            raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
+        if check:
+            try:
+                with db.whole() as connection:
+                    quick_check(connection, path)
+            except BaseException:
+                db.close()
+                raise
+        return cls._opened(folder, db, actor)
+
+    @classmethod
+    def _opened(cls, location: str | Path, db: Database, actor: str | None, meta: dict | None = None) -> "Project":
+        """Migrate ``db`` (creating the schema when ``meta`` is given; a read-only one must be current)
+        and wrap it; closes it on failure."""
+        url = postgres.is_url(location)
+        shown = postgres.redacted(location) if url else str(location)
+        try:
+            if db.read_only:
+                check_version(db, shown)
             else:
-                migrate(connection, folder)
-            return cls(folder, connection, actor or _default_actor(), read_only=read_only)
-        except BaseException as exc:
-            if connection is not None:
-                connection.close()
-            if isinstance(exc, sqlite3.Error):
-                raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
+                migrate(db, shown, initial_meta=meta)
+            folder = Path.cwd() if url else Path(location)
+            return cls(folder, db, actor or default_actor(), shown)
+        except db.database_errors as exc:
+            db.close()
+            raise ContactLabError(f"the project database cannot be read ({' '.join(str(exc).split())})",
+                                  file=shown) from None
+        except BaseException:
+            db.close()
             raise
 
     @classmethod
+    def exists(cls, folder: str | os.PathLike) -> bool:
+        """True when ``folder`` (or the database of a URL) already holds a ContactLab project."""
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            try:
+                return db.schema_version() > 0
+            finally:
+                db.close()
+        return (Path(folder) / DB_NAME).exists()
+
+    @classmethod
     def open_or_create(cls, folder: str | os.PathLike, body_model: str = "anny", **kwargs: Any) -> "Project":
-        folder = Path(folder)
-        if (folder / DB_NAME).exists():
+        if cls.exists(folder):
             return cls.open(folder, **kwargs)
         return cls.create(folder, body_model, **kwargs)
+
+    @property
+    def is_server(self) -> bool:
+        """True for a project on a PostgreSQL server (images are then kept as absolute paths)."""
+        return self._db.dialect == "postgresql"
 
     def close(self) -> None:
         self._db.close()
@@ -142,7 +186,7 @@ class Project:
 
     @property
     def schema_version(self) -> int:
-        return int(self._run("PRAGMA user_version").fetchone()[0])
+        return self._db.schema_version()
 
     @property
     def db_path(self) -> Path:
@@ -160,13 +204,20 @@ class Project:
     def _run(self, sql: str, args: tuple | list = ()) -> Rows:
         return self._db.run(sql, args)
 
+    def meta_keys(self) -> list[str]:
+        """The keys of the project's ``meta`` table (what a project records about itself)."""
+        return [row[0] for row in self._run("SELECT key FROM meta ORDER BY key")]
+
     def _meta(self, key: str) -> str | None:
         row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]
 
-    def _log(self, cur: sqlite3.Cursor, action: str, entity: str, entity_id: int | None,
+    def _log(self, cur: Any, action: str, entity: str, entity_id: int | None,
              before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
-        return history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        entry = history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        self._db.notify(cur, entry.id)
+        self._own_history.add(entry.id)
+        return entry
 
     def _edit(self, action: str, entity: str, entity_id: int | None,
               change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
@@ -187,12 +238,16 @@ class Project:
                                 (status,) if status else ()).fetchall()
         return [item_record(row) for row in rows]
 
+    def item_names(self) -> dict[int, str]:
+        """item id -> name, for every item (without reading the rest)."""
+        return dict(self._run("SELECT id, name FROM items"))
+
     def item(self, item_id: int) -> Item:
         row = self._run(
             f"SELECT {ITEM_COLUMNS} FROM items WHERE id = ?", (item_id,)
         ).fetchone()
         if row is None:
-            raise ContactLabError(f"no item {item_id}", file=self.folder)
+            raise ContactLabError(f"no item {item_id}", file=self.location)
         return item_record(row)
 
     def item_by_name(self, name: str) -> Item | None:
@@ -206,7 +261,9 @@ class Project:
         return None if item.image is None else (self.folder / item.image)
 
     def relative_path(self, path: str | os.PathLike) -> str:
-        """``path`` relative to the project folder (absolute when on another drive)."""
+        """``path`` relative to the project folder (absolute when on another drive or on a server project)."""
+        if self.is_server:
+            return os.path.abspath(path)
         try:
             return os.path.relpath(os.path.abspath(path), os.path.abspath(self.folder))
         except ValueError:
@@ -232,7 +289,7 @@ class Project:
         with self._tx(write=False) as cur:
             found = read_pairs(cur, None, pair_id=pair_id)
         if not found:
-            raise ContactLabError(f"no pair {pair_id}", file=self.folder)
+            raise ContactLabError(f"no pair {pair_id}", file=self.location)
         return found[0]
 
     def annotation(self, pair_id: int) -> PairAnnotation:
@@ -342,10 +399,13 @@ class Project:
     def check(self) -> list[str]:
         """The full check of ``contactlab check``: SQLite's integrity and foreign-key checks, then every
         stored value read back (JSON, annotations, fit parameters). Returns the problems found."""
-        with self._db.whole() as connection:
-            problems = full_check(connection)
-        if problems:
-            return problems
+        if self._db.dialect == "sqlite":  # a server checks its own pages
+            with self._db.whole() as connection:
+                problems = full_check(connection)
+            if problems:
+                return problems
+        else:
+            problems = []
         try:
             snapshot = self.snapshot()
             for pairs in snapshot.pairs.values():
@@ -364,6 +424,9 @@ class Project:
         """Write a consistent copy of the database to ``target`` (a new file) with SQLite's online backup."""
         from contactlab.atomic import atomic_path
 
+        if self._db.dialect != "sqlite":
+            raise ContactLabError("a server project is backed up by the server (pg_dump), or copied to a folder "
+                                  "with `contactlab migrate`", file=self.location)
         target = Path(target)
         if target.exists():
             raise ContactLabError("already exists; choose a new file for the backup", file=target)
@@ -521,8 +584,9 @@ class Project:
             if item.image is not None and os.path.isabs(item.image):
                 item.image = self.relative_path(item.image)
         stats = {"items": 0, "persons": 0, "pairs": 0}
-        with self._db.errors():  # a bulk write goes only into a database that passes the whole quick check
-            quick_check(self._db.connection, self.db_path, budget_s=None)
+        if self._db.dialect == "sqlite":  # a bulk write goes only into a database that passes the whole quick check
+            with self._db.errors():
+                quick_check(self._db.connection, self.db_path, budget_s=None)
         with paused_gc(), self._tx(write=True) as cur:
             for item in batch.items:
                 try:
@@ -541,11 +605,30 @@ class Project:
 # ---------------------------------------------------------------- helpers
 
 
-def _default_actor() -> str:
+_ACTING_AS: contextvars.ContextVar[str | None] = contextvars.ContextVar("contactlab_actor", default=None)
+
+
+def default_actor() -> str:
+    """Who edits when no ``actor`` is given: ``--user`` (:func:`acting_as`), else ``CONTACTLAB_USER``, else the login name."""
+    name = _ACTING_AS.get() or os.environ.get("CONTACTLAB_USER")
+    if name:
+        return name
     try:
         return getpass.getuser()
     except (KeyError, OSError):
         return "unknown"
+
+
+@contextlib.contextmanager
+def acting_as(user: str | None) -> Iterator[None]:
+    """Attribute the edits of projects opened inside the block to ``user`` (None: leave the default)."""
+    if user is not None and not user.strip():
+        raise ContactLabError("an annotator name cannot be empty", field="--user")
+    token = _ACTING_AS.set(user.strip() if user else None)
+    try:
+        yield
+    finally:
+        _ACTING_AS.reset(token)
 
 
 

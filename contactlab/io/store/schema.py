@@ -1,19 +1,21 @@
 """The database schema: its version, the migrations that build it, and the one function that runs them.
 
-A project database carries its schema version in ``PRAGMA user_version``.
+A project database carries its schema version (SQLite: ``PRAGMA
+user_version``; PostgreSQL: the table ``contactlab_schema``).
 ``MIGRATIONS[n]`` takes a database of version ``n - 1`` to ``n``; opening an
-older project upgrades it step by step, a newer one is refused.
+older project upgrades it step by step, a newer one is refused. The
+statements are written in SQLite's dialect; each back end's
+:meth:`~.connection.Database.schema_sql` says how it runs them.
 """
 
 from __future__ import annotations
 
-import sqlite3
-from pathlib import Path
+from typing import Any
 
 from contactlab.errors import ContactLabError
 
 DB_NAME = "contactlab.db"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 # Each migration takes a database of version N-1 to version N.
 MIGRATIONS: dict[int, list[str]] = {
@@ -60,49 +62,52 @@ MIGRATIONS: dict[int, list[str]] = {
         "CREATE INDEX reviews_pair ON reviews(pair_id)",
         "CREATE INDEX fits_pair ON fits(pair_id)",
     ],
+    # Teams: who annotates which item; the second annotator's own version of a double-annotated pair.
+    3: [
+        """CREATE TABLE assignments (
+            item_id INTEGER NOT NULL REFERENCES items(id) ON DELETE CASCADE, annotator TEXT NOT NULL,
+            role TEXT NOT NULL DEFAULT 'primary', created REAL NOT NULL, PRIMARY KEY (item_id, annotator))""",
+        """CREATE TABLE pair_versions (
+            id INTEGER PRIMARY KEY, pair_id INTEGER NOT NULL REFERENCES pairs(id) ON DELETE CASCADE,
+            annotator TEXT NOT NULL, annotation TEXT NOT NULL, created REAL NOT NULL, updated REAL NOT NULL,
+            UNIQUE (pair_id, annotator))""",
+        "CREATE INDEX assignments_annotator ON assignments(annotator)",
+    ],
 }
 
 
-def schema_version(connection: sqlite3.Connection) -> int:
-    return int(connection.execute("PRAGMA user_version").fetchone()[0])
-
-
-def check_version(connection: sqlite3.Connection, folder: Path) -> None:
+def check_version(db: Any, location: Any) -> None:
     """For a read-only project: refuse a schema this ContactLab does not read as it is."""
-    version = schema_version(connection)
+    version = db.schema_version()
     if version != SCHEMA_VERSION:
         raise ContactLabError(f"the read-only project has schema {version}; this ContactLab reads schema "
-                              f"{SCHEMA_VERSION} and cannot upgrade a project it may not write", file=folder)
+                              f"{SCHEMA_VERSION} and cannot upgrade a project it may not write", file=location)
 
 
-def migrate(connection: sqlite3.Connection, folder: Path, initial_meta: dict | None = None,
-            target: int = SCHEMA_VERSION) -> None:
-    """Bring the schema up to ``target`` (each step in its own transaction)."""
-    version = schema_version(connection)
+def migrate(db: Any, location: Any, initial_meta: dict | None = None, target: int = SCHEMA_VERSION) -> None:
+    """Bring the schema of ``db`` (a :class:`~.connection.Database`) up to ``target``, each step in its own transaction."""
+    version = db.schema_version()
     if version < 0:
         raise ContactLabError(f"the database has schema version {version}, which no ContactLab writes; "
-                              "it is damaged or not a ContactLab project", file=folder)
+                              "it is damaged or not a ContactLab project", file=location)
     if version > SCHEMA_VERSION:
         raise ContactLabError(
             f"the project was written by a newer ContactLab (schema {version}, this one reads up to "
             f"{SCHEMA_VERSION}); upgrade ContactLab to open it",
-            file=folder,
+            file=location,
         )
     if version == 0 and initial_meta is None:
-        raise ContactLabError("the database is not a ContactLab project", file=folder)
+        raise ContactLabError("the database is not a ContactLab project", file=location)
+    if version == 0 and not db.is_empty():
+        raise ContactLabError("the database holds tables of another program, not a ContactLab project; "
+                              "use an empty database", file=location)
     for step in range(version + 1, target + 1):
-        connection.execute("BEGIN IMMEDIATE")
-        try:
-            if schema_version(connection) >= step:
-                connection.execute("ROLLBACK")  # another process migrated meanwhile
-                continue
+        with db.transaction(write=True) as cur:
+            if db.schema_version() >= step:
+                continue  # another process migrated meanwhile
             for sql in MIGRATIONS[step]:
-                connection.execute(sql)
+                for statement in db.schema_sql(sql):
+                    cur.execute(statement)
             if step == 1:
-                connection.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", sorted(initial_meta.items()))
-            connection.execute(f"PRAGMA user_version = {step}")
-            connection.execute("COMMIT")
-        except BaseException:
-            if connection.in_transaction:
-                connection.execute("ROLLBACK")
-            raise
+                cur.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", sorted(initial_meta.items()))
+            db.set_schema_version(cur, step)
