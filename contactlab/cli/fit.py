@@ -15,6 +15,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--item", metavar="NAME", help="only the pairs of this item")
     fit.add_argument("--workers", type=int, default=None, metavar="N",
                      help="parallel worker processes (default: all cores)")
+    fit.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                     help="fit as Ray tasks on the cluster at ADDRESS, or on a local Ray of --workers CPUs "
+                          "started for the run (needs pip install 'contactlab[ray]')")
     fit.set_defaults(func=run_fit)
     evaluate = subparsers.add_parser("evaluate", help="metrics of the stored fits, per pair and averaged")
     evaluate.add_argument("project", metavar="PROJECT", help="project folder")
@@ -43,10 +46,14 @@ def run_fit(args: argparse.Namespace) -> int:
     project = Project.open(args.project)
     try:
         jobs = _jobs(project, args.item)
+        if args.ray is not None:
+            from contactlab.fit.cluster import fit_command
+
+            return fit_command(jobs, lambda result: store_result(project, result), args.ray or None, args.workers)
         workers = max(1, min(args.workers or os.cpu_count() or 1, len(jobs) or 1))
         bar = tqdm(total=len(jobs), unit="pair", desc="fitting", file=sys.stderr)
         for result in _results(jobs, workers, run_job, worker_init):
-            project.add_fit(result["pair_id"], result["params"], result["metrics"], kind="fit")
+            store_result(project, result)
             bar.update(1)
         bar.close()
         print(f"stored {len(jobs)} fits in {args.project}")
@@ -55,8 +62,14 @@ def run_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def store_result(project, result) -> None:
+    """Write one job's result (from :func:`contactlab.fit.jobs.run_job`) to the store."""
+    project.add_fit(result["pair_id"], result["params"], result["metrics"], kind="fit")
+
+
 def _results(jobs, workers: int, run_job, worker_init):
     if workers == 1:
+        worker_init()  # one torch thread as in a worker: a fit set up with two differs in the last bits
         yield from map(run_job, jobs)
         return
     context = multiprocessing.get_context("spawn")
