@@ -26,6 +26,7 @@ import dataclasses
 import os
 import shutil
 import socket
+import sys
 import tempfile
 import time
 from typing import Any, Callable, Iterable, Iterator
@@ -102,7 +103,13 @@ def _warm_up_task(worker_init: Callable[[], None] | None) -> dict[str, Any]:
     return {"host": socket.gethostname(), "pid": os.getpid(), "seconds": time.perf_counter() - start}
 
 
-def _import_ray():
+def _import_ray(local: bool):
+    if local and "ray" not in sys.modules:
+        # A Ray started for one run serves this machine only: bind it to loopback, not to the
+        # machine's network address (Ray's switch for this is named after Windows and macOS,
+        # where it is the default), and send no usage statistics.
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     try:
         import ray
     except ImportError:
@@ -117,7 +124,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     """Connect to the cluster at ``address``, or start a local Ray of ``num_cpus`` CPUs
     (default: all cores) in a temporary folder of ours, without dashboard; shut it
     down (and remove the folder) afterwards. Yields the ``ray`` module."""
-    ray = _import_ray()
+    ray = _import_ray(local=not address)
     temp_dir = None
     if address:
         # A local Ray's workers inherit the driver's environment; a cluster's do not.
@@ -168,9 +175,11 @@ def fit_on_ray(jobs: Iterable[Any], store: Callable[[Any], None], *, address: st
         worker_init = worker_init or fit_jobs.worker_init
     jobs = list(jobs)
     report = ClusterReport(total=len(jobs))
+    if not jobs:
+        return report
     start = time.perf_counter()
     with ray_session(address, num_cpus) as ray:
-        if warm_up and jobs:
+        if warm_up:
             report.nodes = warm_up_nodes(ray, worker_init)
         _run_tasks(ray, jobs, store, run_job, worker_init, progress or (lambda: None), report)
     report.seconds = time.perf_counter() - start
