@@ -46,6 +46,9 @@ class TaskOutcome:
     host: str
     initialised: bool  # this task ran worker_init (the first task of its worker process)
     seconds: float  # the job alone, without worker_init
+    cpu_seconds: float  # CPU time of the job's process meanwhile (the fit's cost on a core of its own)
+    started: float  # wall clock (time.time) when the task began, worker_init included
+    finished: float  # wall clock when the job returned
 
 
 @dataclasses.dataclass
@@ -58,7 +61,8 @@ class ClusterReport:
     cancelled: int = 0
     outcomes: list[TaskOutcome] = dataclasses.field(default_factory=list)
     nodes: list[dict[str, Any]] = dataclasses.field(default_factory=list)  # the warm-up of each node
-    seconds: float = 0.0
+    seconds: float = 0.0  # the whole run
+    startup_seconds: float = 0.0  # starting or joining Ray, and the warm-up
 
     @property
     def worker_processes(self) -> int:
@@ -91,10 +95,13 @@ def _ensure_worker_ready(worker_init: Callable[[], None] | None) -> bool:
 
 def _fit_task(job: Any, run_job: Callable[[Any], Any], worker_init: Callable[[], None] | None) -> TaskOutcome:
     """The body of one Ray task (runs in a worker process)."""
+    started = time.time()
     initialised = _ensure_worker_ready(worker_init)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     result = run_job(job)
-    return TaskOutcome(result, os.getpid(), socket.gethostname(), initialised, time.perf_counter() - start)
+    seconds, cpu_seconds = time.perf_counter() - start, time.process_time() - cpu_start
+    return TaskOutcome(result, os.getpid(), socket.gethostname(), initialised, seconds, cpu_seconds, started,
+                       time.time())
 
 
 def _warm_up_task(worker_init: Callable[[], None] | None) -> dict[str, Any]:
@@ -181,6 +188,7 @@ def fit_on_ray(jobs: Iterable[Any], store: Callable[[Any], None], *, address: st
     with ray_session(address, num_cpus) as ray:
         if warm_up:
             report.nodes = warm_up_nodes(ray, worker_init)
+        report.startup_seconds = time.perf_counter() - start
         _run_tasks(ray, jobs, store, run_job, worker_init, progress or (lambda: None), report)
     report.seconds = time.perf_counter() - start
     return report
