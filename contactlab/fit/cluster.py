@@ -66,7 +66,7 @@ class ClusterReport:
 
     @property
     def worker_processes(self) -> int:
-        return len({(o.host, o.pid) for o in self.outcomes})
+        return len({(o.host, o.pid) for o in self.outcomes} | {(n["host"], n["pid"]) for n in self.nodes})
 
     @property
     def model_loads(self) -> int:
@@ -208,11 +208,14 @@ def _run_tasks(ray, jobs, store, run_job, worker_init, progress, report: Cluster
             job = waiting.pop()
             pending[task.remote(job, run_ref, init_ref)] = job
 
-    def collect(ref) -> None:
+    def collect(ref, interrupted: bool = False) -> None:
         job = pending.pop(ref)
         try:
             outcome = ray.get(ref)
         except ray.exceptions.RayError as exc:
+            if interrupted:  # Ctrl+C reached the workers too: the job was cancelled, not failed
+                pending[ref] = job
+                return
             report.failed[job_name(job)] = _reason(exc)
         else:
             store(outcome.result)
@@ -231,7 +234,7 @@ def _run_tasks(ray, jobs, store, run_job, worker_init, progress, report: Cluster
             if pending:
                 ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
                 for ref in ready:
-                    collect(ref)
+                    collect(ref, interrupted=True)
         for ref in pending:
             ray.cancel(ref, force=True)
         report.cancelled = len(pending) + len(waiting)
@@ -250,8 +253,6 @@ def fit_command(jobs: list[Any], store: Callable[[Any], None], address: str | No
     over all jobs and a summary. Exit status: 0 when every job was stored, 1 when some
     job failed every attempt (each is named on stderr; the others are stored), 130 on
     Ctrl+C (the finished fits are kept)."""
-    import sys
-
     from tqdm import tqdm
 
     bar = tqdm(total=len(jobs), unit="job", desc="fitting", file=sys.stderr)
