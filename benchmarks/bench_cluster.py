@@ -133,7 +133,8 @@ def main() -> int:
               f"for {len(report.outcomes)} tasks")
         print(f"Ray overhead per pair: {gap * 1000:.1f} ms between tasks on a worker "
               f"(median {np.median(gaps) * 1000:.1f} ms, max {max(gaps) * 1000:.1f} ms over {len(gaps)} gaps) "
-              f"= {gap / fit * 100:.2f} % of a {fit:.2f} s fit (target <= 5 %)")
+              f"= {gap / fit * 100:.2f} % of a {fit:.2f} s fit here, {gap / cpu * 100:.2f} % of its {cpu:.2f} CPU-s "
+              f"(target <= 5 %)")
         ref = runs["--workers 1"]
         for label in ("--workers 2", "--ray (2 CPUs)"):
             print(f"store contents {label} vs --workers 1: {len(runs[label])} vs {len(ref)} fits, "

@@ -88,7 +88,7 @@ def attempt_log(tmp_path, monkeypatch) -> Path:
     folder = tmp_path / "log"
     folder.mkdir()
     monkeypatch.setenv("CONTACTLAB_CLUSTER_LOG", str(folder))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(TESTS), os.environ.get("PYTHONPATH")) if p))
     return folder
 
 
