@@ -69,8 +69,14 @@ def store_result(project, result) -> None:
 
 def _results(jobs, workers: int, run_job, worker_init):
     if workers == 1:
+        import torch
+
+        threads = torch.get_num_threads()
         worker_init()  # one torch thread as in a worker: a fit set up with two differs in the last bits
-        yield from map(run_job, jobs)
+        try:
+            yield from map(run_job, jobs)
+        finally:
+            torch.set_num_threads(threads)
         return
     context = multiprocessing.get_context("spawn")
     with context.Pool(workers, initializer=worker_init) as pool:

@@ -220,6 +220,7 @@ def _run_tasks(ray, jobs, store, run_job, worker_init, progress, report: Cluster
         else:
             store(outcome.result)
             report.stored += 1
+            outcome.result = None  # stored: a 14k-job run need not keep every fit in memory
             report.outcomes.append(outcome)
         progress()
 
