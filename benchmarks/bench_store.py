@@ -82,7 +82,11 @@ def main() -> None:
     parser.add_argument("--images", type=int, default=10000)
     parser.add_argument("--pairs", type=int, default=15000)
     parser.add_argument("--big-mb", type=float, default=200, help="size of the memory test file (0: skip)")
+    parser.add_argument("--make-only", metavar="FILE", help=argparse.SUPPRESS)  # used by peak_memory
     args = parser.parse_args()
+    if args.make_only:
+        make_signatures(Path(args.make_only), args.images, args.pairs, seed=1)
+        return
     figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -131,12 +135,19 @@ def main() -> None:
             peak_memory(tmp, args.big_mb)
 
 
+# A child inherits its parent's memory high-water mark through fork and exec, so each measured command
+# is started by this small launcher process, which reports the command's own peak (KB).
+LAUNCHER = ("import os, subprocess, sys; p = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL); "
+            "_, status, usage = os.wait4(p.pid, 0); print(usage.ru_maxrss); sys.exit(1 if status else 0)")
+
+
 def peak_memory(tmp: Path, size_mb: float) -> None:
     """Peak resident memory of `contactlab import` and `export` (processes) on a ~``size_mb`` MB file."""
     source = tmp / "big" / "interaction_contact_signature.json"
     source.parent.mkdir()
     images = int(size_mb * IMAGES_PER_MB)
-    make_signatures(source, images, int(images * 1.5), seed=1)
+    subprocess.run([sys.executable, __file__, "--make-only", str(source), "--images", str(images),
+                    "--pairs", str(int(images * 1.5))], check=True)
     command = [sys.executable, "-m", "contactlab"]
     folder, out = tmp / "big_project", tmp / "big_out"
     figures = {}
@@ -144,16 +155,14 @@ def peak_memory(tmp: Path, size_mb: float) -> None:
                         ("export", ["export", str(folder), str(out), "--format",
                                     "flickrci3d,classification,contact-maps,summary"])):
         start = time.perf_counter()
-        process = subprocess.Popen(command + argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        _, status, usage = os.wait4(process.pid, 0)
-        if status:
-            raise SystemExit(f"{label} failed: {process.stderr.read().decode()}")
-        figures[label] = (time.perf_counter() - start, usage.ru_maxrss / 1024)
+        result = subprocess.run([sys.executable, "-c", LAUNCHER, *command, *argv], capture_output=True, text=True)
+        if result.returncode:
+            raise SystemExit(f"{label} failed: {result.stderr}")
+        figures[label] = (time.perf_counter() - start, int(result.stdout.split()[-1]) / 1024)
     print(f"peak memory on a {source.stat().st_size / 1e6:.0f} MB signature file ({images} images):")
     for label, (seconds, peak) in figures.items():
         verdict = "ok" if peak <= MEMORY_TARGET_MB else "MISSED"
         print(f"  {label:8s} {peak:7.0f} MB peak RSS, {seconds:6.1f} s  (target <= {MEMORY_TARGET_MB} MB: {verdict})")
-
 
 if __name__ == "__main__":
     main()

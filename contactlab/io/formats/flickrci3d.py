@@ -17,6 +17,7 @@ correspondences.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
@@ -177,8 +178,14 @@ def _block_correspondences(block: dict, *, facets: bool) -> tuple[Correspondence
             (fa, fb), (va, vb) = block["face_id"][k], block["vertex_id"][k]
             out.append(Correspondence(ra, rb, known(fa), known(fb), known(va), known(vb)))
         else:
-            out.append(Correspondence(ra, rb))
+            out.append(_region_level(ra, rb))
     return tuple(out)
+
+
+@functools.lru_cache(maxsize=None)
+def _region_level(region_a: int, region_b: int) -> Correspondence:
+    """One immutable object per region pair (a big import holds millions of them)."""
+    return Correspondence(region_a, region_b)
 
 
 # ---------------------------------------------------------------- export

@@ -45,11 +45,18 @@ def read_pairs(cur: sqlite3.Cursor, item_id: int | None, pair_id: int | None = N
         pair_where, corr_where, args = "", "", ()
     rows = cur.execute(f"SELECT {PAIR_COLUMNS} FROM pairs{pair_where} ORDER BY item_id, ord, id", args).fetchall()
     corrs: dict[int, list[Correspondence]] = {}
+    region_level: dict[tuple[int, int], Correspondence] = {}  # immutable values: one object per region pair
     for row in cur.execute(
         f"SELECT pair_id, region_a, region_b, face_a, face_b, vertex_a, vertex_b FROM correspondences{corr_where}"
         " ORDER BY pair_id, ord", args
     ):
-        corrs.setdefault(row[0], []).append(Correspondence.trusted(*row[1:]))
+        if row[3] is None and row[4] is None and row[5] is None and row[6] is None:
+            corr = region_level.get(row[1:3])
+            if corr is None:
+                corr = region_level[row[1:3]] = Correspondence.trusted(*row[1:])
+        else:
+            corr = Correspondence.trusted(*row[1:])
+        corrs.setdefault(row[0], []).append(corr)
     return [pair_record(row, corrs.pop(row[0], []), lazy_extra) for row in rows]
 
 
