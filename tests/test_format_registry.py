@@ -16,7 +16,7 @@ from contactlab.io.formats import registry
 from contactlab.io.formats.registry import ExportFormat, ImportFormat, export_formats, import_formats
 
 ROOT = Path(__file__).resolve().parents[1]
-HELPERS = {"common", "matching", "registry"}  # modules of the package that are not formats
+HELPERS = {"common", "jsonfile", "matching", "registry"}  # modules of the package that are not formats
 
 
 def _choices(command: str) -> list[str]:

@@ -405,9 +405,9 @@ def test_temporaries_of_killed_writers_are_cleaned_on_the_next_run(tmp_path):
 
 def test_streamed_json_reads_and_refuses_like_the_whole_file_reader(tmp_path, monkeypatch):
     """The signature importer parses one image at a time; pieces of 7 characters show the seams."""
-    from contactlab.io.formats import common
+    from contactlab.io.formats import jsonfile
 
-    monkeypatch.setattr(common, "STREAM_CHUNK", 7)
+    monkeypatch.setattr(jsonfile, "STREAM_CHUNK", 7)
     doc = {"a": {"x": [1, 2, 3], "y": "s\u00e9"}, "b": 12345678, "c": [], "d": {"k": 1.5}}
     texts = [json.dumps(doc), json.dumps(doc, indent=2), "{}", " { } ", json.dumps(doc)[:-1], json.dumps(doc) + "x",
              '{"a":1,"a":2}', '{"a": NaN}', '{"a" 1}', '{"a":1 "b":2}', '{"a":{"b":1,"b":2}}', ""]
@@ -415,13 +415,13 @@ def test_streamed_json_reads_and_refuses_like_the_whole_file_reader(tmp_path, mo
     for text in texts:
         path.write_text(text)
         try:
-            expected = list(common.load_json(path).items())
+            expected = list(jsonfile.load_json(path).items())
         except ContactLabError as exc:
             with pytest.raises(ContactLabError) as info:
-                list(common.iter_json_object(path))
+                list(jsonfile.iter_json_object(path))
             assert str(info.value) == str(exc)
         else:
-            assert list(common.iter_json_object(path)) == expected
+            assert list(jsonfile.iter_json_object(path)) == expected
     path.write_text("[1]")
     with pytest.raises(ContactLabError, match="must be an object, got a list"):
-        list(common.iter_json_object(path))
+        list(jsonfile.iter_json_object(path))

@@ -15,7 +15,8 @@ import os
 from pathlib import Path
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation
-from contactlab.io.formats.common import Checker, load_json
+from contactlab.io.formats.common import Checker
+from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.flickrci3d import check_block
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PairIn, PersonIn

@@ -12,7 +12,8 @@ import os
 from pathlib import Path
 
 from contactlab.body.keypoints import COCO17
-from contactlab.io.formats.common import MAX_IMAGE_SIDE, Checker, find_image, image_in, load_json
+from contactlab.io.formats.common import MAX_IMAGE_SIDE, Checker, find_image, image_in
+from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.matching import ExistingPerson, match_existing
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PersonIn

@@ -24,7 +24,8 @@ from typing import Any, Callable, Iterable, Iterator
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
 from contactlab.atomic import write_json_entries_atomic
-from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, iter_json_object
+from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size
+from contactlab.io.formats.jsonfile import iter_json_object
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
 from contactlab.io.store.records import EncodedJSON

@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 
 from contactlab.body.keypoints import BODY25
-from contactlab.io.formats.common import Checker, box_of_keypoints, load_json
+from contactlab.io.formats.common import Checker, box_of_keypoints
+from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.images import add_image_folder
 from contactlab.io.formats.matching import ExistingPerson, match_existing
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
