@@ -17,13 +17,15 @@ correspondences.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
 from contactlab.annotate.signature import NUM_REGIONS, Correspondence, PairAnnotation, topology_size
 from contactlab.atomic import write_json_entries_atomic
-from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size, iter_json_object
+from contactlab.io.formats.common import Checker, file_in, find_named_image, image_size
+from contactlab.io.formats.jsonfile import iter_json_object
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, Pair, PairIn, PersonIn, Snapshot
 from contactlab.io.store.records import EncodedJSON
@@ -177,8 +179,14 @@ def _block_correspondences(block: dict, *, facets: bool) -> tuple[Correspondence
             (fa, fb), (va, vb) = block["face_id"][k], block["vertex_id"][k]
             out.append(Correspondence(ra, rb, known(fa), known(fb), known(va), known(vb)))
         else:
-            out.append(Correspondence(ra, rb))
+            out.append(_region_level(ra, rb))
     return tuple(out)
+
+
+@functools.lru_cache(maxsize=None)
+def _region_level(region_a: int, region_b: int) -> Correspondence:
+    """One immutable object per region pair (a big import holds millions of them)."""
+    return Correspondence(region_a, region_b)
 
 
 # ---------------------------------------------------------------- export
