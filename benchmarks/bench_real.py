@@ -1,0 +1,217 @@
+"""The fit on the real FlickrCI3D sample, as a user runs it; prints the issue-10 figures.
+
+    python benchmarks/bench_real.py [--keypoints openpose,vitpose] [--noise-runs 5] [--synth 6]
+
+For each keypoint set: a fresh project (``contactlab import`` of the
+signature with its images, then of the keypoints), ``contactlab fit
+--workers 1`` from keypoints only, then per pair and pooled:
+
+- PCC at 5 cm over the annotated region correspondences;
+- outside the annotated contact regions: vertices inside the other body and
+  the deepest one (generalised winding number on the full mesh, both
+  directions: ``fit.metrics.penetration_depths``);
+- mean reprojection of the confident keypoints (confidence >= 0.5) as % of
+  the person's box height (the signature's box);
+- fitting seconds per pair (the fits' own ``seconds``, one torch thread).
+
+``--noise-runs N``: N more fits with N(0, 0.5 px) keypoint noise (seeds
+1..N), the spread of the pooled PCC at 5 cm. ``--synth N``: N synthetic
+scenes fitted from their keypoints only: PCC at 5 cm and PA-MPJPE.
+Needs ../shared/fixtures/flickrci3d-signatures-sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+SAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "flickrci3d-signatures-sample"
+KEYPOINT_FOLDERS = {"openpose": "keypoints", "vitpose": "vitpose"}
+CONFIDENT = 0.5
+TARGETS = "targets: PCC@5 >= 95 % pooled, every pair >= 80 %; outside contact <= 1 cm deepest, <= 50 inside; " \
+          "reprojection <= 2 % of box height; noise spread <= 3 points; <= 5 s per pair"
+
+
+def _cli(*argv: str) -> None:
+    from contactlab.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        code = main(list(argv))
+    if code:
+        raise SystemExit(f"contactlab {' '.join(argv)} failed: {err.getvalue().strip()}")
+
+
+def imported_project(folder: Path, keypoints: str) -> Path:
+    """A fresh project of the sample with ``keypoints`` (openpose / vitpose) attached."""
+    project = folder / f"real-{keypoints}"
+    _cli("import", str(project), str(SAMPLE / "interaction_contact_signature.json"), "--format", "flickrci3d")
+    _cli("import", str(project), str(SAMPLE / KEYPOINT_FOLDERS[keypoints]), "--format", "openpose")
+    return project
+
+
+def add_noise(project_dir: Path, sigma: float, seed: int) -> None:
+    """Add N(0, sigma) pixels to every detected keypoint of the project's persons."""
+    from contactlab.io.store import Project
+
+    rng = np.random.default_rng(seed)
+    with Project.open(project_dir) as project:
+        for item in project.items():
+            for person in project.persons(item.id):
+                if not person.keypoints:
+                    continue
+                kp = np.asarray(person.keypoints, dtype=np.float64)
+                seen = kp[:, 2] > 0
+                kp[seen, :2] += rng.normal(0.0, sigma, (int(seen.sum()), 2))
+                project.update_person(person.id, keypoints=kp.tolist())
+
+
+def evaluate(project_dir: Path, model, scheme) -> dict:
+    """Per pair: region distances, penetration outside contact, reprojection % of box."""
+    from contactlab.body.posing import posed_vertices, stored_params
+    from contactlab.fit import metrics
+    from contactlab.fit.camera import item_camera
+    from contactlab.io.store import Project
+
+    regions = [scheme.region_vertices(r) for r in range(75)]
+    rows = {}
+    with Project.open(project_dir) as project:
+        for item in project.items():
+            persons = {p.idx: p for p in project.persons(item.id)}
+            camera = item_camera(item)
+            for pair in project.pairs(item.id):
+                fit = project.current_fit(pair.id)
+                ann = pair.annotation
+                if fit is None:
+                    continue
+                ids = (ann.person_a, ann.person_b)
+                vertices = posed_vertices(model, stored_params(fit.params, ids, model))
+                pairs = np.asarray(ann.region_pairs()).reshape(-1, 2)
+                distances = metrics.region_distances(vertices[0], vertices[1], pairs, regions)
+                depths = metrics.outside_contact(metrics.penetration_depths(vertices, model.faces), pairs,
+                                                 scheme.vertex_region)
+                reproj = []
+                for p, pid in enumerate(ids):
+                    person = persons[pid]
+                    target = np.asarray(person.keypoints, dtype=np.float64)
+                    with torch.no_grad():
+                        projected = camera.project(model.keypoints(vertices[p:p + 1], person.layout or "body25"))[0]
+                    errors = metrics.reprojection_errors(projected, target)
+                    confident = target[:, 2] >= CONFIDENT
+                    height = person.box[3] - person.box[1]
+                    reproj.append(100.0 * float(np.nanmean(errors[confident])) / height)
+                rows[f"{item.name}_{pair.ord}"] = {
+                    "distances": distances, "inside": int((depths > 0).sum()), "deepest_cm": 100 * float(depths.max()),
+                    "reproj_pct": float(np.mean(reproj)), "seconds": float(fit.metrics.get("seconds_per_pair", fit.metrics.get("seconds", np.nan))),
+                }
+    return rows
+
+
+def fit_and_evaluate(project_dir: Path, model, scheme) -> tuple[dict, float]:
+    start = time.perf_counter()
+    _cli("fit", str(project_dir), "--workers", "1")
+    wall = time.perf_counter() - start
+    return evaluate(project_dir, model, scheme), wall
+
+
+def pooled_pcc5(rows: dict) -> float:
+    distances = np.concatenate([r["distances"] for r in rows.values()])
+    return float((distances < 0.05).mean() * 100)
+
+
+def print_rows(label: str, rows: dict, wall: float) -> None:
+    print(f"== {label}")
+    print(f"{'pair':22s} {'n':>3s} {'PCC@5':>6s} {'max cm':>7s} {'inside':>7s} {'deep cm':>8s} {'reproj %':>9s} {'s':>6s}")
+    for name, r in rows.items():
+        d = r["distances"]
+        print(f"{name:22s} {len(d):3d} {100 * (d < 0.05).mean():6.1f} {100 * d.max():7.1f} {r['inside']:7d} "
+              f"{r['deepest_cm']:8.2f} {r['reproj_pct']:9.2f} {r['seconds']:6.2f}")
+    per_pair = [100 * (r["distances"] < 0.05).mean() for r in rows.values()]
+    print(f"pooled PCC@5 {pooled_pcc5(rows):.1f} %  (mean of pairs {np.mean(per_pair):.1f}, worst pair {min(per_pair):.1f}); "
+          f"inside outside contact max {max(r['inside'] for r in rows.values())} (mean {np.mean([r['inside'] for r in rows.values()]):.0f}); "
+          f"deepest max {max(r['deepest_cm'] for r in rows.values()):.2f} cm; "
+          f"reprojection mean {np.mean([r['reproj_pct'] for r in rows.values()]):.2f} % (max {max(r['reproj_pct'] for r in rows.values()):.2f}); "
+          f"{np.nanmean([r['seconds'] for r in rows.values()]):.2f} s per pair (fit command wall {wall:.1f} s for {len(rows)} pairs, model load included)")
+
+
+def bench_real(keypoints: str, noise_runs: int, model, scheme) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        clean = imported_project(Path(tmp), keypoints)
+        pristine = Path(tmp) / "pristine"
+        shutil.copytree(clean, pristine)
+        rows, wall = fit_and_evaluate(clean, model, scheme)
+        print_rows(f"{keypoints}: fit from keypoints only", rows, wall)
+        scores = []
+        for seed in range(1, noise_runs + 1):
+            noisy = Path(tmp) / f"noise{seed}"
+            shutil.copytree(pristine, noisy)
+            add_noise(noisy, 0.5, seed)
+            noisy_rows, _ = fit_and_evaluate(noisy, model, scheme)
+            scores.append(pooled_pcc5(noisy_rows))
+            print(f"  noise seed {seed}: pooled PCC@5 {scores[-1]:.1f} %, per pair "
+                  + " / ".join(f"{100 * (r['distances'] < 0.05).mean():.0f}" for r in noisy_rows.values()))
+        if scores:
+            print(f"  {noise_runs} runs with 0.5 px noise: PCC@5 {min(scores):.1f} .. {max(scores):.1f} "
+                  f"(spread {max(scores) - min(scores):.1f} points; clean {pooled_pcc5(rows):.1f})")
+
+
+def bench_synth(count: int, model, scheme) -> None:
+    from contactlab.fit import metrics
+    from contactlab.fit.fitter import Fitter
+    from contactlab.fit.problem import FitProblem
+    from contactlab.synth.kinds import KINDS
+    from contactlab.synth.scene import generate_scene
+
+    regions = [scheme.region_vertices(r) for r in range(75)]
+    kinds = sorted(KINDS)
+    all_distances, pa = [], []
+    for n in range(count):
+        scene = generate_scene(model, kinds[n % len(kinds)], n, scheme, render=False)
+        problem = FitProblem(keypoints=[scene.keypoints[0], scene.keypoints[1]], camera=scene.camera,
+                             region_pairs=np.asarray(scene.contacts.region_pairs),
+                             facet_pairs=np.asarray(scene.contacts.facet_pairs))
+        result = Fitter(model, problem, region_vertices=regions).run()
+        with torch.no_grad():
+            fitted = model.forward(result.params).vertices
+            truth = model.forward(scene.params).vertices
+            joints, true_joints = model.keypoints(fitted, "coco17"), model.keypoints(truth, "coco17")
+        d = metrics.region_distances(fitted[0], fitted[1], np.asarray(scene.contacts.region_pairs), regions)
+        all_distances.append(d)
+        pa.append(np.mean([metrics.pa_mpjpe(joints[p], true_joints[p]) for p in range(2)]))
+        print(f"  synth {kinds[n % len(kinds)]:12s} PCC@5 {100 * (d < 0.05).mean():5.1f}  PA-MPJPE {pa[-1]:5.1f} mm  "
+              f"{result.iterations} steps {result.seconds:.1f} s")
+    pooled = np.concatenate(all_distances)
+    print(f"synthetic, {count} scenes from keypoints only: PCC@5 {100 * (pooled < 0.05).mean():.1f} % pooled, "
+          f"PA-MPJPE {np.mean(pa):.1f} mm")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--keypoints", default="openpose,vitpose")
+    parser.add_argument("--noise-runs", type=int, default=5)
+    parser.add_argument("--synth", type=int, default=6, metavar="N")
+    args = parser.parse_args()
+    if not SAMPLE.is_dir():
+        raise SystemExit(f"{SAMPLE} is not present")
+    torch.set_num_threads(1)
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+
+    model, scheme = load_body_model("anny"), load_region_scheme("anny")
+    print(TARGETS)
+    for keypoints in [k for k in args.keypoints.split(",") if k]:
+        bench_real(keypoints, args.noise_runs, model, scheme)
+    if args.synth:
+        bench_synth(args.synth, model, scheme)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
