@@ -100,13 +100,13 @@ def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, ma
 
     ``vertices`` is (2, V, 3); the inside test is :func:`penetration_depths`
     (the one used everywhere: evaluate, the live fit's candidate, the review
-    heat map). The volume (litres) counts points of a grid over the boxes'
+    heat map: full-mesh winding number). The volume (litres) counts points of a grid over the boxes'
     intersection that are inside both proxies (grid step ``voxel``, coarsened
     to at most ``max_grid`` points); ``volume=False`` skips it.
     """
     from scipy.spatial import cKDTree
 
-    out = interpenetration_summary(penetration_depths(vertices, faces, proxy, radius))
+    out = interpenetration_summary(penetration_depths(vertices, faces, radius=radius))
     if volume:
         v = torch.as_tensor(_np(vertices), dtype=torch.float32)
         trees = [cKDTree(v[p].numpy()) for p in range(2)]
@@ -114,17 +114,22 @@ def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, ma
     return out
 
 
-def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
+def penetration_depths(vertices, faces: np.ndarray, proxy=None, radius: float = NEAR_RADIUS_M) -> np.ndarray:
     """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
 
-    Candidates are the vertices within ``radius`` of the other body that lie
-    behind its surface (against the normal of its nearest vertex); the proxy's
-    winding number (>= 0.99) decides which of them are inside.
+    The one inside test of the project (evaluate, bench_real, the live fit's
+    numbers, the review heat map): candidates are the vertices within
+    ``radius`` of the other body that lie behind its surface (against the
+    normal of its nearest vertex); the generalised winding number of the
+    other body's full mesh (``faces``, at least :data:`INSIDE_WINDING`)
+    decides which of them are inside. ``proxy`` is not used any more (the
+    proxy's winding number missed shallow overlaps the full mesh has); it is
+    accepted so older callers keep working.
     """
     from scipy.spatial import cKDTree
 
-    v = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
+    v = np.asarray(_np(vertices), dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
     depths = np.zeros(v.shape[:2])
     for a, b in ((0, 1), (1, 0)):
         distance, nearest = cKDTree(v[b]).query(v[a], distance_upper_bound=radius)
@@ -132,10 +137,37 @@ def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_
         behind = near[np.einsum("ij,ij->i", v[a][near] - v[b][nearest[near]], vertex_normals(v[b], faces)[nearest[near]]) < 0]
         if behind.size == 0:
             continue
-        points = torch.as_tensor(v[a][behind], dtype=torch.float32)[None]
-        inside = behind[proxy.inside(points, torch.as_tensor(v[b], dtype=torch.float32)[None])[0].numpy()]
+        inside = behind[full_mesh_winding(v[a][behind], v[b], faces) >= INSIDE_WINDING]
         depths[a, inside] = distance[inside]
     return depths
+
+
+INSIDE_WINDING = 0.5
+
+
+def full_mesh_winding(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """(N,) generalised winding number of (N, 3) points against the full (V, 3) mesh (exact)."""
+    from contactlab.body.proxy import winding_number
+
+    mesh = torch.as_tensor(vertices, dtype=torch.float32)[None]
+    f = torch.as_tensor(faces, dtype=torch.long)
+    query = torch.as_tensor(points, dtype=torch.float32)
+    with torch.no_grad():
+        parts = [winding_number(query[s:s + chunk][None], mesh, f)[0] for s in range(0, len(query), chunk)]
+    return torch.cat(parts).numpy() if parts else np.zeros(0)
+
+
+def outside_contact(depths: np.ndarray, region_pairs, vertex_region: np.ndarray) -> np.ndarray:
+    """``depths`` with the vertices of each body's annotated contact regions set to 0.
+
+    Inside the annotated regions a soft-tissue overlap is expected; the
+    targets count penetration elsewhere only.
+    """
+    out = np.array(depths, copy=True)
+    pairs = np.asarray(region_pairs, dtype=np.int64).reshape(-1, 2)
+    for person in range(2):
+        out[person, np.isin(vertex_region, pairs[:, person])] = 0.0
+    return out
 
 
 def interpenetration_summary(depths: np.ndarray) -> dict:
