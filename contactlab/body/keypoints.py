@@ -76,6 +76,23 @@ def coco17_to_body25(points: np.ndarray) -> np.ndarray:
     return out
 
 
+def with_derived_points(points: np.ndarray) -> np.ndarray:
+    """(25, C) BODY_25 points with a missing neck / mid-hip (confidence 0) set to the
+    midpoint of the shoulders / hips, as :func:`coco17_to_body25` does.
+
+    ViTPose (and any COCO-17 detector written in OpenPose's layout) leaves
+    them at zero; the keypoint initialisation needs them for the depth.
+    """
+    out = np.array(points, dtype=np.float64, copy=True)
+    names = {name: i for i, name in enumerate(BODY25)}
+    for target, (a, b) in DERIVED.items():
+        t, pa, pb = names[target], out[names[a]], out[names[b]]
+        if out[t, -1] <= 0 and pa[-1] > 0 and pb[-1] > 0:
+            out[t] = (pa + pb) / 2
+            out[t, -1] = min(pa[-1], pb[-1])
+    return out
+
+
 def body25_to_coco17(points: np.ndarray) -> np.ndarray:
     """(..., 25, C) BODY_25 points to (..., 17, C) COCO points."""
     return np.asarray(points)[..., COCO17_IN_BODY25, :]
