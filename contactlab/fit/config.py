@@ -2,19 +2,22 @@
 
 Modelled on the published two-stage schedule (formats.md): stage 1 fits
 translation, shape and pose with region contact; stage 2 fixes the shape and
-adds interpenetration. Departures, tuned so a pair converges in at most 160
-steps instead of up to 2000: global orientation is optimised in both
-stages, learning rates are 0.03 / 0.01 instead of 0.01 / 0.001, stages are
-capped at 100 / 60 steps and stop early when the relative slope of the last
-20 losses is small, and the weights below are for this module's own term
-normalisation (see docs/fitting.md), not the published ones.
+anchors the pose to where stage 1 left it. Departures (measured on the real
+FlickrCI3D sample, docs/fitting.md): interpenetration is on from the first
+step, bounded (an excess depth summed per vertex, in units of
+``penetration_unit`` vertices) and ramped up over ``penetration_ramp``
+steps; one Adam optimizer runs through both stages (the stage change only
+freezes the shape and lowers the learning rate); contact is summed over the
+correspondences; the fit returns its best iterate by the final weights.
+Global orientation is optimised in both stages, learning rates are 0.03 /
+0.01 instead of 0.01 / 0.001.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-TERMS = ("keypoints", "pose_prior", "init_pose", "shape", "contact", "facets", "penetration", "ground")
+TERMS = ("keypoints", "pose_prior", "init_pose", "shape", "contact", "facets", "penetration", "ground", "upright")
 
 
 @dataclasses.dataclass
@@ -32,14 +35,14 @@ class StageConfig:
 def default_stages() -> list[StageConfig]:
     return [
         StageConfig(
-            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=100, min_steps=30,
-            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 1.0,
-                     "facets": 1.0, "penetration": 0.0, "ground": 1.0},
+            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=80, min_steps=40,
+            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 0.1,
+                     "facets": 0.1, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
         ),
         StageConfig(
-            "stage2", ("global_orient", "transl", "body_pose"), lr=0.01, max_steps=60, min_steps=15,
-            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 1.0,
-                     "facets": 1.0, "penetration": 0.5, "ground": 1.0},
+            "stage2", ("global_orient", "transl", "body_pose"), lr=0.02, max_steps=80, min_steps=30,
+            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 0.1,
+                     "facets": 0.1, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
         ),
     ]
 
@@ -59,9 +62,19 @@ class FitConfig:
         penetration: False turns the interpenetration term off in every stage.
         penetration_radius: only vertices of A closer than this (m) to a vertex of B
             are tested for being inside B.
-        penetration_test: ``"normals"`` (behind the nearest vertex's normal, fast)
-            or ``"winding"`` (winding number >= 0.99 on the proxy, exact but
-            about 10x slower per step on this machine).
+        penetration_test: ``"normals"`` (full mesh: depth behind the nearest
+            vertex's tangent plane, nearest vertices refreshed every
+            ``penetration_refresh`` steps) or ``"winding"`` (the proxy's
+            winding number, the former exact test, about 10x slower).
+        penetration_unit: vertices whose summed excess depth weighs like one
+            correspondence's gap (the term is sum(excess) / unit).
+        penetration_ramp: steps over which the penetration weight grows
+            from ``penetration_start`` x to its full value.
+        contact_allowance: overlap (m) allowed without cost to the vertices of
+            the annotated contact regions (soft tissue); elsewhere surfaces
+            are kept ``clearance`` (m) apart.
+        evidence_pull: extra weight of the pull to a natural pose for bones
+            whose keypoints are missing (x (1 - evidence)).
         threads: torch threads while :meth:`Fitter.run` runs (restored after);
             None leaves torch's setting. One thread is the default because a
             2-thread step was 5-10x slower than a 1-thread one whenever another
@@ -75,8 +88,16 @@ class FitConfig:
     box_pixels: float = 512.0
     region_subset: int | None = 40
     penetration: bool = True
-    penetration_radius: float = 0.1
+    penetration_radius: float = 0.05
     penetration_test: str = "normals"
+    penetration_unit: float = 10.0
+    penetration_ramp: int = 40
+    penetration_start: float = 0.3
+    penetration_refresh: int = 8
+    contact_allowance: float = 0.01
+    clearance: float = 0.002
+    evidence_pull: float = 30.0
+    best_tolerance: float = 1e-3
     threads: int | None = 1
 
     def stage_weights(self, stage: StageConfig, overrides: dict[str, float]) -> dict[str, float]:

@@ -1,9 +1,14 @@
 """The streaming two-person fitter: step by step, cancellable, restartable.
 
-``Fitter(model, problem, config)`` owns the parameters of both people and an
-Adam optimizer per stage. :meth:`Fitter.step` makes one optimisation step;
-:meth:`Fitter.run` steps until every stage has converged (or was cancelled)
-and calls ``callback(ProgressEvent)`` every ``every_n`` steps. :meth:`cancel`
+``Fitter(model, problem, config)`` owns the parameters of the people (two
+for a pair, every person of an image's pairs for an image) and one Adam
+optimizer that runs through both stages (a stage change freezes the shape
+and lowers the learning rate; it never starts a fresh optimizer).
+:meth:`Fitter.step` makes one optimisation step; :meth:`Fitter.run` steps
+until every stage has converged (or was cancelled) and calls
+``callback(ProgressEvent)`` every ``every_n`` steps. The result is the best
+iterate of the last stage by its weights (full penetration weight), so no
+result depends on where a step cap cut an oscillation. :meth:`cancel`
 and :meth:`restart` may be called from another thread; they take effect
 before the next step. The fitter knows nothing of widgets, threads or the
 store.
@@ -23,7 +28,8 @@ from contactlab.body.params import FIELDS, BodyParams
 from contactlab.fit import terms
 from contactlab.fit.config import FitConfig, StageConfig
 from contactlab.fit.init import initial_params
-from contactlab.fit.priors import PosePrior, shape_prior
+from contactlab.fit.init import to_body25
+from contactlab.fit.priors import PosePrior, natural_pose, shape_prior, upright_loss
 from contactlab.fit.problem import FitProblem
 
 
@@ -35,7 +41,7 @@ class ProgressEvent:
         iteration: steps made so far (over all stages).
         stage: name of the current stage.
         losses: each active term's unweighted value, plus ``"total"`` (weighted sum).
-        vertices: (2, V, 3) float32 vertices at this step (camera frame).
+        vertices: (P, V, 3) float32 vertices at this step (camera frame; P = 2 for a pair).
         params: the parameters at this step (detached copy).
         done: True on the last event of a run.
         reason: why the run ended (``converged``, ``max_steps``, ``cancelled``,
@@ -97,6 +103,9 @@ class Fitter:
 
     @property
     def params(self) -> BodyParams:
+        """The current parameters; once done, the best iterate of the last stage."""
+        if self.done and self._best is not None:
+            return self._best[1]
         return self._current_params().detach()
 
     def cancel(self) -> None:
@@ -130,12 +139,17 @@ class Fitter:
             return self._event(out.vertices, losses, params)
         total.backward()
         snapshot = params.detach()  # the parameters these vertices and losses belong to
+        ramp_done = self._penetration_ramp() >= 1.0
+        if ramp_done:
+            self._keep_best(snapshot, losses)
         self._optimizer.step()
         self._project_shape()
         self.iteration += 1
         self._stage_steps += 1
         self.history.append({"iteration": self.iteration, "stage": self._stage_index, **losses})
-        self._advance_stage(losses["total"])
+        self._advance_stage(losses["criterion"] if ramp_done else losses["total"])
+        if self.done:
+            return self._final_event()  # the best iterate, not the last step
         return self._event(out.vertices, losses, snapshot)
 
     def run(self, callback: ProgressCallback | None = None, every_n: int = 1, min_interval: float = 0.0) -> FitResult:
@@ -211,7 +225,8 @@ class Fitter:
         torch.manual_seed(problem.seed)
         start = problem.init_params or warm
         if start is None:
-            start = initial_params(self.model, list(problem.keypoints), problem.layouts, problem.camera)
+            start = initial_params(self.model, list(problem.keypoints), problem.layouts, problem.camera,
+                                   tuple(problem.flip_facing), tuple(map(tuple, problem.depth_order)))
         start = start.to(device=self.model.device, dtype=self.model.dtype).detach()
         self._init_pose = start.body_pose.clone()
         self._tensors = {name: getattr(start, name).clone().requires_grad_(True) for name in FIELDS}
@@ -221,6 +236,8 @@ class Fitter:
         self.history: list[dict[str, float]] = []
         self._reason = ""
         self._last_losses: dict[str, float] = {}
+        self._best: tuple[float, BodyParams] | None = None
+        self._optimizer = torch.optim.Adam([{"params": [self._tensors[n]], "name": n, "lr": 0.0} for n in FIELDS])
         self._enter_stage(0)
 
     def _prepare_targets(self, problem: FitProblem) -> None:
@@ -229,22 +246,44 @@ class Fitter:
         self._box_sizes = torch.stack([_box_size(t) for t in self._targets])
         self._region_pairs = torch.as_tensor(problem.region_pairs, dtype=torch.long)
         self._facet_pairs = torch.as_tensor(problem.facet_pairs, dtype=torch.long)
+        self._region_people = torch.as_tensor(problem.region_people, dtype=torch.long)
+        self._facet_people = torch.as_tensor(problem.facet_people, dtype=torch.long)
         self._sets = None
         if len(problem.region_pairs):
             self._sets = terms.RegionSets(self._regions(), self.config.region_subset, problem.seed)
+        self._prepare_priors(problem, kw)
+        self._overlap = None
         self._ground = None
         if problem.ground is not None:
             self._ground = (torch.as_tensor(problem.ground.normal, **kw), float(problem.ground.offset))
 
+    def _prepare_priors(self, problem: FitProblem, kw: dict) -> None:
+        """Natural-pose targets and extra pull for bones without keypoints; upright torsos without hips."""
+        evidence, targets, hipless = [], [], []
+        for keypoints, layout in zip(problem.keypoints, problem.layouts):
+            kp25 = to_body25(np.asarray(keypoints), layout)
+            e, t = natural_pose(self.model.pose_joint_names, kp25)
+            evidence.append(e)
+            targets.append(t)
+            hipless.append(kp25[8, 2] < 0.3 and kp25[9, 2] < 0.3 and kp25[12, 2] < 0.3)
+        self._natural_target = torch.as_tensor(np.stack(targets), **kw)
+        self._natural_extra = torch.as_tensor(self.config.evidence_pull * (1.0 - np.stack(evidence)), **kw)
+        self._hipless = torch.as_tensor(hipless, dtype=torch.bool)
+
     def _enter_stage(self, index: int) -> None:
+        """Next stage: other parameters and learning rate, same optimizer (its moments carry over)."""
         self._stage_index = index
         self._stage_steps = 0
         self._stage_losses: list[float] = []
         stage = self.config.stages[index]
         self._weights = self.config.stage_weights(stage, self.problem.weights)
+        self._final_weights = self.config.stage_weights(self.config.stages[-1], self.problem.weights)
         for name, tensor in self._tensors.items():
             tensor.requires_grad_(name in stage.params)
-        self._optimizer = torch.optim.Adam([self._tensors[n] for n in stage.params], lr=stage.lr)
+        for group in self._optimizer.param_groups:
+            group["lr"] = stage.lr if group["name"] in stage.params else 0.0
+        if index > 0:
+            self._init_pose = self._tensors["body_pose"].detach().clone()  # stage 2 keeps the pose stage 1 found
 
     def _apply_pending(self) -> None:
         with self._lock:
@@ -258,48 +297,101 @@ class Fitter:
 
     def _losses(self, vertices: torch.Tensor, params: BodyParams, stage: StageConfig) -> tuple[dict[str, float], torch.Tensor]:
         values = self._term_values(vertices, params)
-        total = sum(self._weights[name] * value for name, value in values.items())
+        ramp = self._penetration_ramp()
+        total = sum(self._weights[name] * value * (ramp if name == "penetration" else 1.0) for name, value in values.items())
         losses = {name: float(value.detach()) for name, value in values.items()}
         losses["total"] = float(total.detach())
+        # the criterion of the best iterate, of convergence and of the choice of start: the final weights
+        losses["criterion"] = float(sum(self._final_weights.get(n, 0.0) * v for n, v in losses.items() if n in values))
+        if self._overlap_count is not None:
+            losses["overlap_vertices"] = float(self._overlap_count)
+        if "contact_max" in self._extras:
+            losses["contact_max"] = self._extras["contact_max"]
         return losses, total
+
+    def _penetration_ramp(self) -> float:
+        """Multiplier of the penetration weight: grows geometrically from ``penetration_start`` to 1."""
+        cfg = self.config
+        if cfg.penetration_ramp <= 0 or self.iteration >= cfg.penetration_ramp:
+            return 1.0
+        return float(cfg.penetration_start ** (1.0 - self.iteration / cfg.penetration_ramp))
+
+    def _keep_best(self, params: BodyParams, losses: dict[str, float]) -> None:
+        """Remember the best iterate of the last stage by the final weights."""
+        if self._stage_index != len(self.config.stages) - 1:
+            return
+        if self._best is None or losses["criterion"] < self._best[0]:
+            self._best = (losses["criterion"], params)
 
     def _term_values(self, vertices: torch.Tensor, params: BodyParams) -> dict[str, torch.Tensor]:
         w, cfg, values = self._weights, self.config, {}
+        self._overlap_count, self._extras = None, {}
         if w.get("keypoints"):
             values["keypoints"] = self._keypoint_term(vertices)
         if w.get("pose_prior"):
-            values["pose_prior"] = self._pose_prior(params.body_pose)
+            values["pose_prior"] = self._pose_prior(params.body_pose, self._natural_target, self._natural_extra)
+        if w.get("upright") and bool(self._hipless.any()):
+            values["upright"] = upright_loss(params.global_orient, self._hipless)
         if w.get("init_pose"):
             values["init_pose"] = ((params.body_pose - self._init_pose) ** 2).sum((-1, -2)).mean()
         if w.get("shape"):
             values["shape"] = shape_prior(params.shape)
         if w.get("contact") and self._sets is not None:
-            values["contact"] = terms.region_pairs_distance(vertices[0], vertices[1], self._region_pairs, self._sets).mean()
+            distances = terms.people_region_distances(vertices, self._region_people, self._region_pairs, self._sets)
+            values["contact"] = distances.sum()  # summed: every annotated contact pulls fully
+            self._extras["contact_max"] = float(distances.detach().max())
         if w.get("facets") and len(self._facet_pairs):
-            values["facets"] = terms.facet_distance(vertices[0], self._faces, vertices[1], self._faces, self._facet_pairs).mean()
-        if w.get("penetration"):
+            values["facets"] = terms.people_facet_distances(vertices, self._faces, self._facet_people, self._facet_pairs).sum()
+        if w.get("penetration") and cfg.penetration_test == "normals":
+            overlap = self._surface_overlap()
+            excess, self._overlap_count = overlap(vertices)
+            values["penetration"] = excess / cfg.penetration_unit
+        elif w.get("penetration"):
             proxy = self._proxy_mesh()
             posed = proxy.posed(vertices)
             winding = None
             if cfg.penetration_test == "winding":
                 from contactlab.body.proxy import inside as winding
-            values["penetration"], _ = terms.penetration_loss(posed[0], posed[1], proxy.faces_tensor(vertices.device),
-                                                              cfg.penetration_radius, winding)
+            values["penetration"] = sum(terms.penetration_loss(posed[a], posed[b], proxy.faces_tensor(vertices.device),
+                                                                cfg.penetration_radius, winding)[0]
+                                        for a, b in self.problem.person_pairs()) / cfg.penetration_unit
         if w.get("ground") and self._ground is not None:
             values["ground"] = terms.ground_loss(vertices, *self._ground)
         return values
 
+    def _surface_overlap(self) -> terms.SurfaceOverlap:
+        if self._overlap is None:
+            cfg, problem = self.config, self.problem
+            allowed: dict[tuple[int, int], np.ndarray] = {}
+            if len(problem.region_pairs):
+                owner = self._vertex_region()
+                for (ra, rb), (pa, pb) in zip(problem.region_pairs, problem.region_people):
+                    for person, other, region in ((pa, pb, ra), (pb, pa, rb)):
+                        mask = allowed.setdefault((int(person), int(other)), np.zeros(len(owner), dtype=bool))
+                        mask |= owner == region
+            self._overlap = terms.SurfaceOverlap(problem.person_pairs(), allowed, self._faces, cfg.penetration_radius,
+                                                 cfg.contact_allowance, cfg.clearance, cfg.penetration_refresh)
+        return self._overlap
+
+    def _vertex_region(self) -> np.ndarray:
+        owner = np.full(self.model.num_vertices, -1)
+        for r, idx in enumerate(self._regions()):
+            owner[np.asarray(idx, dtype=np.int64)] = r
+        return owner
+
     def _keypoint_term(self, vertices: torch.Tensor) -> torch.Tensor:
         camera, cfg = self.problem.camera, self.config
         layouts = self.problem.layouts
-        if layouts[0] == layouts[1]:
-            projected = camera.project(self.model.keypoints(vertices, layouts[0]))
-            target = torch.stack(self._targets)
-        else:
-            parts = [camera.project(self.model.keypoints(vertices[p:p + 1], layouts[p]))[0] for p in range(2)]
-            return sum(terms.keypoint_loss(parts[p][None], self._targets[p][None], self._box_sizes[p:p + 1],
-                                           cfg.box_pixels, cfg.keypoint_sigma) for p in range(2)) / 2
-        return terms.keypoint_loss(projected, target, self._box_sizes, cfg.box_pixels, cfg.keypoint_sigma)
+        groups: dict[str, list[int]] = {}
+        for p, layout in enumerate(layouts):
+            groups.setdefault(layout, []).append(p)
+        loss = vertices.new_zeros(())
+        for layout, people in groups.items():
+            projected = camera.project(self.model.keypoints(vertices[people], layout))
+            target = torch.stack([self._targets[p] for p in people])
+            loss = loss + len(people) * terms.keypoint_loss(projected, target, self._box_sizes[people],
+                                                            cfg.box_pixels, cfg.keypoint_sigma)
+        return loss  # summed over people: a person's keypoints weigh the same in a pair and in a crowded image
 
     def _project_shape(self) -> None:
         with torch.no_grad():
@@ -315,6 +407,15 @@ class Fitter:
             self._enter_stage(self._stage_index + 1)
         else:
             self._reason = "converged" if converged else "max_steps"
+            self._restore_best()
+
+    def _restore_best(self) -> None:
+        """Set the parameters to the best iterate (what :attr:`params` and the last event report)."""
+        if self._best is None:
+            return
+        with torch.no_grad():
+            for name in FIELDS:
+                self._tensors[name].copy_(getattr(self._best[1], name))
 
     def _event(self, vertices: torch.Tensor, losses: dict[str, float], params: BodyParams) -> ProgressEvent:
         self._last_losses = losses
@@ -349,3 +450,50 @@ def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
     recent = np.asarray(losses[-window:])
     slope = np.polyfit(np.arange(window), recent, 1)[0]
     return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)
+
+
+def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 30,
+                        region_vertices=None, callback: ProgressCallback | None = None) -> FitResult:
+    """Fit ``problem``, first trying the plausible starts where the keypoints leave depth order or facing open.
+
+    Without a warm start or the annotator's hints, every pair of persons is
+    tried with either in front, and each person of :func:`ambiguous_facing`
+    turned round; each start runs ``trial_steps`` steps and the one whose
+    criterion (the final weights: keypoints, contact, penetration...) is
+    lowest goes on to the full fit.
+    """
+    from contactlab.fit.init import ambiguous_facing
+
+    starts = plausible_starts(model, problem)
+    if len(starts) == 1:
+        return Fitter(model, problem, config, region_vertices=region_vertices).run(callback)
+    best = None
+    for flip, order in starts:
+        fitter = Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order), config,
+                        region_vertices=region_vertices)
+        region_vertices = fitter._region_vertices
+        for _ in range(trial_steps):
+            if fitter.step() is None:
+                break
+        score = fitter.history[-1]["criterion"] if fitter.history else np.inf
+        if best is None or score < best[0]:
+            best = (score, fitter)
+    return best[1].run(callback)
+
+
+def plausible_starts(model, problem: FitProblem) -> list[tuple[tuple[int, ...], tuple[tuple[int, int], ...]]]:
+    """(flip_facing, depth_order) of the starts worth trying (one: the problem's own)."""
+    from contactlab.fit.init import ambiguous_facing
+
+    own = (tuple(problem.flip_facing), tuple(map(tuple, problem.depth_order)))
+    if problem.init_params is not None or problem.flip_facing or problem.depth_order:
+        return [own]
+    starts = []
+    for a, b in problem.person_pairs():
+        starts += [((), ((a, b),)), ((), ((b, a),))]
+    for person in ambiguous_facing(model, list(problem.keypoints), problem.layouts, problem.camera):
+        starts.append(((person,), ()))
+    return starts[:MAX_STARTS] or [own]
+
+
+MAX_STARTS = 6

@@ -14,7 +14,7 @@ import numpy as np
 import roma
 import torch
 
-from contactlab.body.keypoints import BODY25, coco17_to_body25
+from contactlab.body.keypoints import BODY25, coco17_to_body25, with_derived_points
 from contactlab.body.params import BodyParams
 from contactlab.fit.camera import Camera
 
@@ -24,8 +24,9 @@ _TORSO = ["neck", "right_shoulder", "left_shoulder", "mid_hip", "right_hip", "le
 
 
 def to_body25(keypoints: np.ndarray, layout: str) -> np.ndarray:
-    """(K, 3) keypoints of ``layout`` as (25, 3) BODY_25 (missing points zero)."""
-    return keypoints if layout == "body25" else coco17_to_body25(keypoints)
+    """(K, 3) keypoints of ``layout`` as (25, 3) BODY_25 (missing points zero, but
+    neck and mid-hip derived from shoulders and hips where those are seen)."""
+    return with_derived_points(keypoints) if layout == "body25" else coco17_to_body25(keypoints)
 
 
 def _point(kp: np.ndarray, name: str) -> np.ndarray | None:
@@ -71,23 +72,62 @@ def orientation_from_yaw(yaw: float) -> torch.Tensor:
     return roma.rotmat_to_rotvec(flip @ turn)
 
 
-def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera) -> BodyParams:
-    """Start parameters for each person from its (K, 3) keypoints (pixels + confidence)."""
+DEPTH_ORDER_GAP = 0.25  # m between a hinted front person and the one behind
+
+
+def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera,
+                   flip_facing: tuple[int, ...] = (), depth_order: tuple[tuple[int, int], ...] = ()) -> BodyParams:
+    """Start parameters for each person from its (K, 3) keypoints (pixels + confidence).
+
+    ``flip_facing`` turns the listed persons by 180 degrees from the guess;
+    each ``(front, back)`` of ``depth_order`` puts ``front`` at least
+    :data:`DEPTH_ORDER_GAP` nearer the camera than ``back`` (the annotator's hints).
+    """
     params = model.neutral_params(len(keypoints))
     with torch.no_grad():
         rest = model.keypoints(model.forward(model.neutral_params(1)).vertices, "body25")[0].double().numpy()
     torso_3d = np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]])
     shoulders_3d = np.linalg.norm(rest[_I["left_shoulder"]] - rest[_I["right_shoulder"]])
     focal = (camera.fx + camera.fy) / 2
-    for person, (raw, layout) in enumerate(zip(keypoints, layouts)):
-        kp = to_body25(np.asarray(raw, dtype=np.float64), layout)
-        depth, width_ratio = _depth(kp, torso_3d, shoulders_3d, focal)
-        yaw = _facing_yaw(kp, width_ratio)
+    body25 = [to_body25(np.asarray(raw, dtype=np.float64), layout) for raw, layout in zip(keypoints, layouts)]
+    guesses = [_depth(kp, torso_3d, shoulders_3d, focal) for kp in body25]
+    depths = _ordered([g[0] for g in guesses], depth_order)
+    for person, kp in enumerate(body25):
+        yaw = _facing_yaw(kp, guesses[person][1]) + (math.pi if person in flip_facing else 0.0)
         orient = orientation_from_yaw(yaw)
         rotated = rest @ roma.rotvec_to_rotmat(orient).numpy().T
         params.global_orient[person] = orient.to(params.global_orient.dtype)
-        params.transl[person] = torch.as_tensor(_translation(kp, rotated, depth, camera), dtype=params.transl.dtype)
+        params.transl[person] = torch.as_tensor(_translation(kp, rotated, depths[person], camera), dtype=params.transl.dtype)
     return params
+
+
+AMBIGUOUS_WIDTH = 0.6  # shoulders narrower than this share of a frontal view: facing is a guess
+
+
+def ambiguous_facing(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera) -> list[int]:
+    """Persons whose facing the keypoints leave open: turned sideways (narrow shoulders) or no nose."""
+    with torch.no_grad():
+        rest = model.keypoints(model.forward(model.neutral_params(1)).vertices, "body25")[0].double().numpy()
+    torso_3d = np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]])
+    shoulders_3d = np.linalg.norm(rest[_I["left_shoulder"]] - rest[_I["right_shoulder"]])
+    focal = (camera.fx + camera.fy) / 2
+    out = []
+    for person, (raw, layout) in enumerate(zip(keypoints, layouts)):
+        kp = to_body25(np.asarray(raw, dtype=np.float64), layout)
+        _, ratio = _depth(kp, torso_3d, shoulders_3d, focal)
+        if ratio is None or ratio < AMBIGUOUS_WIDTH or _point(kp, "nose") is None:
+            out.append(person)
+    return out
+
+
+def _ordered(depths: list[float], depth_order: tuple[tuple[int, int], ...]) -> list[float]:
+    """Depths with each hinted front person moved in front of its back person."""
+    depths = list(depths)
+    for front, back in depth_order:
+        if depths[front] > depths[back] - DEPTH_ORDER_GAP:
+            middle = (depths[front] + depths[back]) / 2
+            depths[front], depths[back] = middle - DEPTH_ORDER_GAP / 2, middle + DEPTH_ORDER_GAP / 2
+    return depths
 
 
 def _depth(kp: np.ndarray, torso_3d: float, shoulders_3d: float, focal: float) -> tuple[float, float | None]:

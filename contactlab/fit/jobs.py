@@ -1,10 +1,20 @@
 """Fit and evaluate the pairs of a project: the glue between store and fitter.
 
-:func:`pair_job` copies what one fit needs out of the store into plain data
-(keypoints, camera, correspondences, the pair's latest own fit as warm
-start, never a reference fit); :func:`run_job` fits it in any process;
+:func:`image_jobs` copies what the fits of a project need out of the store
+into plain, picklable data, one :class:`ImageJob` per image: every person in
+one of the image's pairs (with keypoints) gets one body, all the image's
+pairs are fitted together (keypoints, camera, correspondences, the pairs'
+current fits as warm start, never a reference fit, and the annotator's
+hints). :func:`run_job` fits a job in any process and returns plain data
+(one fit per pair); ``contactlab.cli.fit.store_result`` writes it.
+:func:`pair_job` is the same for one pair (the app's live fit);
 :func:`evaluate_pair` computes the metrics of a stored fit, against the
 pair's reference fit when there is one.
+
+Hints (``pair.extra["fit_hint"]``, set by ``contactlab fit-hint``):
+``{"flip": [person id, ...], "front": person id}``: turn those persons by
+180 degrees from the keypoints' guess, and put ``front`` nearer the camera
+than the pair's other person.
 """
 
 from __future__ import annotations
@@ -36,6 +46,29 @@ class PairJob:
     region_pairs: list[tuple[int, int]]
     facet_pairs: list[tuple[int, int]]
     init_params: list[dict] | None
+    flip_facing: tuple[int, ...] = ()
+    depth_order: tuple[tuple[int, int], ...] = ()
+
+
+HINT_KEY = "fit_hint"
+
+
+def pair_hint(pair) -> dict:
+    """The annotator's hint of a pair: ``{"flip": [person ids], "front": person id or None}``."""
+    hint = pair.extra.get(HINT_KEY) if isinstance(pair.extra, dict) else None
+    hint = hint if isinstance(hint, dict) else {}
+    return {"flip": [int(p) for p in hint.get("flip", [])], "front": hint.get("front")}
+
+
+def _hint_indices(hint: dict, person_ids: list[int], pair_persons: tuple[int, int]) -> tuple[set[int], list[tuple[int, int]]]:
+    """(indices to flip, (front, back) index pairs) of one pair's hint, as indices into ``person_ids``."""
+    flips = {person_ids.index(p) for p in hint["flip"] if p in person_ids and p in pair_persons}
+    order = []
+    front = hint["front"]
+    if front in pair_persons:
+        back = pair_persons[1] if front == pair_persons[0] else pair_persons[0]
+        order.append((person_ids.index(front), person_ids.index(back)))
+    return flips, order
 
 
 def pair_job(project, item, pair) -> PairJob:
@@ -53,29 +86,162 @@ def pair_job(project, item, pair) -> PairJob:
     facets = [(c.face_a, c.face_b) for c in ann.correspondences if c.face_a is not None and c.face_b is not None]
     current = project.current_fit(pair.id)
     init = None if current is None else [current.params[str(pid)] for pid in (ann.person_a, ann.person_b)]
+    ids = [ann.person_a, ann.person_b]
+    flips, order = _hint_indices(pair_hint(pair), ids, (ann.person_a, ann.person_b))
     return PairJob(pair.id, entry, (ann.person_a, ann.person_b), keypoints, layouts,
-                   item_camera(item).to_dict(), ann.region_pairs(), facets, init)
+                   item_camera(item).to_dict(), ann.region_pairs(), facets, init, tuple(sorted(flips)), tuple(order))
 
 
-def job_problem(job: PairJob, model) -> FitProblem:
+def job_problem(job, model) -> FitProblem:
+    """The :class:`FitProblem` of a :class:`PairJob` or :class:`ImageJob`."""
     init = None
     if job.init_params is not None:
         init = BodyParams.cat([BodyParams.from_dict(d, expect=model.spec) for d in job.init_params])
+    people = {}
+    if isinstance(job, ImageJob):
+        people = dict(region_people=job.region_people, facet_people=job.facet_people)
     return FitProblem(keypoints=[np.asarray(k, dtype=np.float64) for k in job.keypoints], camera=Camera.from_dict(job.camera),
                       layout=job.layouts, region_pairs=job.region_pairs, facet_pairs=job.facet_pairs,
-                      init_params=init, entry=job.entry)
+                      init_params=init, entry=job.entry, flip_facing=tuple(job.flip_facing),
+                      depth_order=tuple(tuple(o) for o in job.depth_order), **people)
 
 
-def run_job(job: PairJob, model=None) -> dict[str, Any]:
-    """Fit one job; returns ``{"pair_id", "params": {person id: dict}, "metrics"}`` (plain data)."""
+@dataclasses.dataclass
+class ImageJob:
+    """Plain, picklable data of all the pairs of one image, fitted together (one body per person)."""
+
+    item_id: int
+    entry: str
+    pair_ids: list[int]
+    pair_entries: list[str]
+    pair_persons: list[tuple[int, int]]  # person ids (in the image) of each pair
+    person_ids: list[int]
+    keypoints: list[list[list[float]]]
+    layouts: list[str]
+    camera: dict[str, float]
+    region_pairs: list[tuple[int, int]]
+    region_people: list[tuple[int, int]]  # indices into person_ids, one row per region pair
+    facet_pairs: list[tuple[int, int]]
+    facet_people: list[tuple[int, int]]
+    init_params: list[dict] | None
+    flip_facing: tuple[int, ...] = ()
+    depth_order: tuple[tuple[int, int], ...] = ()
+
+
+def image_jobs(project, items, skipped: list[str] | None = None) -> list[ImageJob]:
+    """One job per image of ``items`` with at least one pair whose persons have keypoints.
+
+    A pair whose person has no keypoints is left out; a message naming the
+    pair is appended to ``skipped``.
+    """
+    jobs = []
+    for item in items:
+        job = image_job(project, item, skipped)
+        if job is not None:
+            jobs.append(job)
+    return jobs
+
+
+def image_job(project, item, skipped: list[str] | None = None) -> ImageJob | None:
+    persons = {p.idx: p for p in project.persons(item.id)}
+    pairs = []
+    for pair in project.pairs(item.id):
+        ann, entry = pair.annotation, f"{item.name}_{pair.ord}"
+        missing = [pid for pid in (ann.person_a, ann.person_b) if persons.get(pid) is None or not persons[pid].keypoints]
+        if missing:
+            if skipped is not None:
+                skipped.append(f"{entry}: skipped, person {missing[0]} has no keypoints")
+            continue
+        pairs.append((pair, entry))
+    if not pairs:
+        return None
+    ids = sorted({pid for pair, _ in pairs for pid in (pair.annotation.person_a, pair.annotation.person_b)})
+    region_pairs, region_people, facet_pairs, facet_people = [], [], [], []
+    flips: set[int] = set()
+    order: list[tuple[int, int]] = []
+    warm: dict[int, dict] = {}
+    for pair, _ in pairs:
+        ann = pair.annotation
+        people = (ids.index(ann.person_a), ids.index(ann.person_b))
+        for ra, rb in ann.region_pairs():
+            region_pairs.append((ra, rb))
+            region_people.append(people)
+        for c in ann.correspondences:
+            if c.face_a is not None and c.face_b is not None:
+                facet_pairs.append((c.face_a, c.face_b))
+                facet_people.append(people)
+        pair_flips, pair_order = _hint_indices(pair_hint(pair), ids, (ann.person_a, ann.person_b))
+        flips |= pair_flips
+        order += pair_order
+        current = project.current_fit(pair.id)
+        for pid in (ann.person_a, ann.person_b):
+            if current is not None and str(pid) in current.params:
+                warm.setdefault(pid, current.params[str(pid)])
+    init = [warm[pid] for pid in ids] if all(pid in warm for pid in ids) else None
+    return ImageJob(item.id, item.name, [p.id for p, _ in pairs], [e for _, e in pairs],
+                    [(p.annotation.person_a, p.annotation.person_b) for p, _ in pairs], ids,
+                    [persons[pid].keypoints for pid in ids], [persons[pid].layout or "body25" for pid in ids],
+                    item_camera(item).to_dict(), region_pairs, region_people, facet_pairs, facet_people, init,
+                    tuple(sorted(flips)), tuple(order))
+
+
+def run_job(job, model=None) -> dict[str, Any]:
+    """Fit one job (an :class:`ImageJob`, or a :class:`PairJob`) in any process.
+
+    Returns plain data: ``{"entry", "seconds", "fits": [{"pair_id", "params":
+    {person id: dict}, "metrics"}, ...]}``, one fit per pair; a person in two
+    pairs of the image has the same body in both.
+    """
     from contactlab.body import load_body_model
-    from contactlab.fit.fitter import Fitter
+    from contactlab.fit.fitter import fit_from_best_start
 
     model = model or load_body_model("anny")
-    result = Fitter(model, job_problem(job, model)).run()
-    params = {pid: result.params.select(p).to_dict() for p, pid in enumerate(job.person_ids)}
-    summary = dict(result.metrics, iterations=result.iterations, reason=result.reason, seconds=result.seconds)
-    return {"pair_id": job.pair_id, "params": params, "metrics": summary}
+    if isinstance(job, PairJob):
+        job = _as_image_job(job)
+    result = fit_from_best_start(model, job_problem(job, model))
+    with torch.no_grad():
+        vertices = model.forward(result.params).vertices
+    fits = []
+    run = dict(iterations=result.iterations, reason=result.reason, seconds=result.seconds,
+               seconds_per_pair=result.seconds / len(job.pair_ids), image_pairs=len(job.pair_ids))
+    for pair_id, entry, persons in zip(job.pair_ids, job.pair_entries, job.pair_persons):
+        index = [job.person_ids.index(pid) for pid in persons]
+        params = {pid: result.params.select(i).to_dict() for i, pid in zip(index, persons)}
+        summary = metrics.fit_summary(model, vertices[index], _pair_problem(job, index), _regions_if(job, index, model))
+        fits.append({"pair_id": pair_id, "entry": entry, "params": params, "metrics": dict(summary, **run)})
+    return {"entry": job.entry, "seconds": result.seconds, "fits": fits}
+
+
+def _as_image_job(job: PairJob) -> ImageJob:
+    return ImageJob(-1, job.entry, [job.pair_id], [job.entry], [tuple(job.person_ids)], list(job.person_ids),
+                    job.keypoints, job.layouts, job.camera, job.region_pairs, [(0, 1)] * len(job.region_pairs),
+                    job.facet_pairs, [(0, 1)] * len(job.facet_pairs), job.init_params, job.flip_facing, job.depth_order)
+
+
+def _pair_rows(job: ImageJob, index: list[int], pairs, people) -> list:
+    return [tuple(pair) for pair, who in zip(pairs, people) if tuple(who) == tuple(index)]
+
+
+def _pair_problem(job: ImageJob, index: list[int]) -> FitProblem:
+    """The two-person problem of one pair of an image job (for its metrics)."""
+    return FitProblem(keypoints=[np.asarray(job.keypoints[i], dtype=np.float64) for i in index],
+                      camera=Camera.from_dict(job.camera), layout=[job.layouts[i] for i in index],
+                      region_pairs=_pair_rows(job, index, job.region_pairs, job.region_people),
+                      facet_pairs=_pair_rows(job, index, job.facet_pairs, job.facet_people), entry=job.entry)
+
+
+_REGIONS: dict[str, list] = {}
+
+
+def _regions_if(job: ImageJob, index: list[int], model):
+    if not _pair_rows(job, index, job.region_pairs, job.region_people):
+        return None
+    if model.name not in _REGIONS:
+        from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
+
+        scheme = load_region_scheme(model.name)
+        _REGIONS[model.name] = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
+    return _REGIONS[model.name]
 
 
 def worker_init() -> None:
@@ -96,6 +262,9 @@ def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None) -> di
     predicted = metrics.predicted_contact(vertices[0], vertices[1], scheme.vertex_region, scheme.vertex_region)
     out["contact"] = metrics.contact_scores(predicted, truth)
     out["interpenetration"] = metrics.interpenetration(vertices, model.faces, proxy)
+    depths = metrics.outside_contact(metrics.penetration_depths(vertices, model.faces), problem.region_pairs,
+                                     scheme.vertex_region)
+    out["interpenetration_outside_contact"] = metrics.interpenetration_summary(depths)
     if reference is not None:
         out.update(_against_reference(model, vertices, stored_params(reference.params, job.person_ids, model)))
     return out

@@ -84,14 +84,79 @@ class PosePrior:
         excess = torch.relu(self.low - pose) + torch.relu(pose - self.high)
         return (excess**2).sum((-1, -2)).mean()
 
-    def rest(self, pose: torch.Tensor) -> torch.Tensor:
-        """Weighted sum of squared rotation components, mean over people."""
-        return ((pose**2).sum(-1) * self.pull).sum(-1).mean()
+    def rest(self, pose: torch.Tensor, target: torch.Tensor | None = None, extra: torch.Tensor | None = None) -> torch.Tensor:
+        """Weighted sum of squared rotation components (from ``target``, (B, J, 3), else
+        rest), each bone's weight times ``1 + extra`` ((B, J)), mean over people."""
+        offset = pose if target is None else pose - target
+        weight = self.pull if extra is None else self.pull * (1.0 + extra)
+        return ((offset**2).sum(-1) * weight).sum(-1).mean()
 
-    def __call__(self, pose: torch.Tensor) -> torch.Tensor:
-        return self.rest(pose) + 100.0 * self.limits(pose)
+    def __call__(self, pose: torch.Tensor, target: torch.Tensor | None = None, extra: torch.Tensor | None = None) -> torch.Tensor:
+        return self.rest(pose, target, extra) + 100.0 * self.limits(pose)
 
 
 def shape_prior(shape: torch.Tensor) -> torch.Tensor:
     """Squared distance of Anny's phenotype from the average adult (0.5), mean over people."""
     return ((shape - SHAPE_MEAN) ** 2).sum(-1).mean()
+
+
+# Bones and the BODY_25 keypoints that show where they point: without those
+# keypoints (out of frame, occluded) nothing but the prior decides the bone.
+_EVIDENCE = {
+    "upperleg01": ("{s}_knee",), "upperleg02": ("{s}_knee",),
+    "lowerleg01": ("{s}_ankle",), "lowerleg02": ("{s}_ankle",),
+    "foot": ("{s}_big_toe", "{s}_heel"),
+    "upperarm01": ("{s}_elbow",), "upperarm02": ("{s}_elbow",),
+    "lowerarm01": ("{s}_wrist",), "lowerarm02": ("{s}_wrist",),
+    "spine": ("mid_hip",),
+}
+EVIDENCE_CONFIDENCE = 0.3
+ARM_PULL_SHARE = 0.1  # share of the extra pull an arm without keypoints gets
+SITTING_KNEE_FLEXION = 1.5  # rad on lowerleg01: a seated shin
+
+
+def natural_pose(pose_joint_names: list[str], keypoints25: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(J,) evidence in [0, 1] and (J, 3) natural target of each bone, from (25, 3) BODY_25 keypoints.
+
+    A bone's evidence is the confidence of its keypoints (relative to
+    :data:`EVIDENCE_CONFIDENCE`). The target is the rest pose (standing),
+    except a shin without ankle whose visible knee is about level with its
+    hip (a seated thigh): its knee bends by :data:`SITTING_KNEE_FLEXION`.
+    """
+    from contactlab.body.keypoints import BODY25
+
+    index = {name: i for i, name in enumerate(BODY25)}
+    confidence = np.asarray(keypoints25, dtype=np.float64)[:, 2]
+    evidence = np.ones(len(pose_joint_names))
+    target = np.zeros((len(pose_joint_names), 3))
+    for j, bone in enumerate(pose_joint_names):
+        names = _EVIDENCE.get(_kind(bone))
+        if names is None:
+            continue
+        side = "left" if bone.endswith(".L") else "right"
+        seen = max(confidence[index[n.format(s=side)]] for n in names)
+        evidence[j] = min(1.0, seen / EVIDENCE_CONFIDENCE)
+        if "arm" in bone:  # an occluded arm is often the one in contact: hold it only a little
+            evidence[j] = 1.0 - ARM_PULL_SHARE * (1.0 - evidence[j])
+        if _kind(bone) == "lowerleg01" and evidence[j] < 1.0 and _seated(keypoints25, side, index):
+            target[j, 0] = SITTING_KNEE_FLEXION
+    return evidence, target
+
+
+def _seated(kp: np.ndarray, side: str, index: dict[str, int]) -> bool:
+    """The knee is seen and is less than half a torso below its hip (the thigh is about horizontal)."""
+    hip, knee, neck = kp[index[f"{side}_hip"]], kp[index[f"{side}_knee"]], kp[index["neck"]]
+    if min(hip[2], knee[2], neck[2]) < EVIDENCE_CONFIDENCE:
+        return False
+    torso = abs(hip[1] - neck[1])
+    return torso > 1.0 and (knee[1] - hip[1]) < 0.5 * torso
+
+
+def upright_loss(global_orient: torch.Tensor, people: torch.Tensor) -> torch.Tensor:
+    """Mean over ``people`` (bool (P,)) of 1 - cos(tilt of the body's up axis from the image's up)."""
+    import roma
+
+    if not bool(people.any()):
+        return global_orient.new_zeros(())
+    up = roma.rotvec_to_rotmat(global_orient[people])[..., :, 1]  # body +y in the camera frame
+    return (1.0 + up[..., 1]).mean()  # the camera's up is -y

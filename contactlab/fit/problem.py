@@ -45,6 +45,14 @@ class FitProblem:
         seed: seeds the region vertex subsets (the fit is deterministic).
         ground: optional ground plane.
         entry: name of the item/pair, used in error messages.
+        region_people, facet_people: (N, 2) / (M, 2) person indices (into
+            ``keypoints``) of each region / facet pair; None means (0, 1) for
+            all. With them one problem holds every pair of an image, each
+            person one body.
+        flip_facing: person indices whose facing from the keypoints is turned
+            by 180 degrees (the annotator's hint).
+        depth_order: (front, back) person indices: the first is nearer the
+            camera (the annotator's hint; else the keypoints decide).
     """
 
     keypoints: Sequence[np.ndarray]
@@ -57,6 +65,22 @@ class FitProblem:
     seed: int = 0
     ground: GroundPlane | None = None
     entry: str | None = None
+    region_people: np.ndarray | Sequence | None = None
+    facet_people: np.ndarray | Sequence | None = None
+    flip_facing: tuple[int, ...] = ()
+    depth_order: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def num_people(self) -> int:
+        return len(self.keypoints)
+
+    def person_pairs(self) -> list[tuple[int, int]]:
+        """The pairs of persons that have correspondences (always (0, 1) for two people)."""
+        pairs = {(0, 1)} if self.num_people == 2 else set()
+        for people in (self.region_people, self.facet_people):
+            if people is not None:
+                pairs |= {(int(a), int(b)) for a, b in np.asarray(people).reshape(-1, 2)}
+        return sorted(pairs)
 
     @property
     def layouts(self) -> list[str]:
@@ -67,17 +91,31 @@ class FitProblem:
     def checked(self, num_regions: int, num_faces: int) -> "FitProblem":
         """A copy with arrays normalised; raises ContactLabError on bad input."""
         self.camera.validate()
-        if len(self.keypoints) != 2:
-            raise self._error(f"needs keypoints of exactly 2 people, got {len(self.keypoints)}", "keypoints")
+        if len(self.keypoints) < 2:
+            raise self._error(f"needs keypoints of at least 2 people, got {len(self.keypoints)}", "keypoints")
         layouts = self.layouts
         keypoints = [self._checked_keypoints(p, k, lay) for p, (k, lay) in enumerate(zip(self.keypoints, layouts))]
         region_pairs = self._checked_pairs(self.region_pairs, num_regions, "region_pairs", "region id")
         facet_pairs = self._checked_pairs(self.facet_pairs, num_faces, "facet_pairs", "face id")
+        people = len(keypoints)
+        region_people = self._checked_people(self.region_people, len(region_pairs), people, "region_people")
+        facet_people = self._checked_people(self.facet_people, len(facet_pairs), people, "facet_people")
         if self.init_params is not None:
-            if self.init_params.batch_size != 2:
-                raise self._error(f"init_params holds {self.init_params.batch_size} people, expected 2", "init_params")
+            if self.init_params.batch_size != people:
+                raise self._error(f"init_params holds {self.init_params.batch_size} people, expected {people}", "init_params")
             self.init_params.validate(source=None)
-        return dataclasses.replace(self, keypoints=keypoints, layout=layouts, region_pairs=region_pairs, facet_pairs=facet_pairs)
+        return dataclasses.replace(self, keypoints=keypoints, layout=layouts, region_pairs=region_pairs, facet_pairs=facet_pairs,
+                                   region_people=region_people, facet_people=facet_people)
+
+    def _checked_people(self, people, count: int, num_people: int, field: str) -> np.ndarray:
+        if people is None:
+            return np.tile(np.array([[0, 1]], dtype=np.int64), (count, 1))
+        array = np.asarray(people, dtype=np.int64).reshape(-1, 2)
+        if len(array) != count:
+            raise self._error(f"has {len(array)} rows, expected one per pair ({count})", field)
+        if ((array < 0) | (array >= num_people)).any() or (array[:, 0] == array[:, 1]).any():
+            raise self._error(f"person indices must be two different values in 0..{num_people - 1}", field)
+        return array
 
     def _error(self, message: str, field: str) -> ContactLabError:
         return ContactLabError(message, entry=self.entry, field=field)

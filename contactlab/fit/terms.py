@@ -230,3 +230,112 @@ def ground_loss(vertices: torch.Tensor, normal: torch.Tensor, offset: float) -> 
     """Mean over people of the summed squared depth (m^2) of vertices below the plane."""
     signed = vertices @ normal + offset
     return (torch.relu(-signed) ** 2).sum(-1).mean()
+
+
+def people_region_distances(vertices: torch.Tensor, people: torch.Tensor, pairs: torch.Tensor, sets: RegionSets) -> torch.Tensor:
+    """(N,) smallest distance of region ``pairs[n] = (r_a, r_b)`` between persons ``people[n] = (a, b)``.
+
+    ``vertices`` is (P, V, 3): the correspondences of every pair of an image in one op.
+    """
+    ia, ma = sets.index[pairs[:, 0]], sets.mask[pairs[:, 0]]  # (N, S)
+    ib, mb = sets.index[pairs[:, 1]], sets.mask[pairs[:, 1]]
+    pa = vertices[people[:, :1], ia]  # (N, S, 3)
+    pb = vertices[people[:, 1:], ib]
+    squared = ((pa[:, :, None, :] - pb[:, None, :, :]) ** 2).sum(-1)  # (N, S, S)
+    squared = squared.masked_fill(~(ma[:, :, None] & mb[:, None, :]), float("inf"))
+    return squared.flatten(-2).min(-1).values.clamp_min(1e-12).sqrt()
+
+
+def people_facet_distances(vertices: torch.Tensor, faces: torch.Tensor, people: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    """(M,) centroid distance of facet ``pairs[m]`` between persons ``people[m]`` of (P, V, 3) ``vertices``."""
+    ca = vertices[people[:, 0][:, None], faces[pairs[:, 0]]].mean(-2)
+    cb = vertices[people[:, 1][:, None], faces[pairs[:, 1]]].mean(-2)
+    return ((ca - cb) ** 2).sum(-1).clamp_min(1e-12).sqrt()
+
+
+class SurfaceOverlap:
+    """Excess depth of each body's vertices behind another body's surface (full mesh).
+
+    For a vertex ``p`` of A near B, its depth is ``-(p - q) . n_q`` with ``q``
+    the nearest vertex of B and ``n_q`` B's normal there (point to tangent
+    plane: 0 on the surface, the true depth for shallow overlaps). The cost
+    of a vertex is ``relu(depth - allowance)`` where the allowance is
+    ``contact_allowance`` for A's vertices in an annotated contact region
+    with B (soft tissue may overlap there) and ``-clearance`` elsewhere (kept
+    slightly apart). The nearest vertices come from a KD-tree refreshed every
+    ``refresh`` calls (they move little between steps); depths and gradients
+    use the current vertices.
+    """
+
+    def __init__(self, person_pairs: Sequence[tuple[int, int]], allowed: dict[tuple[int, int], np.ndarray],
+                 faces: torch.Tensor, radius: float, allowance: float, clearance: float, refresh: int) -> None:
+        self.person_pairs = [tuple(p) for p in person_pairs]
+        self.allowed = allowed  # (a, b) -> bool (V,) of A's vertices in its contact regions with B
+        self.faces = faces
+        self.radius, self.allowance, self.clearance, self.refresh = radius, allowance, clearance, max(1, refresh)
+        self._calls = 0
+        self._matches: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+
+    def __call__(self, vertices: torch.Tensor) -> tuple[torch.Tensor, int]:
+        """Summed excess depth (m) over both directions of every person pair, and the count of vertices with excess."""
+        if self._calls % self.refresh == 0:
+            self._match(vertices.detach())
+        self._calls += 1
+        total, count = vertices.new_zeros(()), 0
+        for (a, b), (points, nearest, limit) in self._matches.items():
+            if points.numel() == 0:
+                continue
+            normals = self._normals_at(vertices[b].detach(), nearest)
+            depth = -((vertices[a, points] - vertices[b, nearest]) * normals).sum(-1)
+            excess = torch.relu(depth - limit)
+            total = total + excess.sum()
+            count += int((excess.detach() > 0).sum())
+        return total, count
+
+    def _normals_at(self, vertices: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """(K, 3) unit area-weighted normals of the mesh at vertices ``index`` only."""
+        if not hasattr(self, "_vertex_faces"):
+            self._vertex_faces = _vertex_face_table(self.faces)
+        faces = self._vertex_faces[index]  # (K, D), -1 padded
+        tri = self.faces[faces.clamp_min(0)]  # (K, D, 3)
+        a, b, c = (vertices[tri[..., k]] for k in range(3))
+        normals = (torch.cross(b - a, c - a, dim=-1) * (faces >= 0)[..., None]).sum(1)
+        return normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+    def _match(self, vertices: torch.Tensor) -> None:
+        from scipy.spatial import cKDTree
+
+        v = vertices.cpu().numpy()
+        self._matches = {}
+        for a, b in self.person_pairs:
+            low = np.maximum(v[a].min(0), v[b].min(0)) - self.radius
+            high = np.minimum(v[a].max(0), v[b].max(0)) + self.radius
+            near = [np.flatnonzero(((v[p] >= low) & (v[p] <= high)).all(-1)) for p in (a, b)]
+            for (p, q), points, targets in (((a, b), near[0], near[1]), ((b, a), near[1], near[0])):
+                if len(points) == 0 or len(targets) == 0:
+                    self._matches[(p, q)] = (torch.zeros(0, dtype=torch.long),) * 2 + (torch.zeros(0),)
+                    continue
+                distance, nearest = cKDTree(v[q][targets], balanced_tree=False, compact_nodes=False).query(v[p][points], distance_upper_bound=self.radius)
+                close = distance < self.radius
+                points, nearest = points[close], targets[nearest[close]]
+                allowed = self.allowed.get((p, q))
+                limit = np.full(len(points), -self.clearance)
+                if allowed is not None:
+                    limit[allowed[points]] = self.allowance
+                self._matches[(p, q)] = (torch.as_tensor(points), torch.as_tensor(nearest),
+                                         torch.as_tensor(limit, dtype=vertices.dtype))
+
+
+def _vertex_face_table(faces: torch.Tensor) -> torch.Tensor:
+    """(V, D) ids of the faces around each vertex, padded with -1."""
+    f = faces.cpu().numpy()
+    owners = f.reshape(-1)
+    face_ids = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(owners, kind="stable")
+    owners, face_ids = owners[order], face_ids[order]
+    counts = np.bincount(owners, minlength=int(f.max()) + 1)
+    table = np.full((len(counts), max(1, counts.max())), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(owners)) - starts[owners]
+    table[owners, slot] = face_ids
+    return torch.as_tensor(table)

@@ -1,0 +1,136 @@
+"""The objective of issue 10: full-mesh overlap term, natural pose without keypoints,
+hints, several persons in one problem, derived neck / mid-hip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import roma
+import torch
+
+from contactlab.body.keypoints import BODY25, coco17_to_body25, with_derived_points
+from contactlab.fit import metrics, terms
+from contactlab.fit.camera import Camera
+from contactlab.fit.init import initial_params, orientation_from_yaw
+from contactlab.fit.priors import natural_pose
+from contactlab.fit.problem import FitProblem
+from contactlab.errors import ContactLabError
+
+I = {name: i for i, name in enumerate(BODY25)}
+
+
+def _two_bodies(anny, gap: float):
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = gap
+    with torch.no_grad():
+        return anny.forward(params).vertices
+
+
+def test_surface_overlap_is_zero_apart_and_pushes_overlapping_bodies_apart(anny):
+    faces = torch.as_tensor(np.asarray(anny.faces))
+    apart = _two_bodies(anny, 2.5)
+    overlap = terms.SurfaceOverlap([(0, 1)], {}, faces, radius=0.05, allowance=0.01, clearance=0.0, refresh=1)
+    value, count = overlap(apart)
+    assert float(value) == 0.0 and count == 0
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 0.3
+    transl = params.transl.clone().requires_grad_(True)
+    value, count = overlap(anny.forward(params.replace(transl=transl)).vertices)
+    assert count > 0 and float(value.detach()) > 0
+    value.backward()
+    assert transl.grad[1, 0] < 0 < transl.grad[0, 0]  # descending the gradient moves B right, A left
+
+
+def test_overlap_is_allowed_inside_annotated_regions_only(anny):
+    faces = torch.as_tensor(np.asarray(anny.faces))
+    vertices = _two_bodies(anny, 0.3)
+    strict = terms.SurfaceOverlap([(0, 1)], {}, faces, 0.05, 0.01, 0.0, 1)
+    everywhere = {(0, 1): np.ones(anny.num_vertices, bool), (1, 0): np.ones(anny.num_vertices, bool)}
+    soft = terms.SurfaceOverlap([(0, 1)], everywhere, faces, 0.05, 0.01, 0.0, 1)
+    assert float(soft(vertices)[0]) < float(strict(vertices)[0])
+
+
+def test_full_mesh_penetration_metric_both_directions_and_outside_contact(anny):
+    from contactlab.annotate.regions import load_region_scheme
+
+    apart = _two_bodies(anny, 2.5)
+    assert not metrics.penetration_depths(apart, anny.faces).any()
+    depths = metrics.penetration_depths(_two_bodies(anny, 0.3), anny.faces)
+    assert (depths[0] > 0).sum() > 10 and (depths[1] > 0).sum() > 10  # both directions
+    scheme = load_region_scheme("anny")
+    touched = np.unique(scheme.vertex_region[depths[0] > 0])
+    pairs = np.stack([touched, touched], 1)
+    outside = metrics.outside_contact(depths, pairs, scheme.vertex_region)
+    assert not outside[0].any() and (outside <= depths).all()
+
+
+def test_vitpose_neck_and_mid_hip_are_derived():
+    kp = np.zeros((25, 3))
+    kp[I["left_shoulder"]] = (110, 100, 0.9)
+    kp[I["right_shoulder"]] = (90, 100, 0.8)
+    kp[I["left_hip"]] = (108, 160, 0.7)
+    kp[I["right_hip"]] = (92, 160, 0.6)
+    out = with_derived_points(kp)
+    assert np.allclose(out[I["neck"]], (100, 100, 0.8)) and np.allclose(out[I["mid_hip"]], (100, 160, 0.6))
+    coco = kp[[I[n] for n in ("nose", "left_eye")]]  # unrelated rows stay
+    assert coco.shape == (2, 3)
+    assert np.allclose(with_derived_points(out), out)  # present points are kept
+
+
+def test_vitpose_start_depth_matches_body25(anny):
+    camera = Camera.default(800, 800)
+    truth = anny.neutral_params(1)
+    truth.global_orient[:] = orientation_from_yaw(0.0).float()
+    truth.transl[0, 2] = 5.0
+    with torch.no_grad():
+        body25 = camera.project(anny.keypoints(anny.forward(truth).vertices, "body25"))[0].numpy()
+    full = np.concatenate([body25, np.ones((25, 1))], 1)
+    vit = full.copy()
+    vit[[I["neck"], I["mid_hip"]]] = 0
+    starts = [initial_params(anny, [k, k], ["body25"] * 2, camera) for k in (full, vit)]
+    assert abs(float(starts[0].transl[0, 2] - starts[1].transl[0, 2])) < 0.1 * 5.0
+
+
+def test_legs_without_keypoints_are_held_natural_and_seated_knees_bend(anny):
+    names = anny.pose_joint_names
+    kp = np.zeros((25, 3))
+    for name, xy in {"neck": (100, 100), "left_shoulder": (115, 100), "right_shoulder": (85, 100),
+                     "left_hip": (110, 160), "right_hip": (90, 160), "mid_hip": (100, 160),
+                     "left_elbow": (120, 130), "right_elbow": (80, 130)}.items():
+        kp[I[name]] = (*xy, 0.9)
+    evidence, target = natural_pose(names, kp)
+    shin = names.index("lowerleg01.L")
+    assert evidence[names.index("upperarm01.L")] == 1.0 and evidence[shin] == 0.0
+    assert target[shin, 0] == 0.0  # no knee seen: standing
+    kp[I["left_knee"]] = (125, 165, 0.9)  # knee about level with the hip: seated
+    evidence, target = natural_pose(names, kp)
+    assert evidence[names.index("upperleg01.L")] == 1.0 and target[shin, 0] > 1.0
+
+
+def test_facing_and_depth_hints_change_the_start(anny):
+    camera = Camera.default(800, 800)
+    truth = anny.neutral_params(2)
+    truth.global_orient[:] = orientation_from_yaw(0.0).float()
+    truth.transl[:, 2] = torch.tensor([4.0, 4.2])
+    truth.transl[:, 0] = torch.tensor([-0.3, 0.3])
+    with torch.no_grad():
+        kp = camera.project(anny.keypoints(anny.forward(truth).vertices, "body25"))
+    keypoints = [np.concatenate([kp[p].numpy(), np.ones((25, 1))], 1) for p in range(2)]
+    plain = initial_params(anny, keypoints, ["body25"] * 2, camera)
+    hinted = initial_params(anny, keypoints, ["body25"] * 2, camera, flip_facing=(1,), depth_order=((1, 0),))
+    relative = roma.rotvec_to_rotmat(plain.global_orient[1]).T @ roma.rotvec_to_rotmat(hinted.global_orient[1])
+    assert abs(float(roma.rotmat_to_rotvec(relative).norm()) - np.pi) < 0.05
+    assert torch.allclose(plain.global_orient[0], hinted.global_orient[0])
+    assert plain.transl[1, 2] > plain.transl[0, 2] and hinted.transl[1, 2] < hinted.transl[0, 2] - 0.2
+
+
+def test_problem_of_several_people_checks_person_indices():
+    kp = np.zeros((25, 3))
+    kp[0] = (10, 10, 1)
+    base = dict(keypoints=[kp, kp, kp], camera=Camera.default(100, 100), region_pairs=[(1, 2), (3, 4)])
+    checked = FitProblem(**base, region_people=[(0, 1), (1, 2)]).checked(75, 100)
+    assert checked.person_pairs() == [(0, 1), (1, 2)]
+    with pytest.raises(ContactLabError, match="two different values"):
+        FitProblem(**base, region_people=[(0, 0), (1, 2)]).checked(75, 100)
+    with pytest.raises(ContactLabError, match="one per pair"):
+        FitProblem(**base, region_people=[(0, 1)]).checked(75, 100)
