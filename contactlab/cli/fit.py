@@ -1,4 +1,10 @@
-"""``contactlab fit`` and ``contactlab evaluate``: headless fits and their metrics."""
+"""``contactlab fit``, ``contactlab fit-hint`` and ``contactlab evaluate``: headless fits and their metrics.
+
+``fit`` fits every image's pairs together (one body per person, see
+:mod:`contactlab.fit.jobs`) and :func:`store_result` writes each job's
+result (one fit per pair). ``fit-hint`` stores the annotator's facing /
+depth-order hint of a pair, used by every later fit (CLI and app).
+"""
 
 from __future__ import annotations
 
@@ -16,22 +22,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--workers", type=int, default=None, metavar="N",
                      help="parallel worker processes (default: all cores)")
     fit.set_defaults(func=run_fit)
+    hint = subparsers.add_parser("fit-hint", help="store a pair's facing / depth-order hint for later fits")
+    hint.add_argument("project", metavar="PROJECT", help="project folder")
+    hint.add_argument("pair", metavar="PAIR", help="pair name: ITEM_ORD, as fit and evaluate print it (e.g. girls_250416_0)")
+    hint.add_argument("--flip", type=int, action="append", default=None, metavar="PERSON",
+                      help="person id (in the image) whose facing the keypoints got wrong; repeat for both")
+    hint.add_argument("--front", type=int, default=None, metavar="PERSON",
+                      help="person id (in the image) nearer the camera")
+    hint.add_argument("--clear", action="store_true", help="remove the pair's hint")
+    hint.set_defaults(func=run_fit_hint)
     evaluate = subparsers.add_parser("evaluate", help="metrics of the stored fits, per pair and averaged")
     evaluate.add_argument("project", metavar="PROJECT", help="project folder")
     evaluate.add_argument("--json", metavar="OUT", help="also write the metrics as JSON")
     evaluate.set_defaults(func=run_evaluate)
 
 
-def _jobs(project, item_name: str | None):
+def _items(project, item_name: str | None):
     from contactlab.errors import ContactLabError
-    from contactlab.fit.jobs import pair_job
 
     items = project.items()
     if item_name is not None:
         items = [i for i in items if i.name == item_name]
         if not items:
             raise ContactLabError(f"no item named {item_name!r}", file=project.folder, field="--item")
-    return [pair_job(project, item, pair) for item in items for pair in project.pairs(item.id)]
+    return items
+
+
+def _jobs(project, item_name: str | None):
+    """The fit jobs of the project (one per image); prints a line for each skipped pair."""
+    from contactlab.fit.jobs import image_jobs
+
+    skipped: list[str] = []
+    jobs = image_jobs(project, _items(project, item_name), skipped)
+    for message in skipped:
+        print(f"contactlab: {message}", file=sys.stderr)
+    return jobs
+
+
+def _pair_jobs(project, item_name: str | None):
+    from contactlab.fit.jobs import pair_job
+
+    return [pair_job(project, item, pair) for item in _items(project, item_name) for pair in project.pairs(item.id)]
+
+
+def store_result(project, result: dict) -> int:
+    """Write one job's result (``run_job``'s plain data) to the store; returns the number of fits stored."""
+    for fit in result["fits"]:
+        project.add_fit(fit["pair_id"], fit["params"], fit["metrics"], kind="fit")
+    return len(result["fits"])
 
 
 def run_fit(args: argparse.Namespace) -> int:
@@ -44,14 +82,41 @@ def run_fit(args: argparse.Namespace) -> int:
     try:
         jobs = _jobs(project, args.item)
         workers = max(1, min(args.workers or os.cpu_count() or 1, len(jobs) or 1))
-        bar = tqdm(total=len(jobs), unit="pair", desc="fitting", file=sys.stderr)
+        bar = tqdm(total=len(jobs), unit="image", desc="fitting", file=sys.stderr)
+        stored = 0
         for result in _results(jobs, workers, run_job, worker_init):
-            project.add_fit(result["pair_id"], result["params"], result["metrics"], kind="fit")
+            stored += store_result(project, result)
             bar.update(1)
         bar.close()
-        print(f"stored {len(jobs)} fits in {args.project}")
+        print(f"stored {stored} fits of {len(jobs)} images in {args.project}")
     finally:
         project.close()
+    return 0
+
+
+def run_fit_hint(args: argparse.Namespace) -> int:
+    from contactlab.errors import ContactLabError
+    from contactlab.fit.jobs import HINT_KEY, pair_hint
+    from contactlab.io.store import Project
+
+    with Project.open(args.project) as project:
+        found = [(item, pair) for item in project.items() for pair in project.pairs(item.id)
+                 if f"{item.name}_{pair.ord}" == args.pair]
+        if not found:
+            raise ContactLabError(f"no pair named {args.pair!r} (ITEM_ORD)", file=project.folder, field="PAIR")
+        _, pair = found[0]
+        persons = (pair.annotation.person_a, pair.annotation.person_b)
+        for pid in (args.flip or []) + ([args.front] if args.front is not None else []):
+            if pid not in persons:
+                raise ContactLabError(f"person {pid} is not in pair {args.pair} (persons {persons[0]}, {persons[1]})",
+                                      entry=args.pair, field="--flip/--front")
+        hint = {"flip": [], "front": None} if args.clear else pair_hint(pair)
+        if args.flip is not None:
+            hint["flip"] = sorted(set(args.flip))
+        if args.front is not None:
+            hint["front"] = args.front
+        project.set_pair_extra(pair.id, HINT_KEY, None if hint == {"flip": [], "front": None} else hint)
+    print(f"{args.pair}: hint {hint}")
     return 0
 
 
@@ -77,7 +142,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         model = load_body_model(project.body_model)
         scheme, proxy = load_region_scheme(project.body_model), load_proxy(model)
         per_pair = {}
-        for job in _jobs(project, None):
+        for job in _pair_jobs(project, None):
             current = project.current_fit(job.pair_id)
             if current is None:
                 continue
