@@ -111,7 +111,7 @@ def _problem(**changes):
         (dict(region_pairs=[[3, 75]]), "region_pairs", "unknown region id 75"),
         (dict(facet_pairs=[[-1, 2]]), "facet_pairs", "unknown face id -1"),
         (dict(layout="body18"), "layout", "unknown keypoint layout"),
-        (dict(keypoints=[np.ones((25, 3))]), "keypoints", "exactly 2 people"),
+        (dict(keypoints=[np.ones((25, 3))]), "keypoints", "at least 2 people"),
     ],
 )
 def test_bad_inputs_raise_clear_errors(changes, field, text):

@@ -452,7 +452,7 @@ def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
     return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)
 
 
-def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 30,
+def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 20,
                         region_vertices=None, callback: ProgressCallback | None = None) -> FitResult:
     """Fit ``problem``, first trying the plausible starts where the keypoints leave depth order or facing open.
 
@@ -496,4 +496,4 @@ def plausible_starts(model, problem: FitProblem) -> list[tuple[tuple[int, ...], 
     return starts[:MAX_STARTS] or [own]
 
 
-MAX_STARTS = 6
+MAX_STARTS = 4
