@@ -23,9 +23,10 @@ ambiguous readings resolved as documented in ``docs/regions.md``):
   (mirror of 24), 34 the front (mirror of 44).
 * 19 / 46 (both read "front right upper thigh"): 19 is the upper part
   (mirror of 45), 46 the lower part (mirror of 20).
-* 41 / 70 and 38 / 63 (each pair read "upper back"): 41 and 38 are the inner
-  upper back (beside the spine), 70 and 63 the outer upper back (over the
-  shoulder blade); 41 mirrors 38, 70 mirrors 63.
+* 41 / 70 and 38 / 63 (each pair read "upper back"): 70 and 63 are the inner
+  upper back (beside the spine), 41 and 38 the outer upper back (over the
+  shoulder blade); 41 mirrors 38, 70 mirrors 63. Swapped from the first
+  reading on the real FlickrCI3D annotations (docs/regions.md).
 * 1 / 67 and 42 / 65 (read "foot"): 1 and 42 are the top of the foot (with
   the toes and heel), 67 and 65 the sole.
 * 3 / 33 and 26 / 40 (read "fingers"): 3 and 26 are the back (dorsal side)
@@ -71,8 +72,8 @@ SIDED_PAIRS: tuple[tuple[int, int, str], ...] = (
     (61, 58, "lower chest"),
     (0, 4, "upper belly"),
     (74, 68, "lower belly"),
-    (41, 38, "inner upper back"),
-    (70, 63, "outer upper back"),
+    (70, 63, "inner upper back"),
+    (41, 38, "outer upper back"),
     (35, 13, "middle back"),
     (48, 10, "lower back"),
     (71, 9, "butt"),
