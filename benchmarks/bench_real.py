@@ -142,13 +142,15 @@ def print_rows(label: str, rows: dict, wall: float) -> None:
           f"{np.nanmean([r['seconds'] for r in rows.values()]):.2f} s per pair (fit command wall {wall:.1f} s for {len(rows)} pairs, model load included)")
 
 
-def bench_real(keypoints: str, noise_runs: int, model, scheme) -> None:
+def bench_real(keypoints: str, noise_runs: int, model, scheme, render: tuple[str, Path] | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         clean = imported_project(Path(tmp), keypoints)
         pristine = Path(tmp) / "pristine"
         shutil.copytree(clean, pristine)
         rows, wall = fit_and_evaluate(clean, model, scheme)
         print_rows(f"{keypoints}: fit from keypoints only", rows, wall)
+        if render is not None:
+            render_fit(clean, model, *render)
         scores = []
         for seed in range(1, noise_runs + 1):
             noisy = Path(tmp) / f"noise{seed}"
@@ -161,6 +163,41 @@ def bench_real(keypoints: str, noise_runs: int, model, scheme) -> None:
         if scores:
             print(f"  {noise_runs} runs with 0.5 px noise: PCC@5 {min(scores):.1f} .. {max(scores):.1f} "
                   f"(spread {max(scores) - min(scores):.1f} points; clean {pooled_pcc5(rows):.1f})")
+
+
+PERSON_COLOURS = np.array([[230, 120, 60], [70, 140, 230], [90, 190, 110], [200, 90, 200], [220, 200, 70]], np.uint8)
+
+
+def render_fit(project_dir: Path, model, item_name: str, out: Path) -> None:
+    """The photo with the fitted bodies of every pair of ``item_name`` over it (PNG)."""
+    from PIL import Image
+
+    from contactlab.body.posing import posed_vertices, stored_params
+    from contactlab.fit.camera import item_camera
+    from contactlab.io.store import Project
+    from contactlab.synth.render import render_scene
+
+    with Project.open(project_dir) as project:
+        item = project.item_by_name(item_name)
+        photo = np.asarray(Image.open(project.image_path(item)).convert("RGB"))
+        camera = item_camera(item, (photo.shape[1], photo.shape[0]))
+        bodies = {}
+        for pair in project.pairs(item.id):
+            fit = project.current_fit(pair.id)
+            ids = (pair.annotation.person_a, pair.annotation.person_b)
+            vertices = posed_vertices(model, stored_params(fit.params, ids, model))
+            for p, pid in enumerate(ids):
+                bodies[pid] = vertices[p].numpy()
+    colours = np.stack([np.broadcast_to(PERSON_COLOURS[n % len(PERSON_COLOURS)], bodies[pid].shape)
+                        for n, pid in enumerate(sorted(bodies))])
+    key = (1.0, 0.0, 1.0)
+    image = render_scene(np.stack([bodies[pid] for pid in sorted(bodies)]), np.asarray(model.faces), colours,
+                         camera.matrix, (photo.shape[1], photo.shape[0]),
+                         background=(key, key))
+    body = np.any(np.abs(image.astype(int) - np.array([255, 0, 255])) > 12, axis=-1)[..., None]
+    blended = np.where(body, 0.35 * photo + 0.65 * image, photo).astype(np.uint8)
+    Image.fromarray(np.concatenate([photo, blended], axis=1)).save(out, optimize=True)
+    print(f"rendered {item_name} with {len(bodies)} fitted bodies to {out}")
 
 
 def bench_synth(count: int, model, scheme) -> None:
@@ -198,6 +235,7 @@ def main() -> None:
     parser.add_argument("--keypoints", default="openpose,vitpose")
     parser.add_argument("--noise-runs", type=int, default=5)
     parser.add_argument("--synth", type=int, default=6, metavar="N")
+    parser.add_argument("--render", metavar="ITEM:PNG", help="also render the first keypoint set's fit of ITEM over its photo")
     args = parser.parse_args()
     if not SAMPLE.is_dir():
         raise SystemExit(f"{SAMPLE} is not present")
@@ -207,8 +245,12 @@ def main() -> None:
 
     model, scheme = load_body_model("anny"), load_region_scheme("anny")
     print(TARGETS)
-    for keypoints in [k for k in args.keypoints.split(",") if k]:
-        bench_real(keypoints, args.noise_runs, model, scheme)
+    render = None
+    if args.render:
+        name, _, png = args.render.partition(":")
+        render = (name, Path(png))
+    for n, keypoints in enumerate(k for k in args.keypoints.split(",") if k):
+        bench_real(keypoints, args.noise_runs, model, scheme, render if n == 0 else None)
     if args.synth:
         bench_synth(args.synth, model, scheme)
 
