@@ -202,7 +202,7 @@ def render_fit(project_dir: Path, model, item_name: str, out: Path) -> None:
 
 def bench_synth(count: int, model, scheme) -> None:
     from contactlab.fit import metrics
-    from contactlab.fit.fitter import Fitter
+    from contactlab.fit.fitter import fit_from_best_start
     from contactlab.fit.problem import FitProblem
     from contactlab.synth.kinds import KINDS
     from contactlab.synth.scene import generate_scene
@@ -215,7 +215,7 @@ def bench_synth(count: int, model, scheme) -> None:
         problem = FitProblem(keypoints=[scene.keypoints[0], scene.keypoints[1]], camera=scene.camera,
                              region_pairs=np.asarray(scene.contacts.region_pairs),
                              facet_pairs=np.asarray(scene.contacts.facet_pairs))
-        result = Fitter(model, problem, region_vertices=regions).run()
+        result = fit_from_best_start(model, problem, region_vertices=regions)  # as contactlab fit does
         with torch.no_grad():
             fitted = model.forward(result.params).vertices
             truth = model.forward(scene.params).vertices
