@@ -462,8 +462,7 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     criterion (the final weights: keypoints, contact, penetration...) is
     lowest goes on to the full fit.
     """
-    from contactlab.fit.init import ambiguous_facing
-
+    started = time.monotonic()
     starts = plausible_starts(model, problem)
     if len(starts) == 1:
         return Fitter(model, problem, config, region_vertices=region_vertices).run(callback)
@@ -478,7 +477,9 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
         score = fitter.history[-1]["criterion"] if fitter.history else np.inf
         if best is None or score < best[0]:
             best = (score, fitter)
-    return best[1].run(callback)
+    result = best[1].run(callback)
+    result.seconds = time.monotonic() - started  # the trials of the other starts included
+    return result
 
 
 def plausible_starts(model, problem: FitProblem) -> list[tuple[tuple[int, ...], tuple[tuple[int, int], ...]]]:
