@@ -4,6 +4,15 @@
 - :func:`contact_scores`: precision / recall / F1 / IoU over 75x75 region pairs,
   a pair predicted in contact when its smallest distance is below 13 mm.
 - :func:`interpenetration`: inside-vertex count, deepest point, approximate volume.
+- :func:`penetration_depths`: THE inside test (evaluate, bench_real, the live
+  fit's numbers and the review heat map all call it): the generalised winding
+  number of the other body's full mesh (27 420 faces), both directions, for
+  the vertices a normal prefilter leaves. Cost grows with the overlap:
+  measured 0.7 s for 400 inside vertices, 4.7 s for 1 500 (one thread,
+  loaded machine); a fitted pair has tens, well under a second, so the app
+  uses it too. The fit's loss uses its own cheap depth
+  (:class:`contactlab.fit.terms.SurfaceOverlap`), never this.
+- :func:`outside_contact`: depths with the annotated contact regions left out.
 - :func:`reprojection_errors`: pixels per keypoint.
 - :func:`mpjpe`, :func:`pa_mpjpe`, :func:`pair_pa_mpjpe`: in mm, on the COCO-17
   keypoints regressed from the vertices (Anny has no SMPL joint set).
