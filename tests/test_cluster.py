@@ -128,9 +128,10 @@ def test_killed_worker_is_retried_failed_job_skipped_model_loaded_once_per_worke
     assert list(report.failed) == [failing] and "planned failure" in report.failed[failing]
     fits = _fits_per_pair(project_copy)
     with Project.open(project_copy) as project:
-        pair_of = {job_name(job): job.pair_id for job in _jobs(project, None)}
-    assert fits[pair_of[failing]] == []
-    assert all(len(fits[pair_of[n]]) == 1 for n in names if n != failing), "each other job lands exactly once"
+        pairs_of = {job_name(job): job.pair_ids for job in _jobs(project, None)}
+    assert all(fits[pair] == [] for pair in pairs_of[failing])
+    assert all(len(fits[pair]) == 1 for n in names if n != failing for pair in pairs_of[n]), \
+        "each other job lands exactly once"
     assert report.stored == len(names) - 1
     killed_pid = int((attempt_log / "killed").read_text())
     assert killed_pid not in {o.pid for o in report.outcomes}, "the killed job's result came from another worker"

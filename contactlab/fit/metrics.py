@@ -4,6 +4,15 @@
 - :func:`contact_scores`: precision / recall / F1 / IoU over 75x75 region pairs,
   a pair predicted in contact when its smallest distance is below 13 mm.
 - :func:`interpenetration`: inside-vertex count, deepest point, approximate volume.
+- :func:`penetration_depths`: THE inside test (evaluate, bench_real, the live
+  fit's numbers and the review heat map all call it): the generalised winding
+  number of the other body's full mesh (27 420 faces), both directions, for
+  the vertices a normal prefilter leaves. Cost grows with the overlap:
+  measured 0.7 s for 400 inside vertices, 4.7 s for 1 500 (one thread,
+  loaded machine); a fitted pair has tens, well under a second, so the app
+  uses it too. The fit's loss uses its own cheap depth
+  (:class:`contactlab.fit.terms.SurfaceOverlap`), never this.
+- :func:`outside_contact`: depths with the annotated contact regions left out.
 - :func:`reprojection_errors`: pixels per keypoint.
 - :func:`mpjpe`, :func:`pa_mpjpe`, :func:`pair_pa_mpjpe`: in mm, on the COCO-17
   keypoints regressed from the vertices (Anny has no SMPL joint set).
@@ -100,13 +109,13 @@ def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, ma
 
     ``vertices`` is (2, V, 3); the inside test is :func:`penetration_depths`
     (the one used everywhere: evaluate, the live fit's candidate, the review
-    heat map). The volume (litres) counts points of a grid over the boxes'
+    heat map: full-mesh winding number). The volume (litres) counts points of a grid over the boxes'
     intersection that are inside both proxies (grid step ``voxel``, coarsened
     to at most ``max_grid`` points); ``volume=False`` skips it.
     """
     from scipy.spatial import cKDTree
 
-    out = interpenetration_summary(penetration_depths(vertices, faces, proxy, radius))
+    out = interpenetration_summary(penetration_depths(vertices, faces, radius=radius))
     if volume:
         v = torch.as_tensor(_np(vertices), dtype=torch.float32)
         trees = [cKDTree(v[p].numpy()) for p in range(2)]
@@ -114,17 +123,22 @@ def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, ma
     return out
 
 
-def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_RADIUS_M) -> np.ndarray:
+def penetration_depths(vertices, faces: np.ndarray, proxy=None, radius: float = NEAR_RADIUS_M) -> np.ndarray:
     """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
 
-    Candidates are the vertices within ``radius`` of the other body that lie
-    behind its surface (against the normal of its nearest vertex); the proxy's
-    winding number (>= 0.99) decides which of them are inside.
+    The one inside test of the project (evaluate, bench_real, the live fit's
+    numbers, the review heat map): candidates are the vertices within
+    ``radius`` of the other body that lie behind its surface (against the
+    normal of its nearest vertex); the generalised winding number of the
+    other body's full mesh (``faces``, at least :data:`INSIDE_WINDING`)
+    decides which of them are inside. ``proxy`` is not used any more (the
+    proxy's winding number missed shallow overlaps the full mesh has); it is
+    accepted so older callers keep working.
     """
     from scipy.spatial import cKDTree
 
-    v = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
+    v = np.asarray(_np(vertices), dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
     depths = np.zeros(v.shape[:2])
     for a, b in ((0, 1), (1, 0)):
         distance, nearest = cKDTree(v[b]).query(v[a], distance_upper_bound=radius)
@@ -132,10 +146,37 @@ def penetration_depths(vertices, faces: np.ndarray, proxy, radius: float = NEAR_
         behind = near[np.einsum("ij,ij->i", v[a][near] - v[b][nearest[near]], vertex_normals(v[b], faces)[nearest[near]]) < 0]
         if behind.size == 0:
             continue
-        points = torch.as_tensor(v[a][behind], dtype=torch.float32)[None]
-        inside = behind[proxy.inside(points, torch.as_tensor(v[b], dtype=torch.float32)[None])[0].numpy()]
+        inside = behind[full_mesh_winding(v[a][behind], v[b], faces) >= INSIDE_WINDING]
         depths[a, inside] = distance[inside]
     return depths
+
+
+INSIDE_WINDING = 0.5
+
+
+def full_mesh_winding(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """(N,) generalised winding number of (N, 3) points against the full (V, 3) mesh (exact)."""
+    from contactlab.body.proxy import winding_number
+
+    mesh = torch.as_tensor(vertices, dtype=torch.float32)[None]
+    f = torch.as_tensor(faces, dtype=torch.long)
+    query = torch.as_tensor(points, dtype=torch.float32)
+    with torch.no_grad():
+        parts = [winding_number(query[s:s + chunk][None], mesh, f)[0] for s in range(0, len(query), chunk)]
+    return torch.cat(parts).numpy() if parts else np.zeros(0)
+
+
+def outside_contact(depths: np.ndarray, region_pairs, vertex_region: np.ndarray) -> np.ndarray:
+    """``depths`` with the vertices of each body's annotated contact regions set to 0.
+
+    Inside the annotated regions a soft-tissue overlap is expected; the
+    targets count penetration elsewhere only.
+    """
+    out = np.array(depths, copy=True)
+    pairs = np.asarray(region_pairs, dtype=np.int64).reshape(-1, 2)
+    for person in range(2):
+        out[person, np.isin(vertex_region, pairs[:, person])] = 0.0
+    return out
 
 
 def interpenetration_summary(depths: np.ndarray) -> dict:
