@@ -161,7 +161,7 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
 
 
 def window_rate_cap() -> float:
-    from contactlab.app.live_fit import MAX_RATE_HZ
+    from contactlab.workbench.live import MAX_RATE_HZ
 
     return MAX_RATE_HZ
 

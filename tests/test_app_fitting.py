@@ -55,7 +55,7 @@ def window(qtbot, project, tmp_path):
 
 
 def wait_finished(qtbot, window):
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as blocker:
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS) as blocker:
         pass
     return blocker.args[0]
 
@@ -63,7 +63,7 @@ def wait_finished(qtbot, window):
 def test_refit_moves_the_scene_meshes_in_place(qtbot, window):
     mesh = window.scene_view._meshes[0]
     before = np.array(mesh.points)
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as done:
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS) as done:
         assert window.actions["refit"].trigger() is None and window.fitting.running
     candidate = done.args[0]
     assert window.scene_view._meshes[0] is mesh  # same mesh, points written in place
@@ -76,7 +76,7 @@ def test_refit_moves_the_scene_meshes_in_place(qtbot, window):
 
 def test_keep_stores_the_fit_and_undo_redo(qtbot, window, project):
     pair = window.controller.pair_key
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
     candidate = window.controller.candidate
     window.actions["keep_fit"].trigger()
@@ -95,7 +95,7 @@ def test_keep_stores_the_fit_and_undo_redo(qtbot, window, project):
 
 def test_revert_drops_the_fit_and_undo_offers_it_again(qtbot, window, project):
     reference = np.array(window.scene_view.body_vertices(0))
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
     candidate = window.controller.candidate
     window.actions["revert_fit"].trigger()
@@ -111,7 +111,7 @@ def test_cancel_stops_the_fit_and_nothing_lands(qtbot, window, project):
     reference = np.array(window.scene_view.body_vertices(0))
     with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
-    with qtbot.waitSignal(window.fitting.live_fit.cancelled, timeout=3000):
+    with qtbot.waitSignal(window.fitting.cancelled, timeout=3000):
         window.actions["cancel_fit"].trigger()
     assert not window.fitting.running
     qtbot.wait(500)
@@ -128,7 +128,7 @@ def test_edit_during_a_live_fit_restarts_it_and_the_result_matches_the_edit(qtbo
     with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
         c.delete_correspondence(0)  # an edit while Live is on starts a fit
     first = window.fitting.live_fit.generation
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS) as done:
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS) as done:
         c.delete_correspondence(0)  # an edit during the fit restarts it
     assert window.fitting.live_fit.generation == first + 1
     candidate = done.args[0]
@@ -137,7 +137,7 @@ def test_edit_during_a_live_fit_restarts_it_and_the_result_matches_the_edit(qtbo
 
 
 def test_a_stale_result_never_lands(qtbot, window):
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
     old = window.controller.candidate
     window.controller.revert_fit()
@@ -145,7 +145,7 @@ def test_a_stale_result_never_lands(qtbot, window):
     with qtbot.waitSignal(window.fitting.updated, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
     dropped = window.fitting.live_fit.dropped
-    window.fitting.live_fit.worker.finished_fit.emit(old.generation, old)  # a late result of an older fit
+    window.fitting.live_fit.worker.post_outcome("finished", old.generation, old)  # a late result of an older fit
     qtbot.wait(200)
     assert window.fitting.live_fit.dropped == dropped + 1
     assert window.controller.candidate is None and window.fitting.running
@@ -153,7 +153,7 @@ def test_a_stale_result_never_lands(qtbot, window):
 
 
 def test_keep_refuses_a_fit_of_older_correspondences(qtbot, window, project):
-    with qtbot.waitSignal(window.fitting.live_fit.finished, timeout=FIT_TIMEOUT_MS):
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
         window.fitting.refit()
     window.controller.delete_correspondence(0)  # Live is off: no new fit, the proposal is stale
     assert not window.controller.keep_fit()

@@ -44,7 +44,7 @@ def test_penetration_depths_are_zero_apart_and_positive_overlapping(anny):
 
 
 def test_review_mode_shows_metrics_heat_map_and_errors(window, anny):
-    from contactlab.app.painting import depth_face_colors
+    from contactlab.app.drawing import depth_face_colors
 
     assert window.review.active and window.review_panel.isVisible() and not window.fit_panel.isVisible()
     assert set(window.review.views) == {"before", "after"}

@@ -46,7 +46,7 @@ def test_rule_order():
 
 
 def test_every_reader_agrees(tmp_path, anny):
-    from contactlab.app.workspace import shown_fit
+    from contactlab.workbench.session import shown_fit
     from contactlab.fit.jobs import pair_job
 
     folder = tmp_path / "proj"

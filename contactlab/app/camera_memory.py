@@ -1,33 +1,28 @@
-"""The exact camera of each 3D view, kept in QSettings per project.
+"""The exact camera of each 3D view, kept per project in the app's settings.
 
 A view's camera (position, focal point, view-up, view angle) is saved when an
-interaction with it ends and when the window closes, under
-``<project key>/camera/<view name>``; reopening the project puts each camera
-back exactly (the window calls :meth:`CameraMemory.restore` once the view
-shows its bodies).
+interaction with it ends and when the window closes
+(:meth:`~contactlab.app.settings.AppSettings.set_camera`); reopening the
+project puts each camera back exactly (the window calls
+:meth:`CameraMemory.restore` once the view shows its bodies).
 """
 
 from __future__ import annotations
 
-from PySide6.QtCore import QSettings
-
+from contactlab.app.settings import AppSettings
 from contactlab.app.views import MeshView
 
 
 class CameraMemory:
     """Saves and restores the cameras of named views (see the module docstring)."""
 
-    def __init__(self, settings: QSettings, prefix: str, views: dict[str, MeshView]) -> None:
-        self.settings, self.prefix, self.views = settings, prefix, views
+    def __init__(self, settings: AppSettings, views: dict[str, MeshView]) -> None:
+        self.settings, self.views = settings, views
         for name, view in views.items():
             view.plotter.iren.add_observer("EndInteractionEvent", lambda *_args, n=name: self.save(n))
 
-    def _key(self, name: str) -> str:
-        return f"{self.prefix}/camera/{name}"
-
     def save(self, name: str) -> None:
-        self.settings.setValue(self._key(name), ",".join(f"{v:.9g}" for v in self.views[name].camera_state()))
-        self.settings.sync()
+        self.settings.set_camera(name, self.views[name].camera_state())
 
     def save_all(self) -> None:
         """Save every view whose renderer is still open."""
@@ -39,11 +34,7 @@ class CameraMemory:
         """Put back the saved cameras of ``names``; returns the views restored."""
         restored = []
         for name in names:
-            text = self.settings.value(self._key(name))
-            try:
-                state = [float(v) for v in str(text).split(",")] if text else None
-            except ValueError:
-                state = None
+            state = self.settings.camera(name)
             if state is not None and self.views[name].set_camera_state(state):
                 restored.append(name)
         return restored

@@ -9,7 +9,7 @@ gives the pick views their mesh from disk without importing torch.
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QObject, QThread, Signal
+from PySide6.QtCore import QObject, Signal
 
 from contactlab.errors import ContactLabError
 
@@ -58,20 +58,3 @@ def cached_neutral_mesh(model_name: str) -> tuple[np.ndarray, np.ndarray, object
     if len(scheme.face_region) != len(mesh.faces):
         return None
     return mesh.vertices, mesh.faces, scheme
-
-
-def thread_for(worker: QObject, parent: QObject) -> QThread:
-    """A new thread owned by ``parent`` that calls ``worker.run`` when started (not started yet)."""
-    thread = QThread(parent)
-    worker.moveToThread(thread)
-    thread.started.connect(worker.run)
-    for signal in (worker.loaded, worker.failed):
-        signal.connect(thread.quit)
-    return thread
-
-
-def start_in_thread(worker: QObject, parent: QObject) -> QThread:
-    """Move ``worker`` to a new thread owned by ``parent`` and call its ``run`` there."""
-    thread = thread_for(worker, parent)
-    thread.start()
-    return thread

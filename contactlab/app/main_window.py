@@ -1,45 +1,42 @@
-"""The ContactLab workspace window: image, two pick views, scene view, panels.
+"""The ContactLab window: lays out the views and panels and binds them to the workbench.
 
-The window wires views to the :class:`~contactlab.app.controller.AnnotationController`
-and redraws from its state; it holds no annotation of its own. The open
-item, pair, level, mode, camera preset and each 3D view's exact camera
-(:mod:`~contactlab.app.camera_memory`) are kept in QSettings per project,
-so reopening a project shows exactly where the annotator left.
+Everything a click does lives in :mod:`contactlab.workbench` (session,
+editor, history, live fit, review, suggestions); everything drawn lives in
+:mod:`contactlab.app.drawing`; the actions come from :mod:`contactlab.app.actions`
+and saved state from :mod:`contactlab.app.settings`. This module only builds
+the widgets, connects them, loads the body model off the GUI thread and
+restores where the annotator left (item, pair, level, mode, preset, cameras).
 """
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QPoint, QSettings, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QImage, QPainter
+from PySide6.QtGui import QCloseEvent, QImage, QPainter
 from PySide6.QtWidgets import (
     QCheckBox, QComboBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
     QVBoxLayout, QWidget,
 )
 
+from contactlab.app.actions import SPECS, apply_shortcut, build_actions
 from contactlab.app.camera_memory import CameraMemory
-from contactlab.app.controller import AnnotationController
-from contactlab.app.fitting import FitCoordinator, FitPanel
-from contactlab.app.loader import BodyLoader, cached_neutral_mesh, thread_for
-from contactlab.app.painting import BodyPainter, correspondence_color
-from contactlab.app.review import ReviewCoordinator, ReviewPanel
-from contactlab.app.suggest import SuggestionCoordinator
-from contactlab.app.panels import CorrespondencesPanel, DescriptionPanel, ItemsPanel, PersonsPanel
-from contactlab.app.shortcuts import ShortcutDialog, apply_shortcut
-from contactlab.app.views import CAMERA_PRESETS, ImageView, MeshView, PersonOverlay, PickView, SceneView
-from contactlab.app.views.image_view import rasterize_meshes
-from contactlab.app.workspace import (
-    PERSON_COLORS, ROLE_COLORS, ItemData, ProjectPairStore, camera_matrix, load_item, shown_fit,
-    posed_bodies, project_to_image,
+from contactlab.app.drawing import NEUTRAL_OFFSET, ROLE_COLORS, Drawing  # noqa: F401  (NEUTRAL_OFFSET: tests)
+from contactlab.app.loader import BodyLoader, cached_neutral_mesh
+from contactlab.app.panels import (
+    CorrespondencesPanel, DescriptionPanel, FitCoordinator, FitPanel, ItemsPanel, PersonsPanel, ReviewCoordinator,
+    ReviewPanel,
 )
+from contactlab.app.settings import AppSettings
+from contactlab.app.threads import GuiCall, QtRunner, thread_for
+from contactlab.app.views import CAMERA_PRESETS, ImageView, MeshView, PickView, SceneView
 from contactlab.io.store import Project
+from contactlab.workbench.live import LiveFitting
+from contactlab.workbench.review import Review
+from contactlab.workbench.session import Session, Suggestions
 
 LEVELS = ("75", "37", "17", "9")
-CAMERA_TO_VIEW = np.diag([1.0, -1.0, -1.0])  # OpenCV camera frame (y down) -> view frame (y up)
-NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
 
 
 def _titled(title: QLabel, widget: QWidget) -> QWidget:
@@ -68,36 +65,27 @@ class MainWindow(QMainWindow):
                  review: bool = False) -> None:
         super().__init__()
         self.project = project
-        self._review_on_start = review
-        self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None  # review's heat map
         self.quiet = quiet  # no modal dialogs (screenshots, tests)
-        self.settings = settings or QSettings("ContactLab", "ContactLab")
-        self._state_key = "projects/" + hashlib.sha1(str(Path(project.folder).resolve()).encode()).hexdigest()[:16]
-        self.model = self.scheme = None
-        self.painter_a = self.painter_b = None
-        self.neutral = self.faces = None
+        self.settings = AppSettings(settings, project.folder)
+        self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
-        self.item: ItemData | None = None
-        self.level = str(self._state("level", "75"))
-        self.bodies: dict[int, np.ndarray] = {}
-        self._box_clicks: list[int] = []
-        self._bodies_key: tuple | None = None
-        self._links_key: tuple | None = None
-        self.controller = AnnotationController(ProjectPairStore(project), parent=self)
-        self.controller.set_pair_switch_hook(self._open_pair_anywhere)
+        self.session = Session(project)
+        self.controller = self.session.editor
         self.setWindowTitle(f"ContactLab - {project.folder}")
         self._build_views()
         self._build_panels()
-        self._build_actions()
+        self._build_workbench()
+        self.actions = build_actions(self, self._slots(), self.settings)
+        self._build_toolbar()
         self._build_status_bar()
         self._connect()
-        self.cameras = CameraMemory(self.settings, self._state_key,
-                                    {"pick_a": self.pick_a, "pick_b": self.pick_b, "scene": self.scene_view})
+        self.cameras = CameraMemory(self.settings, {"pick_a": self.pick_a, "pick_b": self.pick_b,
+                                                    "scene": self.scene_view})
         self._cameras_to_restore = list(self.cameras.views)
-        self.review = ReviewCoordinator(self, self.review_panel)  # after _connect: redraws after the window's own
-        self.suggestions = SuggestionCoordinator(self)
         self.review_panel.hide()
-        self.controller.set_mode(str(self._state("mode", "facet")))
+        self.drawing.level = str(self.settings.state("level", "75"))
+        self.controller.set_mode(str(self.settings.state("mode", "facet")))
+        self._undo_state()
         self._restore_geometry()
         self._start_loading()
 
@@ -119,127 +107,53 @@ class MainWindow(QMainWindow):
         self.splitter = QSplitter(Qt.Orientation.Horizontal)
         self.splitter.addWidget(self.image_view)
         self.splitter.addWidget(right)
-        self.splitter.setSizes([560, 700])
-        self.inner_splitters = (picks, right)
 
     def _build_panels(self) -> None:
-        self.items_panel = ItemsPanel()
-        self.persons_panel = PersonsPanel()
-        self.corr_panel = CorrespondencesPanel()
-        self.description_panel = DescriptionPanel()
-        self.fit_panel = FitPanel()
-        self.fitting = FitCoordinator(self, self.fit_panel)
-        self.review_panel = ReviewPanel()
+        self.items_panel, self.persons_panel = ItemsPanel(), PersonsPanel()
+        self.corr_panel, self.description_panel = CorrespondencesPanel(), DescriptionPanel()
+        self.fit_panel, self.review_panel = FitPanel(), ReviewPanel()
         side = QSplitter(Qt.Orientation.Vertical)
         for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel, self.fit_panel,
                       self.review_panel):
             side.addWidget(panel)
         side.setSizes([200, 110, 180, 170, 240, 360])
-        self.side_splitter = side
         self.splitter.addWidget(side)
         self.splitter.setSizes([560, 700, 330])
         self.setCentralWidget(self.splitter)
 
-    def _build_actions(self) -> None:
-        self.actions: dict[str, QAction] = {}
-        item_menu = self.menuBar().addMenu("&Item")
-        edit_menu = self.menuBar().addMenu("&Edit")
-        mode_menu = self.menuBar().addMenu("&Mode")
-        fit_menu = self.menuBar().addMenu("F&it")
-        review_menu = self.menuBar().addMenu("Re&view")
-        view_menu = self.menuBar().addMenu("&View")
-        self._action(item_menu, "previous_item", "&Previous item", lambda: self.step_item(-1))
-        self._action(item_menu, "next_item", "&Next item", lambda: self.step_item(1))
-        self._action(item_menu, "submit_next", "&Submit and next", self.submit_and_next)
-        self._action(item_menu, "next_pair", "Next &pair", self.step_pair)
-        item_menu.addSeparator()
-        self._action(item_menu, "import", "&Import...", self.open_import_dialog)
-        self._action(item_menu, "export", "&Export...", self.open_export_dialog)
-        undo = self._action(edit_menu, "undo", "&Undo", self.controller.undo_stack.undo)
-        redo = self._action(edit_menu, "redo", "&Redo", self.controller.undo_stack.redo)
-        self.controller.undo_stack.canUndoChanged.connect(undo.setEnabled)
-        self.controller.undo_stack.canRedoChanged.connect(redo.setEnabled)
-        undo.setEnabled(False)
-        redo.setEnabled(False)
-        self._action(edit_menu, "delete", "&Delete correspondence", self.controller.delete_correspondence)
-        self._action(edit_menu, "deselect", "Cancel pick / deselect", self.controller.cancel)
-        self._action(edit_menu, "mirror", "&Mirror left-right", self.controller.mirror)
-        self._action(edit_menu, "swap", "S&wap persons A and B", self.controller.swap)
-        edit_menu.addSeparator()
-        for value, name in ((0, "no contact"), (1, "uncertain"), (2, "contact")):
-            self._action(edit_menu, f"class_{value}", f"Class {value}: {name}",
-                         lambda v=value: self.controller.set_contact_class(v))
-        edit_menu.addSeparator()
-        edit_menu.addAction("Shortcuts...", self._edit_shortcuts)
-        modes = QActionGroup(self)
-        for mode in ("region", "facet"):
-            action = self._action(mode_menu, f"{mode}_mode", f"{mode.capitalize()} mode",
-                                  lambda m=mode: self.controller.set_mode(m))
-            action.setCheckable(True)
-            modes.addAction(action)
-        self._build_fit_actions(fit_menu)
-        self._build_review_actions(review_menu)
+    def _build_workbench(self) -> None:
+        """The workbench models and their binders (which know the models and their panel, not the window)."""
+        s = self.session
+        self.runner = QtRunner(self)
+        self.live = LiveFitting(s, notify=GuiCall(lambda: self.live.poll(), self))
+        self.fitting = FitCoordinator(self.live, self.fit_panel, self)
+        self.reviewing = Review(s, self.runner, self.settings.reviewer())
+        self.review = ReviewCoordinator(self.reviewing, self.review_panel, self)
+        self.suggestions = Suggestions(s)
+        self.drawing = Drawing(s, self.image_view, self.pick_a, self.pick_b, self.scene_view, self.reviewing)
+
+    def _slots(self) -> dict:
+        s, c, f, sg = self.session, self.controller, self.live, self.suggestions
+        slots = {
+            "previous_item": lambda: s.step_item(-1), "next_item": lambda: s.step_item(1),
+            "submit_next": s.submit_and_next, "next_pair": lambda: s.step_pair(1),
+            "import": self.open_import_dialog, "export": self.open_export_dialog,
+            "undo": self._undo, "redo": self._redo, "delete": c.delete_correspondence, "deselect": c.cancel,
+            "mirror": c.mirror, "swap": c.swap, "shortcuts": self._edit_shortcuts,
+            "region_mode": lambda: c.set_mode("region"), "facet_mode": lambda: c.set_mode("facet"),
+            "refit": f.refit, "live_fit": lambda: f.set_live(self.actions["live_fit"].isChecked()),
+            "cancel_fit": f.cancel, "keep_fit": f.keep, "revert_fit": f.revert,
+            "suggest_contacts": sg.suggest, "suggestion_accept": sg.accept, "suggestion_dismiss": sg.dismiss,
+            "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
+            "reset_views": self.reset_views, "keys": self.show_keys,
+        }
+        for value in (0, 1, 2):
+            slots[f"class_{value}"] = lambda v=value: c.set_contact_class(v)
+        for key in ("accept", "send_back", "reject"):
+            slots[f"review_{key}"] = lambda k=key: self.review.decide(k)
         for name in CAMERA_PRESETS:
-            view_menu.addAction(f"Camera: {name}", lambda n=name: self.set_camera_preset(n))
-        view_menu.addAction("Reset views", self.reset_views)
-        self._build_toolbar()
-
-    def _build_fit_actions(self, menu) -> None:
-        f = self.fitting
-        self._action(menu, "refit", "&Refit", f.refit)
-        live = self._action(menu, "live_fit", "&Live re-fitting", lambda: f.set_live(self.actions["live_fit"].isChecked()))
-        live.setCheckable(True)
-        self._action(menu, "cancel_fit", "&Cancel fit", f.cancel)
-        self._action(menu, "keep_fit", "&Keep fit", f.keep)
-        self._action(menu, "revert_fit", "Re&vert fit", f.revert)
-        menu.addSeparator()
-        self._action(menu, "suggest_contacts", "Su&ggest contacts", lambda: self.suggestions.suggest())
-        self._action(menu, "suggestion_accept", "Accept suggestion", lambda: self.suggestions.accept())
-        self._action(menu, "suggestion_dismiss", "Dismiss suggestion", lambda: self.suggestions.dismiss())
-
-    def _build_review_actions(self, menu) -> None:
-        mode = self._action(menu, "review_mode", "&Review mode", lambda: self.set_review_mode(self.actions["review_mode"].isChecked()))
-        mode.setCheckable(True)
-        for key, name, text in (("accept", "review_accept", "&Accept"), ("send_back", "review_send_back", "&Send back"),
-                                ("reject", "review_reject", "Re&ject")):
-            self._action(menu, name, text, lambda k=key: self.review.decide(k, self.review_panel.comment.text()))
-
-    def open_import_dialog(self):
-        """The import dialog (non-modal): ``contactlab import`` in a thread; the item list refreshes after."""
-        from contactlab.app.import_dialog import ImportDialog
-
-        self.import_dialog = ImportDialog(Path(self.project.folder), self)
-        self.import_dialog.finished_import.connect(lambda _stats, _missing: self._imported())
-        self.import_dialog.show()
-        return self.import_dialog
-
-    def _imported(self) -> None:
-        """New items arrived: list them; open the first one if nothing was open."""
-        if self.item is None and self.painter_a is not None:
-            self._open_initial_item()
-        else:
-            self._refresh_items()
-
-    def open_export_dialog(self):
-        """The export dialog (non-modal); the same files as ``contactlab export``."""
-        from contactlab.app.export_dialog import ExportDialog
-
-        self.export_dialog = ExportDialog(Path(self.project.folder), self)
-        self.export_dialog.show()
-        return self.export_dialog
-
-    def set_review_mode(self, on: bool) -> None:
-        """Show the review panel, heat map and reprojection errors (or go back to annotating)."""
-        self.review.set_active(on)
-
-    def _action(self, menu, name: str, text: str, slot) -> QAction:
-        action = QAction(text, self)
-        action.triggered.connect(lambda _checked=False: slot())
-        apply_shortcut(action, name, self.settings)
-        menu.addAction(action)
-        self.addAction(action)
-        self.actions[name] = action
-        return action
+            slots[f"camera_{name}"] = lambda n=name: self.set_camera_preset(n)
+        return slots
 
     def _build_toolbar(self) -> None:
         bar = QToolBar("Annotate")
@@ -251,13 +165,12 @@ class MainWindow(QMainWindow):
         bar.addWidget(QLabel(" Regions "))
         self.level_box = QComboBox()
         self.level_box.addItems(LEVELS)
-        self.level_box.setCurrentText(self.level)
+        self.level_box.setCurrentText(str(self.settings.state("level", "75")))
         self.level_box.setToolTip("Displayed region level (75, 37, 17 or 9 regions)")
         bar.addWidget(self.level_box)
         bar.addSeparator()
-        for name in CAMERA_PRESETS:
-            bar.addAction(name, lambda n=name: self.set_camera_preset(n)).setToolTip(f"Look from the {name}")
-        bar.addAction("reset", self.reset_views).setToolTip("Reset every 3D view")
+        for name in [f"camera_{n}" for n in CAMERA_PRESETS] + ["reset_views"]:
+            bar.addAction(self.actions[name])
         self.link_box = QCheckBox("link A/B cameras")
         bar.addWidget(self.link_box)
         bar.addSeparator()
@@ -289,21 +202,28 @@ class MainWindow(QMainWindow):
         bar.addPermanentWidget(self.mode_label)
         bar.addPermanentWidget(self.progress)
 
+    # ------------------------------------------------------------------ binding
     def _connect(self) -> None:
-        c = self.controller
-        c.changed.connect(self.refresh_annotation)
-        c.pending_changed.connect(self.refresh_marks)
+        s, c = self.session, self.controller
+        c.changed.connect(self._annotation_changed)
+        c.pending_changed.connect(self._show_mode)
         c.mode_changed.connect(self._mode_changed)
-        self.pick_a.picked.connect(lambda f, v, r: c.pick("a", f, v, r))
-        self.pick_b.picked.connect(lambda f, v, r: c.pick("b", f, v, r))
-        self.pick_a.ctrl_clicked.connect(lambda f: self.select_at("a", f))
-        self.pick_b.ctrl_clicked.connect(lambda f: self.select_at("b", f))
-        self.pick_a.hovered.connect(lambda r: self._hovered("A", r))
-        self.pick_b.hovered.connect(lambda r: self._hovered("B", r))
-        self.image_view.person_clicked.connect(self.box_clicked)
-        self.items_panel.item_chosen.connect(self.open_item)
-        self.items_panel.filter.currentTextChanged.connect(lambda _t: self._refresh_items())
-        self.persons_panel.pair_chosen.connect(self.open_pair)
+        s.history.changed.connect(self._undo_state)
+        s.items_changed.connect(self._refresh_items)
+        s.item_opened.connect(self._item_opened)
+        s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state()))
+        s.message.connect(lambda text, ms: self.statusBar().showMessage(text, ms))
+        s.leaving.connect(self.description_panel.commit_text)
+        self.reviewing.active_changed.connect(self._review_toggled)
+        self.live.live_changed.connect(lambda on: self.actions["live_fit"].setChecked(on))
+        for side, view in (("a", self.pick_a), ("b", self.pick_b)):
+            view.picked.connect(lambda f, v, r, sd=side: c.pick(sd, f, v, r))
+            view.ctrl_clicked.connect(lambda f, sd=side: self.select_at(sd, f))
+            view.hovered.connect(lambda r, who=side.upper(): self._hovered(who, r))
+        self.image_view.person_clicked.connect(s.choose_person)
+        self.items_panel.item_chosen.connect(s.open_item)
+        self.items_panel.filter.currentTextChanged.connect(s.set_item_filter)
+        self.persons_panel.pair_chosen.connect(s.open_pair)
         self.persons_panel.swap_requested.connect(c.swap)
         self.corr_panel.selected.connect(lambda row: c.select(None if row < 0 else row))
         self.corr_panel.delete_requested.connect(c.delete_correspondence)
@@ -311,11 +231,49 @@ class MainWindow(QMainWindow):
         self.description_panel.description_edited.connect(c.set_description)
         self.description_panel.comment_edited.connect(c.set_comment)
         self.level_box.currentTextChanged.connect(self.set_level)
-        self.link_box.toggled.connect(self._link_cameras)
+        self.link_box.toggled.connect(lambda on: self.pick_a.link_camera(self.pick_b) if on else self.pick_a.unlink_cameras())
         self.opacity_a.valueChanged.connect(lambda v: self.scene_view.set_opacity(0, v / 100))
         self.opacity_b.valueChanged.connect(lambda v: self.scene_view.set_opacity(1, v / 100))
-        self.overlay_box.currentTextChanged.connect(lambda _t: self.refresh_overlay())
+        self.overlay_box.currentTextChanged.connect(self.drawing.set_overlay_style)
         self.overlay_opacity.valueChanged.connect(lambda v: self.image_view.set_overlay_opacity(v / 100))
+
+    def _annotation_changed(self) -> None:
+        """Refresh the panels that show the pair's annotation (the views redraw themselves)."""
+        ann, names = self.controller.annotation, self._region_names()
+        self.corr_panel.set_correspondences(ann.correspondences if ann else (), names, self.controller.selected)
+        self.description_panel.set_annotation(ann)
+        if self.item is not None:
+            self.session.refresh_pairs()
+            self.persons_panel.set_state(self.item.persons, self.item.pairs, self.controller.pair_key,
+                                         self.drawing.roles())
+        self.title_a.setText(f"Person A (#{ann.person_a})" if ann else "Person A")
+        self.title_b.setText(f"Person B (#{ann.person_b})" if ann else "Person B")
+        self._show_mode()
+
+    def _region_names(self) -> list[str]:
+        return self.scheme.names if self.scheme is not None else [str(i) for i in range(75)]
+
+    def _undo_state(self) -> None:
+        history, pair = self.session.history, self.controller.pair_key
+        for name, text in (("undo", history.undo_text(pair)), ("redo", history.redo_text(pair))):
+            action = self.actions[name]
+            action.setEnabled(text is not None)
+            action.setText(f"&{name.capitalize()} {text}" if text else f"&{name.capitalize()}")
+
+    def _undo(self) -> None:
+        self._run_step(self.controller.undo)
+
+    def _redo(self) -> None:
+        self._run_step(self.controller.redo)
+
+    def _run_step(self, step) -> None:
+        from contactlab.errors import ContactLabError
+
+        self.description_panel.commit_text()
+        try:
+            step()
+        except ContactLabError as exc:  # another process changed the pair since
+            self.statusBar().showMessage(str(exc), 8000)
 
     # ------------------------------------------------------------------ loading
     def _start_loading(self) -> None:
@@ -335,7 +293,7 @@ class MainWindow(QMainWindow):
         the GIL for seconds and would slow the first draw down.
         """
         cached = cached_neutral_mesh(self.project.body_model)
-        if cached is not None and self.painter_a is None:
+        if cached is not None and self.drawing.painter is None:
             self._mesh_ready(*cached)
         self._loader_thread.start()
 
@@ -348,12 +306,10 @@ class MainWindow(QMainWindow):
 
     def _body_loaded(self, model, scheme) -> None:
         self.progress.hide()
-        self.model = model
-        self.fitting.model_ready(model)
-        if self.painter_a is None:
+        first = self.drawing.painter is None
+        self.session.set_model(model, scheme)
+        if first:
             self._mesh_ready(model.neutral_vertices(), model.faces, scheme)
-        else:
-            self._show_fits()
         self.statusBar().showMessage("Ready", 3000)
         if self._shown_pending is not None:
             item_id, self._shown_pending = self._shown_pending, None
@@ -361,30 +317,32 @@ class MainWindow(QMainWindow):
             self.item_shown.emit(item_id)
 
     def _mesh_ready(self, neutral: np.ndarray, faces: np.ndarray, scheme) -> None:
-        """Set up the pick views and painters on the neutral mesh, then open the first item."""
-        self.scheme = scheme
-        self.controller.mirror_scheme = scheme
-        self.neutral, self.faces = neutral, faces
-        self.painter_a = BodyPainter(scheme, neutral, faces)
-        self.painter_b = self.painter_a
-        for view in (self.pick_a, self.pick_b):
-            view.set_body(neutral, faces, scheme.face_region, self.painter_a.colors(self.level, "a", ()))
-        self.scene_view.set_bodies([(neutral - NEUTRAL_OFFSET, faces, self.painter_a.colors(self.level, "a", ())),
-                                    (neutral + NEUTRAL_OFFSET, faces, self.painter_a.colors(self.level, "b", ()))])
-        self.set_camera_preset(str(self._state("preset", "front")))
+        """Set up the pick views on the neutral mesh, then open the first item."""
+        self.session.set_scheme(scheme)
+        self.drawing.set_mesh(neutral, faces, scheme)
+        self.set_camera_preset(str(self.settings.state("preset", "front")))
         if self._review_on_start:
             self.set_review_mode(True)  # drawn once the first item opens
         self._open_initial_item()
 
-    def _show_fits(self) -> None:
-        """The model has loaded after the item was shown: pose the open pair's stored fit."""
-        self._load_bodies(self.controller.pair_key)
-        self._bodies_key = self._links_key = None
-        self.refresh_annotation()
-        if self.bodies:
-            self.scene_view.reset_camera()
+    def _open_initial_item(self) -> None:
+        items = self.project.items()
+        if not items:
+            self.statusBar().showMessage("The project has no items: import some with Item > Import... or `contactlab import`")
+            self._refresh_items()
+            self._emit_shown(-1)
+            return
+        saved = self.settings.state("item", None)
         if self.review.active:
-            self.review.refresh()
+            items, saved = self.session.walk_items(), None
+        ids = {i.id for i in items}
+        item_id = int(saved) if saved is not None and int(saved) in ids else items[0].id
+        pair = self.settings.state("pair", None)
+        self.session.open_item(item_id, None if pair is None else int(pair))
+
+    def _item_opened(self, item_id: int) -> None:
+        self.settings.set_state("item", item_id)
+        self._emit_shown(item_id)
 
     def _emit_shown(self, item_id: int) -> None:
         """``item_visible`` now; ``item_shown`` now or, before the model has loaded, once its fits are drawn."""
@@ -402,274 +360,80 @@ class MainWindow(QMainWindow):
         self._cameras_to_restore = [name for name in self._cameras_to_restore if name not in wanted]
         self.cameras.restore(*wanted)
 
-    def _open_initial_item(self) -> None:
-        items = self.project.items()
-        if not items:
-            self.statusBar().showMessage("The project has no items: import some with Item > Import... or `contactlab import`")
-            self._refresh_items()
-            self._emit_shown(-1)
-            return
-        saved = self._state("item", None)
-        if self.review.active:
-            from contactlab.app.review_data import items_to_review
+    # ------------------------------------------------------------------ the workbench, for callers
+    @property
+    def item(self):
+        return self.session.item
 
-            items = items_to_review(self.project) or items
-            saved = None
-        ids = {i.id for i in items}
-        item_id = int(saved) if saved is not None and int(saved) in ids else items[0].id
-        pair = self._state("pair", None)
-        self.open_item(item_id, None if pair is None else int(pair))
+    @property
+    def model(self):
+        return self.session.model
 
-    # ------------------------------------------------------------------ items and pairs
+    @property
+    def scheme(self):
+        return self.session.scheme
+
+    @property
+    def neutral(self):
+        return self.drawing.neutral
+
+    @property
+    def faces(self):
+        return self.drawing.faces
+
+    @property
+    def level(self) -> str:
+        return self.drawing.level
+
+    @property
+    def scene_color_override(self):
+        return self.drawing.scene_color_override
+
     def open_item(self, item_id: int, pair_id: int | None = None) -> None:
-        """Show item ``item_id`` and edit ``pair_id`` (default: its first pair)."""
-        self.description_panel.commit_text()
-        self.item = load_item(self.project, item_id)
-        self.image_view.set_image(self.item.image)
-        self._box_clicks = []
-        pair_ids = [p.id for p in self.item.pairs]
-        self._set_state("item", item_id)
-        self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None))
-        self._refresh_items()
-        self._emit_shown(item_id)
-
-    def open_pair(self, pair_id: int | None) -> None:
-        if pair_id is not None and self.controller.pair_key != pair_id:
-            self.description_panel.commit_text()
-        self._set_state("pair", pair_id)
-        self._bodies_key = None
-        self._load_bodies(pair_id)
-        self.controller.open_pair(pair_id)
-        self.scene_view.reset_camera()
-
-    def _open_pair_anywhere(self, pair_id: int) -> None:
-        """Undo/redo touched another pair: show it first."""
-        item_id = self.project.pair(pair_id).item_id
-        if self.item is None or self.item.item.id != item_id:
-            self.open_item(item_id, pair_id)
-        else:
-            self.open_pair(pair_id)
+        self.session.open_item(item_id, pair_id)
 
     def step_item(self, step: int) -> None:
-        from contactlab.app.review_data import items_to_review
-
-        items = (items_to_review(self.project) if self.review.active else None) or self.items_panel.shown_items \
-            or self.project.items()
-        if not items or self.item is None:
-            return
-        ids = [i.id for i in items]
-        here = ids.index(self.item.item.id) if self.item.item.id in ids else -1
-        self.open_item(ids[(here + step) % len(ids)])
-
-    def step_pair(self) -> None:
-        if self.item is None or not self.item.pairs:
-            return
-        ids = [p.id for p in self.item.pairs]
-        here = ids.index(self.controller.pair_key) if self.controller.pair_key in ids else -1
-        self.open_pair(ids[(here + 1) % len(ids)])
-
-    def submit_and_next(self) -> None:
-        """Mark the item annotated and open the next one."""
-        if self.item is None:
-            return
-        self.description_panel.commit_text()
-        self.project.set_item_status(self.item.item.id, "annotated")
-        self.step_item(1)
-
-    def box_clicked(self, index: int) -> None:
-        """Two clicks on persons' boxes make them persons A and B (a new pair if needed)."""
-        if self.item is None:
-            return
-        idx = self.item.persons[index].idx
-        self._box_clicks = (self._box_clicks + [idx])[-2:]
-        if len(self._box_clicks) < 2 or self._box_clicks[0] == self._box_clicks[1]:
-            self.statusBar().showMessage(f"Person #{idx} chosen as A; click person B's box", 4000)
-            self._box_clicks = [idx]
-            return
-        person_a, person_b = self._box_clicks
-        self._box_clicks = []
-        pair = self.item.pair_of(person_a, person_b)
-        pair_id = pair.id if pair is not None else self._new_pair(person_a, person_b)
-        self.open_item(self.item.item.id, pair_id)
-
-    def _new_pair(self, person_a: int, person_b: int) -> int:
-        from contactlab.annotate.signature import PairAnnotation
-
-        return self.project.add_pair(self.item.item.id, PairAnnotation(person_a, person_b))
-
-    # ------------------------------------------------------------------ drawing
-    def _load_bodies(self, pair_id: int | None) -> None:
-        """Posed vertices of the pair's current fit (view frame), or none."""
-        self.bodies = {}
-        if pair_id is None or self.model is None:
-            return
-        fit = shown_fit(self.project, pair_id)
-        if fit is not None:
-            self.bodies = posed_bodies(self.model, fit)
-
-    def _pair_vertices(self) -> tuple[np.ndarray, np.ndarray] | None:
-        ann = self.controller.annotation
-        if ann is None or ann.person_a not in self.bodies or ann.person_b not in self.bodies:
-            return None
-        return self.bodies[ann.person_a], self.bodies[ann.person_b]
-
-    def refresh_annotation(self) -> None:
-        """Redraw everything that shows the pair's annotation."""
-        ann = self.controller.annotation
-        names = self.scheme.names if self.scheme is not None else [str(i) for i in range(75)]
-        self.corr_panel.set_correspondences(ann.correspondences if ann else (), names, self.controller.selected)
-        self.description_panel.set_annotation(ann)
-        roles = {ann.person_a: "A", ann.person_b: "B"} if ann else {}
-        if self.item is not None:
-            self.item.pairs = self.project.pairs(self.item.item.id)
-            self.persons_panel.set_state(self.item.persons, self.item.pairs, self.controller.pair_key, roles)
-            self._draw_persons(roles)
-        self.title_a.setText(f"Person A (#{ann.person_a})" if ann else "Person A")
-        self.title_b.setText(f"Person B (#{ann.person_b})" if ann else "Person B")
-        bodies_key = (self.controller.pair_key, ann.person_a, ann.person_b) if ann else None
-        if bodies_key != self._bodies_key:  # posed bodies and overlay change with the pair and its roles
-            self._bodies_key = bodies_key
-            self._update_scene_bodies()
-            self.refresh_overlay()
-        self.refresh_marks()
-
-    def _draw_persons(self, roles: dict[int, str]) -> None:
-        overlays = []
-        for k, person in enumerate(self.item.persons):
-            role = roles.get(person.idx, "")
-            color = ROLE_COLORS[role] if role else PERSON_COLORS[(k + 2) % len(PERSON_COLORS)]
-            keypoints = None if person.keypoints is None else np.asarray(person.keypoints, dtype=float)
-            box = person.box or self._box_from_keypoints(keypoints)
-            if box is not None:
-                overlays.append(PersonOverlay(tuple(box), keypoints, person.layout or "coco17", color, role))
-        self.image_view.set_persons(overlays)
-
-    @staticmethod
-    def _box_from_keypoints(keypoints: np.ndarray | None):
-        if keypoints is None or not len(keypoints):
-            return None
-        return (*keypoints[:, :2].min(axis=0), *keypoints[:, :2].max(axis=0))
-
-    def _update_scene_bodies(self) -> None:
-        if self.painter_a is None:
-            return
-        posed = self._pair_vertices()
-        if posed is None:
-            posed = (self.neutral - NEUTRAL_OFFSET, self.neutral + NEUTRAL_OFFSET)
-        else:
-            posed = tuple(v @ CAMERA_TO_VIEW.T for v in posed)
-        for index, vertices in enumerate(posed):
-            self.scene_view.set_vertices(index, vertices)
-
-    def refresh_marks(self) -> None:
-        """Recolour the three 3D views (selection, pending pick, correspondences)."""
-        if self.painter_a is None:
-            return
-        c = self.controller
-        corrs = c.annotation.correspondences if c.annotation else ()
-        coarse = self.scheme.levels[self.level].fine_to_coarse
-        colors = {}
-        for side, view, painter in (("a", self.pick_a, self.painter_a), ("b", self.pick_b, self.painter_b)):
-            pending = c.pending[side]
-            selected = None if pending is None else int(coarse[pending.region])
-            colors[side] = painter.colors(self.level, side, corrs, selected,
-                                          None if pending is None else (pending.face, pending.region), c.selected)
-            view.set_face_colors(colors[side])
-        scene = self.scene_color_override or (colors["a"], colors["b"])
-        self.scene_view.set_face_colors(0, scene[0])
-        self.scene_view.set_face_colors(1, scene[1])
-        self._draw_links(corrs)
-        self._show_mode()
-
-    def _draw_links(self, corrs) -> None:
-        verts = [self.scene_view.body_vertices(0), self.scene_view.body_vertices(1)]
-        key = (corrs, self._bodies_key)
-        if key == self._links_key:
-            return
-        self._links_key = key
-        if verts[0] is None or not corrs:
-            self.scene_view.set_links(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
-            return
-        starts = np.array([self.painter_a.anchor(c.face_a, c.region_a, verts[0]) for c in corrs])
-        ends = np.array([self.painter_b.anchor(c.face_b, c.region_b, verts[1]) for c in corrs])
-        colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
-        self.scene_view.set_links(starts, ends, colors)
-
-    def show_fit_vertices(self, vertices: np.ndarray, overlay_faces: np.ndarray | None = None) -> None:
-        """Draw the open pair posed by (2, V, 3) camera-frame ``vertices`` (a fit in progress or proposed);
-        ``overlay_faces`` (e.g. a proxy's, over full-mesh vertices) makes a cheaper overlay while a fit runs."""
-        ann = self.controller.annotation
-        if ann is None or self.model is None:
-            return
-        self.bodies = dict(self.bodies)
-        self.bodies[ann.person_a], self.bodies[ann.person_b] = vertices[0], vertices[1]
-        self._update_scene_bodies()
-        self._links_key = None
-        self._draw_links(ann.correspondences)
-        self.refresh_overlay(overlay_faces)
-
-    def reload_fit(self) -> None:
-        """Draw the pair's stored current fit again (after a cancel, keep or revert)."""
-        self._load_bodies(self.controller.pair_key)
-        self._update_scene_bodies()
-        self._links_key = None
-        self._draw_links(self.controller.annotation.correspondences if self.controller.annotation else ())
-        self.refresh_overlay()
-
-    def refresh_overlay(self, faces: np.ndarray | None = None) -> None:
-        """Project the pair's fitted meshes over the image (silhouette or wireframe), with ``faces``
-        instead of the model's when given."""
-        style = self.overlay_box.currentText()
-        posed = self._pair_vertices()  # None until the model has loaded: camera_matrix imports torch
-        intrinsics = None if style == "off" or posed is None or self.item is None or self.item.image is None \
-            else camera_matrix(self.item.item, self.item.image.shape)
-        if intrinsics is None:
-            self.image_view.set_overlay(None)
-            return
-        faces = self.model.faces if faces is None else faces
-        meshes = [(project_to_image(intrinsics, v), faces, ROLE_COLORS[r]) for v, r in zip(posed, "AB")]
-        self.image_view.set_overlay(rasterize_meshes(self.item.image.shape[:2], meshes, style))
-
-    def _refresh_items(self) -> None:
-        self.items_panel.set_items(self.project.items(), None if self.item is None else self.item.item.id)
+        self.session.step_item(step)
 
     # ------------------------------------------------------------------ view state
+    def _refresh_items(self) -> None:
+        self.items_panel.set_items(self.session.listed_items(), None if self.item is None else self.item.item.id)
+
     def set_level(self, level: str) -> None:
-        self.level = level
-        self._set_state("level", level)
-        self.refresh_annotation()
+        self.settings.set_state("level", level)
+        self.drawing.set_level(level)
+        self._show_mode()
 
     def set_camera_preset(self, name: str) -> None:
-        self._set_state("preset", name)
-        for view in (self.pick_a, self.pick_b, self.scene_view):
+        self.settings.set_state("preset", name)
+        for view in self.drawing.views:
             view.set_camera_preset(name)
 
     def reset_views(self) -> None:
-        for view in (self.pick_a, self.pick_b, self.scene_view):
+        for view in self.drawing.views:
             view.reset_camera()
         self.image_view.fit_image()
 
-    def _link_cameras(self, linked: bool) -> None:
-        if linked:
-            self.pick_a.link_camera(self.pick_b)
-        else:
-            self.pick_a.unlink_cameras()
+    def set_review_mode(self, on: bool) -> None:
+        """Show the review panel, heat map and reprojection errors (or go back to annotating)."""
+        self.reviewing.set_active(on)
+
+    def _review_toggled(self, on: bool) -> None:
+        self.review_panel.setVisible(on)
+        self.fit_panel.setVisible(not on)
+        self.description_panel.setVisible(not on)  # room for the metrics table
+        if self.actions["review_mode"].isChecked() != on:
+            self.actions["review_mode"].setChecked(on)
 
     def select_at(self, side: str, face: int) -> None:
         """Ctrl+click: select the newest correspondence drawn on ``face`` (then picks edit it)."""
-        ann = self.controller.annotation
-        if ann is None or self.painter_a is None:
-            return
-        for index in reversed(range(len(ann.correspondences))):
-            corr = ann.correspondences[index]
-            own_face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
-            if face in self.painter_a.patch(own_face, region):
-                self.controller.select(index)
-                self.corr_panel.set_correspondences(ann.correspondences, self.scheme.names, index)
-                return
+        index = self.drawing.correspondence_at(side, face)
+        if index is not None:
+            self.controller.select(index)
+            self.corr_panel.set_correspondences(self.controller.annotation.correspondences, self._region_names(), index)
 
     def _mode_changed(self, mode: str) -> None:
-        self._set_state("mode", mode)
+        self.settings.set_state("mode", mode)
         self.actions[f"{mode}_mode"].setChecked(True)
         self._show_mode()
 
@@ -687,35 +451,59 @@ class MainWindow(QMainWindow):
         level = self.scheme.levels[self.level]
         self.hover_label.setText(f"{who}: {level.names[int(level.fine_to_coarse[region])]}")
 
-    def _edit_shortcuts(self) -> None:
-        if ShortcutDialog(self.actions, self.settings, self).exec():
-            for name, action in self.actions.items():
-                apply_shortcut(action, name, self.settings)
+    # ------------------------------------------------------------------ dialogs
+    def open_import_dialog(self):
+        """The import dialog (non-modal): ``contactlab import`` in a thread; the item list refreshes after."""
+        from contactlab.app.dialogs.import_dialog import ImportDialog
 
-    # ------------------------------------------------------------------ settings
-    def _state(self, key: str, default):
-        return self.settings.value(f"{self._state_key}/{key}", default)
+        self.import_dialog = ImportDialog(Path(self.project.folder), self)
+        self.import_dialog.finished_import.connect(lambda _stats, _missing: self._imported())
+        self.import_dialog.show()
+        return self.import_dialog
 
-    def _set_state(self, key: str, value) -> None:
-        if value is None:
-            self.settings.remove(f"{self._state_key}/{key}")
+    def _imported(self) -> None:
+        """New items arrived: list them; open the first one if nothing was open."""
+        if self.item is None and self.drawing.painter is not None:
+            self._open_initial_item()
         else:
-            self.settings.setValue(f"{self._state_key}/{key}", value)
-        self.settings.sync()
+            self._refresh_items()
 
+    def open_export_dialog(self):
+        """The export dialog (non-modal); the same files as ``contactlab export``."""
+        from contactlab.app.dialogs.export_dialog import ExportDialog
+
+        self.export_dialog = ExportDialog(Path(self.project.folder), self)
+        self.export_dialog.show()
+        return self.export_dialog
+
+    def show_keys(self):
+        """Help > Keys: every action of the menus with its key."""
+        from contactlab.app.dialogs.shortcuts import KeysDialog
+
+        self.keys_dialog = KeysDialog(self.actions, self)
+        self.keys_dialog.show()
+        return self.keys_dialog
+
+    def _edit_shortcuts(self) -> None:
+        from contactlab.app.dialogs.shortcuts import ShortcutDialog
+
+        if ShortcutDialog(self.settings, self).exec():
+            for name, action in self.actions.items():
+                apply_shortcut(action, SPECS[name], self.settings)
+
+    # ------------------------------------------------------------------ output and closing
     def _restore_geometry(self) -> None:
-        geometry = self.settings.value("window/geometry")
+        geometry = self.settings.geometry()
         if geometry is not None:
             self.restoreGeometry(geometry)
         else:
             self.resize(1600, 950)
 
-    # ------------------------------------------------------------------ output
     def screenshot(self) -> QImage:
         """The whole window, 3D views included (grabbed from their render windows)."""
         image = self.grab().toImage()
         painter = QPainter(image)
-        for view in (self.pick_a, self.pick_b, self.scene_view):
+        for view in self.drawing.views:
             pixels = np.ascontiguousarray(view.plotter.screenshot(return_img=True))
             frame = QImage(pixels.data, pixels.shape[1], pixels.shape[0], pixels.strides[0], QImage.Format.Format_RGB888)
             painter.drawImage(view.plotter.mapTo(self, QPoint(0, 0)), frame.scaled(view.plotter.size()))
@@ -724,18 +512,18 @@ class MainWindow(QMainWindow):
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
         self.description_panel.commit_text()
-        self.settings.setValue("window/geometry", self.saveGeometry())
-        self.settings.sync()
+        self.settings.set_geometry(self.saveGeometry())
         self.cameras.save_all()
         self.close_views()
         super().closeEvent(event)
 
     def close_views(self) -> None:
-        """Stop the loader and fit threads and release the three renderers (idempotent)."""
-        self.fitting.shutdown()
-        self.review.shutdown()
+        """Stop the loader, fit and review threads and release the three renderers (idempotent)."""
+        self.live.shutdown()
+        self.reviewing.generation += 1  # drop what a running metrics job brings
+        self.runner.wait()
         if self._loader_thread.isRunning():
             self._loader_thread.quit()
             self._loader_thread.wait(10_000)
-        for view in (self.pick_a, self.pick_b, self.scene_view):
+        for view in self.drawing.views:
             view.close_plotter()

@@ -64,9 +64,9 @@ def run_open(args: argparse.Namespace) -> int:
 
 def _choose_folder(settings) -> Path | None:
     """The last project opened, else one the user picks."""
-    last = settings.value("recent/project")
-    if last and Path(str(last)).is_dir():
-        return Path(str(last))
+    last = settings.recent_project()
+    if last is not None:
+        return last
     from PySide6.QtWidgets import QFileDialog
 
     chosen = QFileDialog.getExistingDirectory(None, "ContactLab: open or create a project folder")
@@ -75,23 +75,24 @@ def _choose_folder(settings) -> Path | None:
 
 def open_window(folder: Path | None, screenshot: str | None, *, review: bool = False) -> int:
     """Run the window on ``folder`` until it closes (or the screenshot is saved)."""
-    from PySide6.QtCore import QSettings, QTimer
+    from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
+    from contactlab.app.settings import AppSettings
     from contactlab.io.store import Project
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("ContactLab")
     app.setOrganizationName("ContactLab")
-    settings = QSettings("ContactLab", "ContactLab")
+    settings = AppSettings()
     folder = folder if folder is not None else _choose_folder(settings)
     if folder is None:
         return 0
     project = Project.open_or_create(folder)
-    settings.setValue("recent/project", str(Path(folder).resolve()))
+    settings.set_recent_project(folder)
     from contactlab.app.main_window import MainWindow
 
-    window = MainWindow(project, settings, quiet=bool(screenshot), review=review)
+    window = MainWindow(project, settings.qsettings, quiet=bool(screenshot), review=review)
     window.show()
     result = {"code": 0}
     if screenshot:

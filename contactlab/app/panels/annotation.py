@@ -2,7 +2,7 @@
 correspondences, and the pair's description, contact class and comment.
 
 Panels only display and forward: they emit what the user chose and are
-refreshed by the window from the controller's state.
+refreshed by the window from the workbench's state.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.annotate.signature import CONTACT_CLASSES, Correspondence
-from contactlab.app.painting import correspondence_color
+from contactlab.app.drawing import correspondence_color
 from contactlab.io.store import ITEM_STATUSES
 
 TEXT_COMMIT_MS = 400
@@ -47,9 +47,8 @@ class ItemsPanel(QGroupBox):
         return list(self._items)
 
     def set_items(self, items: list, current_id: int | None) -> None:
-        """Show ``items`` (store Items) passing the filter, selecting ``current_id``."""
-        wanted = self.filter.currentText()
-        self._items = [i for i in items if wanted == "all" or i.status == wanted]
+        """Show ``items`` (store Items, already filtered by the session), selecting ``current_id``."""
+        self._items = list(items)
         self.list.blockSignals(True)
         self.list.clear()
         for item in self._items:

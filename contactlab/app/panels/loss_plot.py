@@ -27,12 +27,24 @@ class LossPlot(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.series: dict[str, list[tuple[int, float]]] = {}
+        self.points = 0  # iterations shown (set_curve)
         self.setMinimumHeight(110)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
     def clear(self) -> None:
         self.series = {}
+        self.points = 0
         self.update()
+
+    def set_curve(self, points: list[tuple[int, dict[str, float]]]) -> None:
+        """Show exactly ``points`` (iteration, losses): appends when they extend what is shown."""
+        shown = self.points
+        if len(points) < shown or not points:
+            self.clear()
+            shown = 0
+        for iteration, losses in points[shown:]:
+            self.add(iteration, losses)
+        self.points = len(points)
 
     def add(self, iteration: int, losses: dict[str, float]) -> None:
         for name, value in losses.items():

@@ -1,9 +1,8 @@
 """The import dialog: the formats of ``contactlab import``, a source, an images
 folder, progress, and a summary (items added, images missing).
 
-The import runs the functions ``contactlab import`` runs
-(:func:`~contactlab.io.importer.read_source`, ``copy_images``, then the
-store's ``import_batch``) in a worker thread on its own connection to the
+The import runs what ``contactlab import`` runs
+(:func:`contactlab.workbench.jobs.run_import`) in a worker thread on its own connection to the
 project, so the window keeps responding and the result is the command line's.
 """
 
@@ -17,41 +16,24 @@ from PySide6.QtWidgets import (
     QPushButton, QVBoxLayout, QWidget,
 )
 
-from contactlab.app.project_job import ProjectJob
-from contactlab.errors import ContactLabError
+from contactlab.app.threads import Job
 from contactlab.io.formats import IMPORT_FORMATS
+from contactlab.workbench.jobs import run_import
 
 MAX_LISTED_MISSING = 10
 KEYPOINT_FORMATS = ("openpose", "coco", "flickrci3d", "flickrci3d-classification")  # the ones --images applies to
 
 
-class ImportJob(ProjectJob):
-    """Runs one import; ``progress(label, done, total)`` (total 0: unknown), then ``imported(stats, missing)``
-    or ``failed(message)``."""
+class ImportJob(Job):
+    """Runs one import (:func:`~contactlab.workbench.jobs.run_import`); ``progress(label, done, total)``
+    (total 0: unknown), then ``imported(stats, missing)`` or ``failed(message)``."""
 
     imported = Signal(dict, list)
-    failed = Signal(str)
 
     def __init__(self, project_folder: Path, source: Path, fmt: str, images: Path | None, copy: bool,
                  parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.project_folder, self.source, self.fmt, self.images, self.copy = project_folder, source, fmt, images, copy
-
-    def run(self) -> None:  # noqa: D102
-        from contactlab.io.importer import copy_images, read_source
-        from contactlab.io.store import Project
-
-        try:
-            with Project.open(self.project_folder) as project:
-                self.progress.emit(f"reading {self.source.name}", 0, 0)
-                batch = read_source(project, self.source, self.fmt, self.images)
-                if self.copy:
-                    copy_images(project, batch, self.progress_counter("copying images", len(batch.items)))
-                stats = project.import_batch(batch, self.progress_counter("importing", len(batch.items)))
-        except (ContactLabError, OSError) as exc:
-            self.failed.emit(str(exc))
-            return
-        self.imported.emit(dict(stats), list(batch.missing_images))
+        super().__init__(lambda progress: run_import(project_folder, source, fmt, images, copy, progress), parent)
+        self.done.connect(lambda result: self.imported.emit(*result))
 
 
 def summary_text(source: Path, fmt: str, stats: dict, missing: list[str]) -> str:

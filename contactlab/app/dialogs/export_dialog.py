@@ -16,35 +16,23 @@ from PySide6.QtWidgets import (
     QProgressBar, QPushButton, QVBoxLayout, QWidget,
 )
 
-from contactlab.app.project_job import ProjectJob
-from contactlab.errors import ContactLabError
+from contactlab.app.threads import Job
 from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
+from contactlab.workbench.jobs import run_export
 
 LISTED_FILES = 30
 
 
-class ExportJob(ProjectJob):
-    """Runs one export; ``progress(label, done, total)``, then ``written(paths)`` or ``failed(message)``."""
+class ExportJob(Job):
+    """Runs one export (:func:`~contactlab.workbench.jobs.run_export`); ``progress(label, done, total)``,
+    then ``written(paths)`` or ``failed(message)``."""
 
     written = Signal(list)
-    failed = Signal(str)
 
     def __init__(self, project_folder: Path, out: Path, formats: list[str], mesh_format: str,
                  parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.project_folder, self.out, self.formats, self.mesh_format = project_folder, out, formats, mesh_format
-
-    def run(self) -> None:  # noqa: D102
-        from contactlab.io.export import export_project
-        from contactlab.io.store import Project
-
-        try:
-            with Project.open(self.project_folder) as project:
-                paths = export_project(project, self.out, self.formats, progress=self.progress_counter, mesh_format=self.mesh_format)
-        except (ContactLabError, OSError) as exc:
-            self.failed.emit(str(exc))
-            return
-        self.written.emit([str(p) for p in paths])
+        super().__init__(lambda progress: run_export(project_folder, out, formats, mesh_format, progress), parent)
+        self.done.connect(self.written.emit)
 
 
 def summary_text(out: Path, paths: list[str], formats: list[str]) -> str:

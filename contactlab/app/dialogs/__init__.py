@@ -1,0 +1,1 @@
+"""The window's dialogs: import, export, shortcuts and the keys cheat sheet."""

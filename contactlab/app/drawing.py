@@ -1,0 +1,305 @@
+"""Everything the window draws: face colours, posed bodies, links, persons, overlay.
+
+:class:`Drawing` subscribes to the workbench session (and review mode) and
+redraws the image view, the two pick views and the scene view from their
+state; nothing else in the app draws. Face colours: the base colours come from the region scheme at the displayed level; the
+selected region is lightened, a pending pick is marked white, and each
+correspondence paints its patch (its facet's surroundings, or its whole
+region when it is known at region level only) in its own colour, the same
+on both bodies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from contactlab.annotate.signature import Correspondence
+from contactlab.app.views.image_view import PersonOverlay, rasterize_meshes
+from contactlab.workbench.session import camera_matrix, project_to_image
+
+PATCH_RADIUS_M = 0.04
+PERSON_COLORS = [(255, 120, 60), (70, 170, 255), (120, 220, 90), (230, 90, 220), (240, 210, 60), (90, 230, 220)]
+ROLE_COLORS = {"A": (255, 120, 60), "B": (70, 170, 255)}
+CAMERA_TO_VIEW = np.diag([1.0, -1.0, -1.0])  # OpenCV camera frame (y down) -> view frame (y up)
+NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
+PENDING_COLOR = np.array([255, 255, 255], dtype=np.uint8)
+# Distinct, saturated colours for correspondences 1, 2, 3, ... (cycled).
+PALETTE = np.array([
+    [230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180],
+    [70, 240, 240], [240, 50, 230], [210, 245, 60], [250, 190, 212], [0, 128, 128], [170, 110, 40],
+], dtype=np.uint8)
+
+
+def correspondence_color(index: int) -> tuple[int, int, int]:
+    return tuple(int(c) for c in PALETTE[index % len(PALETTE)])
+
+
+def base_face_colors(scheme, level: str) -> np.ndarray:
+    """(F, 3) uint8: every face in its region's colour at ``level``, muted so marks stand out."""
+    coarse = scheme.levels[level].fine_to_coarse[scheme.face_region]
+    colors = scheme.region_colors(level)[coarse].astype(np.float32)
+    return (colors * 0.45 + 75).astype(np.uint8)
+
+
+def coarse_face_region(scheme, level: str) -> np.ndarray:
+    """(F,) the region of each face at ``level``."""
+    return np.asarray(scheme.levels[level].fine_to_coarse)[scheme.face_region]
+
+
+class BodyPainter:
+    """Colours one body of a pair: base regions, selection, pending pick, correspondences."""
+
+    def __init__(self, scheme, vertices: np.ndarray, faces: np.ndarray) -> None:
+        self.scheme = scheme
+        self.faces = np.asarray(faces)
+        self._centers = np.asarray(vertices)[self.faces].mean(axis=1)
+        self._base: dict[str, np.ndarray] = {}
+        self._patches: dict[tuple[int | None, int], np.ndarray] = {}
+
+    def patch(self, face: int | None, region: int) -> np.ndarray:
+        """Faces marked for one side of a correspondence (cached: picks repaint often)."""
+        key = (face, region)
+        if key not in self._patches:
+            if face is None:
+                faces = np.flatnonzero(self.scheme.face_region == region)
+            else:
+                faces = np.flatnonzero(np.linalg.norm(self._centers - self._centers[face], axis=1) < PATCH_RADIUS_M)
+            self._patches[key] = faces
+        return self._patches[key]
+
+    def base(self, level: str) -> np.ndarray:
+        if level not in self._base:
+            self._base[level] = base_face_colors(self.scheme, level)
+        return self._base[level]
+
+    def colors(self, level: str, side: str, correspondences: tuple[Correspondence, ...],
+               selected_region: int | None = None, pending: tuple[int | None, int] | None = None,
+               selected_correspondence: int | None = None) -> np.ndarray:
+        """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` is at ``level``."""
+        colors = self.base(level).copy()
+        if selected_region is not None and selected_region >= 0:
+            mask = coarse_face_region(self.scheme, level) == selected_region
+            colors[mask] = (colors[mask].astype(np.uint16) + 255) // 2
+        for index, corr in enumerate(correspondences):
+            face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
+            color = PALETTE[index % len(PALETTE)]
+            if selected_correspondence == index:
+                color = np.minimum(color.astype(np.uint16) + 90, 255).astype(np.uint8)
+            colors[self.patch(face, region)] = color
+        if pending is not None:
+            colors[self.patch(*pending)] = PENDING_COLOR
+        return colors
+
+    def anchor(self, face: int | None, region: int, vertices: np.ndarray) -> np.ndarray:
+        """A 3D point for one side of a correspondence on posed ``vertices`` (line ends)."""
+        faces = [face] if face is not None else np.flatnonzero(self.scheme.face_region == region)
+        return np.asarray(vertices)[self.faces[faces]].reshape(-1, 3).mean(axis=0)
+
+
+HEAT_MAX_DEPTH_M = 0.03
+HEAT_BASE = np.array([150, 150, 150], dtype=np.float32)
+HEAT_DEEP = np.array([230, 20, 20], dtype=np.float32)
+HEAT_SHALLOW = np.array([255, 220, 40], dtype=np.float32)
+
+
+def depth_face_colors(faces: np.ndarray, vertex_depth: np.ndarray, max_depth: float = HEAT_MAX_DEPTH_M) -> np.ndarray:
+    """(F, 3) uint8 heat map: grey outside, yellow to red as a face's deepest vertex goes to ``max_depth``."""
+    depth = np.asarray(vertex_depth)[np.asarray(faces)].max(axis=1)
+    t = np.clip(depth / max_depth, 0.0, 1.0)[:, None]
+    colors = HEAT_SHALLOW * (1 - t) + HEAT_DEEP * t
+    return np.where(depth[:, None] > 0, colors, HEAT_BASE).astype(np.uint8)
+
+
+def box_from_keypoints(keypoints: np.ndarray | None):
+    if keypoints is None or not len(keypoints):
+        return None
+    return (*keypoints[:, :2].min(axis=0), *keypoints[:, :2].max(axis=0))
+
+
+class Drawing:
+    """Draws the session into the views; see the module docstring.
+
+    ``level`` is the displayed region level; ``overlay_style`` "silhouette",
+    "wireframe" or "off"; ``scene_color_override`` the review's heat map.
+    """
+
+    def __init__(self, session, image_view, pick_a, pick_b, scene_view, review=None) -> None:
+        self.session, self.review = session, review
+        self.image_view, self.pick_a, self.pick_b, self.scene_view = image_view, pick_a, pick_b, scene_view
+        self.level = "75"
+        self.overlay_style = "silhouette"
+        self.painter: BodyPainter | None = None
+        self.neutral = self.faces = None
+        self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None
+        self._bodies_key: tuple | None = None
+        self._links_key: tuple | None = None
+        editor = session.editor
+        editor.changed.connect(self.draw_annotation)
+        editor.pending_changed.connect(self.draw_marks)
+        session.bodies_changed.connect(self.draw_bodies)
+        session.item_opened.connect(lambda _item: self.image_view.set_image(session.item.image))
+        session.leaving.connect(self._forget_bodies)
+        session.pair_opened.connect(lambda _pair: self.scene_view.reset_camera())
+        session.model_loaded.connect(lambda _model: self._model_loaded())
+        if review is not None:
+            review.shown.connect(lambda _which: self.draw_review())
+            review.active_changed.connect(lambda on: None if on else self.end_review())
+
+    @property
+    def views(self):
+        return (self.pick_a, self.pick_b, self.scene_view)
+
+    # -- set up ------------------------------------------------------------------
+    def set_mesh(self, neutral: np.ndarray, faces: np.ndarray, scheme) -> None:
+        """The pick views and painters on the neutral mesh (before the model may have loaded)."""
+        self.neutral, self.faces = neutral, faces
+        self.painter = BodyPainter(scheme, neutral, faces)
+        for view in (self.pick_a, self.pick_b):
+            view.set_body(neutral, faces, scheme.face_region, self.painter.colors(self.level, "a", ()))
+        self.scene_view.set_bodies([(neutral - NEUTRAL_OFFSET, faces, self.painter.colors(self.level, "a", ())),
+                                    (neutral + NEUTRAL_OFFSET, faces, self.painter.colors(self.level, "b", ()))])
+
+    def set_level(self, level: str) -> None:
+        self.level = level
+        self.draw_annotation()
+
+    def set_overlay_style(self, style: str) -> None:
+        self.overlay_style = style
+        self.draw_overlay()
+
+    def _forget_bodies(self) -> None:
+        """Another pair (or the same again) opens: its bodies are drawn anew."""
+        self._bodies_key = None
+
+    def _model_loaded(self) -> None:
+        """The open pair's stored fit can be posed now."""
+        self._bodies_key = self._links_key = None
+        self.draw_annotation()
+        if self.session.bodies:
+            self.scene_view.reset_camera()
+
+    # -- drawing -------------------------------------------------------------------
+    def roles(self) -> dict[int, str]:
+        ann = self.session.editor.annotation
+        return {ann.person_a: "A", ann.person_b: "B"} if ann else {}
+
+    def draw_annotation(self) -> None:
+        """Redraw what shows the pair's annotation: persons, posed bodies (when the pair or its roles
+        changed), overlay, marks."""
+        ann = self.session.editor.annotation
+        if self.session.item is not None:
+            self.draw_persons()
+        key = (self.session.pair_key, ann.person_a, ann.person_b) if ann else None
+        if key != self._bodies_key:
+            self._bodies_key = key
+            self._draw_scene_bodies()
+            self.draw_overlay()
+        self.draw_marks()
+
+    def draw_persons(self) -> None:
+        roles, overlays = self.roles(), []
+        for k, person in enumerate(self.session.item.persons):
+            role = roles.get(person.idx, "")
+            color = ROLE_COLORS[role] if role else PERSON_COLORS[(k + 2) % len(PERSON_COLORS)]
+            keypoints = None if person.keypoints is None else np.asarray(person.keypoints, dtype=float)
+            box = person.box or box_from_keypoints(keypoints)
+            if box is not None:
+                overlays.append(PersonOverlay(tuple(box), keypoints, person.layout or "coco17", color, role))
+        self.image_view.set_persons(overlays)
+
+    def draw_bodies(self, frame: bool = False) -> None:
+        """The session's shown bodies changed (a fit step, a candidate, a review, the stored fit)."""
+        self._draw_scene_bodies()
+        if frame:
+            self.scene_view.reset_camera()
+        self._links_key = None
+        ann = self.session.editor.annotation
+        self.draw_links(ann.correspondences if ann else ())
+        self.draw_overlay(self.session.overlay_faces)
+
+    def _draw_scene_bodies(self) -> None:
+        if self.painter is None:
+            return
+        posed = self.session.pair_vertices()
+        if posed is None:
+            posed = (self.neutral - NEUTRAL_OFFSET, self.neutral + NEUTRAL_OFFSET)
+        else:
+            posed = tuple(v @ CAMERA_TO_VIEW.T for v in posed)
+        for index, vertices in enumerate(posed):
+            self.scene_view.set_vertices(index, vertices)
+
+    def draw_marks(self) -> None:
+        """Recolour the three 3D views (selection, pending pick, correspondences)."""
+        if self.painter is None:
+            return
+        editor = self.session.editor
+        corrs = editor.annotation.correspondences if editor.annotation else ()
+        coarse = self.session.scheme.levels[self.level].fine_to_coarse
+        colors = {}
+        for side, view in (("a", self.pick_a), ("b", self.pick_b)):
+            pending = editor.pending[side]
+            selected = None if pending is None else int(coarse[pending.region])
+            colors[side] = self.painter.colors(self.level, side, corrs, selected,
+                                               None if pending is None else (pending.face, pending.region),
+                                               editor.selected)
+            view.set_face_colors(colors[side])
+        scene = self.scene_color_override or (colors["a"], colors["b"])
+        self.scene_view.set_face_colors(0, scene[0])
+        self.scene_view.set_face_colors(1, scene[1])
+        self.draw_links(corrs)
+
+    def draw_links(self, corrs) -> None:
+        verts = [self.scene_view.body_vertices(0), self.scene_view.body_vertices(1)]
+        key = (corrs, self._bodies_key)
+        if key == self._links_key:
+            return
+        self._links_key = key
+        if verts[0] is None or not corrs:
+            self.scene_view.set_links(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+            return
+        starts = np.array([self.painter.anchor(c.face_a, c.region_a, verts[0]) for c in corrs])
+        ends = np.array([self.painter.anchor(c.face_b, c.region_b, verts[1]) for c in corrs])
+        colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
+        self.scene_view.set_links(starts, ends, colors)
+
+    def draw_overlay(self, faces: np.ndarray | None = None) -> None:
+        """Project the pair's shown meshes over the image (silhouette or wireframe), with ``faces``
+        instead of the model's when given."""
+        s = self.session
+        posed = s.pair_vertices()  # None until the model has loaded: camera_matrix imports torch
+        intrinsics = None if self.overlay_style == "off" or posed is None or s.item is None or s.item.image is None \
+            else camera_matrix(s.item.item, s.item.image.shape)
+        if intrinsics is None:
+            self.image_view.set_overlay(None)
+            return
+        faces = s.model.faces if faces is None else faces
+        meshes = [(project_to_image(intrinsics, v), faces, ROLE_COLORS[r]) for v, r in zip(posed, "AB")]
+        self.image_view.set_overlay(rasterize_meshes(s.item.image.shape[:2], meshes, self.overlay_style))
+
+    # -- review ----------------------------------------------------------------------
+    def draw_review(self) -> None:
+        """The reviewed fit is shown: frame it, heat map on the scene, reprojection errors on the image."""
+        self.scene_view.reset_camera()  # frame the shown pair (before and after may stand apart)
+        depths, faces = self.review.shown_depths(), self.session.model.faces
+        self.scene_color_override = None if depths is None else (depth_face_colors(faces, depths[0]),
+                                                                 depth_face_colors(faces, depths[1]))
+        self.draw_marks()
+        self.image_view.set_error_lines(self.review.shown_errors())
+
+    def end_review(self) -> None:
+        self.scene_color_override = None
+        self.image_view.set_error_lines(np.zeros((0, 4)))
+        self.draw_marks()
+
+    # -- picking helpers -----------------------------------------------------------------
+    def correspondence_at(self, side: str, face: int) -> int | None:
+        """The newest correspondence whose mark on ``side`` covers ``face`` (Ctrl+click), or None."""
+        ann = self.session.editor.annotation
+        if ann is None or self.painter is None:
+            return None
+        for index in reversed(range(len(ann.correspondences))):
+            corr = ann.correspondences[index]
+            own_face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
+            if face in self.painter.patch(own_face, region):
+                return index
+        return None

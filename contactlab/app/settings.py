@@ -1,0 +1,85 @@
+"""The one owner of saved settings (QSettings): per-project state, window, shortcuts, reviewer.
+
+Everything the app remembers goes through :class:`AppSettings`:
+``projects/<key>/{item,pair,level,mode,preset}`` and ``projects/<key>/camera/<view>``
+(the exact camera of each 3D view) per project folder, ``window/geometry``,
+``shortcuts/<action>``, ``review/reviewer`` and ``recent/project``.
+"""
+
+from __future__ import annotations
+
+import getpass
+import hashlib
+from pathlib import Path
+
+from PySide6.QtCore import QSettings
+
+
+def project_key(folder) -> str:
+    return "projects/" + hashlib.sha1(str(Path(folder).resolve()).encode()).hexdigest()[:16]
+
+
+class AppSettings:
+    """See the module docstring; ``qsettings`` is the QSettings underneath."""
+
+    def __init__(self, qsettings: QSettings | None = None, project_folder=None) -> None:
+        self.qsettings = qsettings if qsettings is not None else QSettings("ContactLab", "ContactLab")
+        self.prefix = project_key(project_folder) if project_folder is not None else None
+
+    # -- per project -------------------------------------------------------------
+    def state(self, key: str, default=None):
+        return self.qsettings.value(f"{self.prefix}/{key}", default)
+
+    def set_state(self, key: str, value) -> None:
+        if value is None:
+            self.qsettings.remove(f"{self.prefix}/{key}")
+        else:
+            self.qsettings.setValue(f"{self.prefix}/{key}", value)
+        self.qsettings.sync()
+
+    def camera(self, view: str) -> list[float] | None:
+        text = self.state(f"camera/{view}")
+        try:
+            return [float(v) for v in str(text).split(",")] if text else None
+        except ValueError:
+            return None
+
+    def set_camera(self, view: str, state) -> None:
+        self.set_state(f"camera/{view}", ",".join(f"{v:.9g}" for v in state))
+
+    # -- application-wide ----------------------------------------------------------
+    def geometry(self):
+        return self.qsettings.value("window/geometry")
+
+    def set_geometry(self, geometry) -> None:
+        self.qsettings.setValue("window/geometry", geometry)
+        self.qsettings.sync()
+
+    def shortcut(self, action: str, default: str) -> str:
+        return str(self.qsettings.value(f"shortcuts/{action}", default))
+
+    def set_shortcut(self, action: str, key: str) -> None:
+        self.qsettings.setValue(f"shortcuts/{action}", key)
+
+    def reset_shortcuts(self) -> None:
+        self.qsettings.remove("shortcuts")
+        self.qsettings.sync()
+
+    def sync(self) -> None:
+        self.qsettings.sync()
+
+    def reviewer(self) -> str:
+        name = self.qsettings.value("review/reviewer", "")
+        if name:
+            return str(name)
+        try:
+            return getpass.getuser()
+        except (KeyError, OSError):
+            return "unknown"
+
+    def recent_project(self) -> Path | None:
+        last = self.qsettings.value("recent/project")
+        return Path(str(last)) if last and Path(str(last)).is_dir() else None
+
+    def set_recent_project(self, folder) -> None:
+        self.qsettings.setValue("recent/project", str(Path(folder).resolve()))

@@ -1,0 +1,250 @@
+"""The open pair's annotation and every edit on it (no Qt).
+
+Picks pair up into correspondences; panel edits (class, description,
+comment), mirror, swap and delete change the pair's immutable
+:class:`~contactlab.annotate.signature.PairAnnotation` through the domain's
+own methods. Every edit is written to the store at once, as one step of the
+pair's :class:`~contactlab.workbench.history.History`, so a killed app loses
+nothing and undo works after a restart. A finished fit (the *candidate*) is
+shown until kept (an undoable step that stores it) or reverted (a step kept
+in memory).
+
+Events: ``changed`` (the annotation), ``pending_changed`` (picks waiting,
+selection), ``mode_changed(mode)``, ``fit_changed`` (candidate or stored fits).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from contactlab.annotate.signature import CONTACT_CLASSES, Correspondence, PairAnnotation
+from contactlab.io.store import HistoryEntry, Project
+from contactlab.workbench.events import Event
+from contactlab.workbench.history import History
+
+SIDES = ("a", "b")
+MODES = ("region", "facet")
+
+
+@dataclasses.dataclass(frozen=True)
+class PickedPoint:
+    """One side of a correspondence being made."""
+
+    region: int
+    face: int | None
+    vertex: int | None
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN and infinities as None and numpy scalars as Python ones (the store refuses NaN)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+class Editor:
+    """See the module docstring.
+
+    Attributes:
+        mode: ``region`` (a pick takes the region) or ``facet`` (face and vertex too).
+        pair_key: the open pair's id (None: no pair).
+        pending: the picks waiting for their other side, per side.
+        selected: index of the selected correspondence, or None.
+        candidate: a finished fit of the open pair waiting to be kept or reverted.
+    """
+
+    def __init__(self, project: Project, history: History | None = None, mirror_scheme=None) -> None:
+        self.project = project
+        self.history = history or History(project)
+        self.mirror_scheme = mirror_scheme
+        self.mode = "facet"
+        self.pair_key: int | None = None
+        self.annotation: PairAnnotation | None = None
+        self.pending: dict[str, PickedPoint | None] = {"a": None, "b": None}
+        self.selected: int | None = None
+        self.candidate = None
+        self._kept: dict[int, object] = {}  # history id of a kept fit -> the candidate it stored
+        self.changed, self.pending_changed, self.mode_changed, self.fit_changed = Event(), Event(), Event(), Event()
+
+    # -- state ---------------------------------------------------------------
+    def open_pair(self, pair_key: int | None) -> None:
+        """Make ``pair_key`` the pair being edited (None: no pair)."""
+        self.pair_key = pair_key
+        self.annotation = None if pair_key is None else self.project.annotation(pair_key)
+        self.pending = {"a": None, "b": None}
+        self.selected = None
+        self.candidate = None
+        self.changed.emit()
+        self.pending_changed.emit()
+
+    def reload(self) -> None:
+        """Read the open pair again (the store changed under it, e.g. an undo)."""
+        if self.pair_key is not None:
+            self.annotation = self.project.annotation(self.pair_key)
+            if self.selected is not None and self.selected >= len(self.annotation.correspondences):
+                self.selected = None
+            self.changed.emit()
+
+    def set_mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}")
+        if mode != self.mode:
+            self.mode = mode
+            self.pending = {"a": None, "b": None}
+            self.mode_changed.emit(mode)
+            self.pending_changed.emit()
+
+    def cancel(self) -> None:
+        """Forget a waiting pick and the selection."""
+        self.pending = {"a": None, "b": None}
+        self.selected = None
+        self.pending_changed.emit()
+
+    def select(self, index: int | None) -> None:
+        self.selected = index
+        self.pending_changed.emit()
+
+    def set_pending(self, a: PickedPoint | None, b: PickedPoint | None) -> None:
+        """Mark both sides as picked (a suggestion shown before it is accepted)."""
+        self.pending = {"a": a, "b": b}
+        self.pending_changed.emit()
+
+    # -- picks ---------------------------------------------------------------
+    def pick(self, side: str, face: int, vertex: int, region: int) -> None:
+        """A click on ``side``'s body: edits the selected correspondence, else pairs up picks."""
+        if self.annotation is None or region < 0:
+            return
+        point = PickedPoint(region, face, vertex) if self.mode == "facet" else PickedPoint(region, None, None)
+        if self.selected is not None:
+            index, self.selected = self.selected, None
+            self._replace_side(index, side, point)
+            self.pending_changed.emit()
+            return
+        self.pending[side] = point
+        if self.pending["a"] is not None and self.pending["b"] is not None:
+            a, b = self.pending["a"], self.pending["b"]
+            self.pending = {"a": None, "b": None}
+            self.add_correspondence(Correspondence(a.region, b.region, a.face, b.face, a.vertex, b.vertex))
+        self.pending_changed.emit()
+
+    def _replace_side(self, index: int, side: str, point: PickedPoint) -> None:
+        old = self.annotation.correspondences[index]
+        fields = {f"region_{side}": point.region, f"face_{side}": point.face, f"vertex_{side}": point.vertex}
+        corrs = list(self.annotation.correspondences)
+        corrs[index] = dataclasses.replace(old, **fields)
+        self._edit(self.annotation.replace(correspondences=tuple(corrs)), f"edit correspondence {index + 1}")
+
+    # -- edits ---------------------------------------------------------------
+    def add_correspondence(self, correspondence: Correspondence) -> None:
+        if self.annotation is not None:
+            self._edit(self.annotation.with_correspondence(correspondence),
+                       f"add correspondence {len(self.annotation.correspondences) + 1}")
+
+    def delete_correspondence(self, index: int | None = None) -> None:
+        index = self.selected if index is None else index
+        if self.annotation is None or index is None or not 0 <= index < len(self.annotation.correspondences):
+            return
+        self.selected = None
+        self._edit(self.annotation.without_correspondence(index), f"delete correspondence {index + 1}")
+
+    def mirror(self) -> None:
+        if self.annotation is not None and self.mirror_scheme is not None:
+            self._edit(self.annotation.mirrored(self.mirror_scheme), "mirror left-right")
+
+    def swap(self) -> None:
+        if self.annotation is not None:
+            self._edit(self.annotation.swapped(), "swap persons A and B")
+
+    def set_contact_class(self, contact_class: int) -> None:
+        if self.annotation is not None and contact_class != self.annotation.contact_class:
+            self._edit(self.annotation.replace(contact_class=contact_class), f"class: {CONTACT_CLASSES[contact_class]}")
+
+    def set_description(self, text: str) -> None:
+        if self.annotation is not None and text != self.annotation.description:
+            self._edit(self.annotation.replace(description=text), "edit description")
+
+    def set_comment(self, text: str) -> None:
+        if self.annotation is not None and text != self.annotation.comment:
+            self._edit(self.annotation.replace(comment=text), "edit comment")
+
+    def _edit(self, after: PairAnnotation, text: str) -> None:
+        self.history.record(self.pair_key, lambda _current: after, text)
+        self.annotation = after
+        if self.selected is not None and self.selected >= len(after.correspondences):
+            self.selected = None
+        self.changed.emit()
+
+    # -- undo / redo -----------------------------------------------------------
+    def undo(self) -> bool:
+        """Undo the open pair's newest step (after a restart too); False when there is none."""
+        return self._step(self.history.undo)
+
+    def redo(self) -> bool:
+        return self._step(self.history.redo)
+
+    def _step(self, action) -> bool:
+        if self.pair_key is None:
+            return False
+        done = action(self.pair_key)
+        if isinstance(done, HistoryEntry):
+            if done.entity == "fit":
+                undone = action == self.history.undo
+                self.candidate = self._kept.get(done.id) if undone else None
+                self.fit_changed.emit()
+            else:
+                self.reload()
+        return done is not None
+
+    # -- fits ----------------------------------------------------------------
+    def offer_fit(self, candidate) -> None:
+        """A finished fit of the open pair: shown until kept or reverted (not an edit)."""
+        if candidate.pair_key == self.pair_key:
+            self.candidate = candidate
+            self.fit_changed.emit()
+
+    def drop_candidate(self) -> None:
+        """Forget the proposal without a step (a newer fit replaces it)."""
+        self.candidate = None
+
+    def keep_fit(self) -> bool:
+        """Store the candidate fit (one undoable step); refuses one made for older correspondences."""
+        c = self.candidate
+        if c is None or self.annotation is None or tuple(c.correspondences) != self.annotation.correspondences:
+            return False
+        fit_id = self.project.add_fit(c.pair_key, c.params_by_person(), json_safe(c.metrics), kind="fit",
+                                      accepted=True)
+        entry = next(e for e in self.project.history(entity="fit", entity_id=fit_id) if e.action == "fit.add")
+        self._kept[entry.id] = c
+        self.candidate = None
+        self.history.changed.emit()
+        self.fit_changed.emit()
+        return True
+
+    def revert_fit(self) -> bool:
+        """Drop the candidate fit (a step undone by offering it again)."""
+        c, pair = self.candidate, self.pair_key
+        if c is None:
+            return False
+
+        def offer() -> None:
+            if self.pair_key == pair:
+                self.candidate = c
+                self.fit_changed.emit()
+
+        def drop() -> None:
+            if self.pair_key == pair:
+                self.candidate = None
+                self.fit_changed.emit()
+
+        drop()
+        self.history.push_session_step(pair, "revert fit", offer, drop)
+        return True

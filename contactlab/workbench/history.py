@@ -1,0 +1,164 @@
+"""Undo and redo of one pair, read from the store's history (so they survive a restart).
+
+The store logs every edit with its state before and after
+(:meth:`~contactlab.io.store.Project.history`) and undoes or redoes one with
+:meth:`~contactlab.io.store.Project.revert` / :meth:`~contactlab.io.store.Project.apply`.
+:class:`History` rebuilds a pair's undo and redo stacks from that log each time
+it is asked, the way :meth:`~contactlab.io.store.Project.undo_stack` does, but
+only over the annotator's own steps: the app's annotation edits (action
+``app: ...``) and the fits it kept (``fit.add`` of an accepted own fit of the
+pair). Imports, command-line fits and reviews are never undone from the window.
+
+A few steps live only in memory (dropping a proposed fit): :meth:`History.push_session_step`
+records one; it can be undone while nothing was stored for the pair since.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+from contactlab.io.store import HistoryEntry, Project
+from contactlab.workbench.events import Event
+
+APP_PREFIX = "app: "
+
+
+@dataclasses.dataclass
+class SessionStep:
+    """A step the store does not see (e.g. dropping a proposed fit)."""
+
+    pair_id: int
+    text: str
+    undo: Callable[[], None]
+    redo: Callable[[], None]
+    mark: int  # the newest history id of the pair when the step was made (or undone)
+    undone: bool = False
+
+
+def step_text(entry: HistoryEntry) -> str:
+    """What an undoable entry did, for menus and the history (``add correspondence 1``, ``keep fit``)."""
+    if entry.entity == "fit":
+        return "keep fit"
+    return entry.action[len(APP_PREFIX):] if entry.action.startswith(APP_PREFIX) else entry.action
+
+
+class History:
+    """Per-pair undo/redo over the store; ``changed`` fires after every step."""
+
+    def __init__(self, project: Project) -> None:
+        self.project = project
+        self.changed = Event()
+        self._fit_pairs: dict[int, int] = {}  # fit id -> pair id, from the fit history seen so far
+        self._fit_entries: list[HistoryEntry] = []
+        self._fits_seen = 0
+        self._session: list[SessionStep] = []
+
+    # -- the log ---------------------------------------------------------------
+    def _fit_history(self, pair_id: int) -> list[HistoryEntry]:
+        """The fit rows of ``pair_id``: every ``fit.*`` row of the fits ever added to it."""
+        for entry in self.project.history(entity="fit", after_id=self._fits_seen):
+            state = entry.after if isinstance(entry.after, dict) and "pair_id" in entry.after else entry.before
+            if isinstance(state, dict) and "pair_id" in state and entry.entity_id is not None:
+                self._fit_pairs[entry.entity_id] = int(state["pair_id"])
+            self._fit_entries.append(entry)
+            self._fits_seen = entry.id
+        return [e for e in self._fit_entries if self._fit_pairs.get(e.entity_id) == pair_id]
+
+    @staticmethod
+    def _undoable(entry: HistoryEntry) -> bool:
+        if entry.entity == "pair":
+            return entry.action.startswith(APP_PREFIX)
+        after = entry.after if isinstance(entry.after, dict) else {}
+        return entry.action == "fit.add" and after.get("kind") == "fit" and bool(after.get("accepted"))
+
+    def stacks(self, pair_id: int) -> tuple[list[HistoryEntry], list[HistoryEntry]]:
+        """(done, undone) of the pair: ``done[-1]`` is the next undo, ``undone[-1]`` the next redo."""
+        entries = sorted(self.project.history(pair_id) + self._fit_history(pair_id), key=lambda e: e.id)
+        by_id = {e.id: e for e in entries}
+        done: list[HistoryEntry] = []
+        undone: list[HistoryEntry] = []
+        for entry in entries:
+            target = by_id.get(entry.ref)
+            if entry.action == "undo" and target in done:
+                done.remove(target)
+                undone.append(target)
+            elif entry.action == "redo" and target in undone:
+                undone.remove(target)
+                done.append(target)
+            elif entry.action not in ("undo", "redo") and self._undoable(entry):
+                done.append(entry)
+                undone.clear()
+        return done, undone
+
+    def _newest_id(self, pair_id: int) -> int:
+        entries = self.project.history(pair_id)[-1:] + self._fit_history(pair_id)[-1:]
+        return max((e.id for e in entries), default=0)
+
+    # -- session steps -----------------------------------------------------------
+    def push_session_step(self, pair_id: int, text: str, undo: Callable[[], None], redo: Callable[[], None]) -> None:
+        """Record a step done in memory only (its ``redo`` has already been done)."""
+        self._session = [s for s in self._session if s.pair_id != pair_id]
+        self._session.append(SessionStep(pair_id, text, undo, redo, self._newest_id(pair_id)))
+        self.changed.emit()
+
+    def _session_step(self, pair_id: int, undone: bool) -> SessionStep | None:
+        step = next((s for s in self._session if s.pair_id == pair_id), None)
+        if step is None or step.undone != undone or step.mark != self._newest_id(pair_id):
+            return None
+        return step
+
+    # -- undo / redo ---------------------------------------------------------------
+    def undo_text(self, pair_id: int | None) -> str | None:
+        if pair_id is None:
+            return None
+        step = self._session_step(pair_id, undone=False)
+        if step is not None:
+            return step.text
+        done, _ = self.stacks(pair_id)
+        return step_text(done[-1]) if done else None
+
+    def redo_text(self, pair_id: int | None) -> str | None:
+        if pair_id is None:
+            return None
+        step = self._session_step(pair_id, undone=True)
+        if step is not None:
+            return step.text
+        _, undone = self.stacks(pair_id)
+        return step_text(undone[-1]) if undone else None
+
+    def undo(self, pair_id: int) -> HistoryEntry | SessionStep | None:
+        """Undo the pair's newest step; returns it (None: nothing to undo)."""
+        step = self._session_step(pair_id, undone=False)
+        if step is not None:
+            step.undo()
+            step.undone = True
+            self.changed.emit()
+            return step
+        done, _ = self.stacks(pair_id)
+        if not done:
+            return None
+        self.project.revert(done[-1])
+        self.changed.emit()
+        return done[-1]
+
+    def redo(self, pair_id: int) -> HistoryEntry | SessionStep | None:
+        """Redo the pair's newest undone step; returns it (None: nothing to redo)."""
+        step = self._session_step(pair_id, undone=True)
+        if step is not None:
+            step.redo()
+            step.undone = False
+            self.changed.emit()
+            return step
+        _, undone = self.stacks(pair_id)
+        if not undone:
+            return None
+        self.project.apply(undone[-1])
+        self.changed.emit()
+        return undone[-1]
+
+    def record(self, pair_id: int, change, text: str) -> HistoryEntry:
+        """Store an annotation edit of the pair (one transaction) as the annotator's step ``text``."""
+        entry = self.project.update_annotation(pair_id, change, APP_PREFIX + text)
+        self.changed.emit()
+        return entry

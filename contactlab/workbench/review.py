@@ -1,0 +1,291 @@
+"""Review mode without Qt: what it shows of one pair, and the reviewer's decisions.
+
+For the fit *after* (the pair's current fit) and *before* (the previous own
+fit, else the fitter's start from the keypoints) :func:`review_fits` gives
+the posed vertices, the metrics of ``contactlab evaluate`` (PCC, residual per
+correspondence, interpenetration, reprojection), each vertex's penetration
+depth into the other body (the heat map) and the projected keypoints next to
+their targets (the reprojection errors drawn on the image).
+
+:class:`Review` is review mode's state: the open pair's views (computed in
+the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
+fit and kept), which of them is shown, and the decisions, stored with the
+reviewer's name, after which the next item to review opens.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+
+import numpy as np
+
+from contactlab.io.store import Project
+from contactlab.workbench.events import Event
+from contactlab.workbench.session import shown_fit
+
+DECISION_LABELS = {"accept": "Accept", "send_back": "Send back", "reject": "Reject"}
+
+@dataclasses.dataclass
+class FitView:
+    """One posed pair to review.
+
+    Attributes:
+        label: where it comes from (``fit 12 (accepted)``, ``reference``, ``start from keypoints``).
+        vertices: (2, V, 3) camera frame, persons A then B.
+        metrics: as ``contactlab evaluate`` writes them.
+        depths: (2, V) metres each vertex lies inside the other body (0 outside).
+        keypoints: per person ``(projected (K, 2), target (K, 3))`` in pixels.
+    """
+
+    label: str
+    vertices: np.ndarray
+    metrics: dict
+    depths: np.ndarray
+    keypoints: list[tuple[np.ndarray, np.ndarray]]
+
+
+def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, np.ndarray]]:
+    import torch
+
+    out = []
+    with torch.no_grad():
+        for p, (target, layout) in enumerate(zip(problem.keypoints, problem.layouts)):
+            joints = model.keypoints(torch.as_tensor(vertices[p:p + 1], dtype=model.dtype), layout)
+            projected = problem.camera.project(joints)[0].cpu().numpy()
+            out.append((projected[:, :2], np.asarray(target)))
+    return out
+
+
+def review_fits(project: Project, model, scheme, proxy, pair_id: int) -> dict[str, FitView]:
+    """``{"after": FitView, "before": FitView}`` of ``pair_id`` (empty when the pair cannot be fitted)."""
+    from contactlab.fit.init import initial_params
+    from contactlab.fit.jobs import job_problem, pair_job
+
+    pair = project.pair(pair_id)
+    job = pair_job(project, project.item(pair.item_id), pair)
+    problem = job_problem(job, model).checked(scheme.num_regions, len(model.faces))
+    after_fit = shown_fit(project, pair_id)
+    own = [f for f in project.fits(pair_id, "fit") if after_fit is None or f.id != after_fit.id]
+    reference = project.reference_fit(pair_id)
+    views = {}
+    if after_fit is not None:
+        views["after"] = _view(model, scheme, proxy, job, problem, after_fit, _label(after_fit),
+                               None if after_fit.kind == "reference" else reference)
+    if own:
+        views["before"] = _view(model, scheme, proxy, job, problem, own[-1], _label(own[-1]), reference)
+    else:
+        start = initial_params(model, list(problem.keypoints), problem.layouts, problem.camera)
+        params = {str(pid): start.select(p).to_dict() for p, pid in enumerate(job.person_ids)}
+        views["before"] = _view(model, scheme, proxy, job, problem, types.SimpleNamespace(params=params),
+                                "start from keypoints", reference)
+    return views
+
+
+def _label(fit) -> str:
+    if fit.kind == "reference":
+        return f"reference bodies (fit {fit.id})"
+    return f"fit {fit.id}{' (accepted)' if fit.accepted else ''}"
+
+
+def _view(model, scheme, proxy, job, problem, fit, label: str, reference) -> FitView:
+    from contactlab.body.posing import posed_vertices, stored_params
+    from contactlab.fit.jobs import evaluate_pair
+    from contactlab.fit.metrics import penetration_depths
+
+    vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=label)).cpu().numpy()
+    metrics = evaluate_pair(model, scheme, proxy, job, fit, reference)
+    return FitView(label, vertices, metrics, penetration_depths(vertices, model.faces, proxy),
+                   _keypoints(model, vertices, problem))
+
+
+def metric_rows(metrics: dict) -> list[tuple[str, str]]:
+    """(name, formatted value) rows of the metrics a reviewer judges a fit by."""
+    rows = []
+    pcc = metrics.get("pcc") or {}
+    for threshold in ("0.05", "0.1", "0.2"):
+        value = pcc.get(threshold, pcc.get(float(threshold)))
+        if value is not None:
+            rows.append((f"PCC@{threshold} m", f"{value:.0f} %"))
+    for k, d in enumerate(metrics.get("region_distances_m") or []):
+        rows.append((f"residual corr. {k + 1}", f"{1000 * d:.0f} mm"))
+    inter = metrics.get("interpenetration") or {}
+    if inter:
+        rows.append(("inside vertices", str(inter.get("inside_vertices", 0))))
+        rows.append(("deepest penetration", f"{1000 * inter.get('deepest_m', 0.0):.0f} mm"))
+    for p, error in zip("AB", metrics.get("reprojection_px") or []):
+        rows.append((f"reprojection {p}", f"{error:.1f} px"))
+    contact = metrics.get("contact") or {}
+    if "f1" in contact:
+        rows.append(("contact F1", f"{contact['f1']:.2f}"))
+    if "pair_pa_mpjpe_mm" in metrics:
+        rows.append(("PA-MPJPE vs reference", f"{metrics['pair_pa_mpjpe_mm']:.0f} mm"))
+    return rows
+
+
+DONE_ITEM_STATUSES = ("reviewed", "rejected", "skipped")
+DECIDED_REVIEWS = ("accepted", "rejected")
+# Review decision -> (pair review status, item status).
+DECISIONS = {"accept": ("accepted", "reviewed"), "send_back": ("needs_changes", "in_progress"),
+             "reject": ("rejected", "rejected")}
+
+
+def needs_review(project: Project, item) -> bool:
+    """An item waits for review when it is not done and one of its pairs has a fit and no final decision."""
+    if item.status in DONE_ITEM_STATUSES:
+        return False
+    return any(p.review_status not in DECIDED_REVIEWS and project.fits(p.id) for p in project.pairs(item.id))
+
+
+def items_to_review(project: Project) -> list:
+    return [item for item in project.items() if needs_review(project, item)]
+
+
+def error_segments(keypoints: list[tuple[np.ndarray, np.ndarray]], min_confidence: float = 0.1) -> np.ndarray:
+    """(N, 4) target x, y then model x, y of every confident keypoint of both persons."""
+    rows = [np.concatenate([target[:, :2], projected], axis=1)[target[:, 2] > min_confidence]
+            for projected, target in keypoints]
+    return np.concatenate(rows) if rows else np.zeros((0, 4))
+
+
+class Review:
+    """Review mode over a :class:`~contactlab.workbench.session.Session`; see the module docstring.
+
+    Events: ``ready()`` (the open pair's views arrived), ``shown(which)`` (after each redraw),
+    ``metrics(before, after)`` (the table's content; None, None while computing),
+    ``source(text)``, ``reviews(list)``, ``active_changed(on)``.
+    """
+
+    def __init__(self, session, runner, reviewer: str = "unknown") -> None:
+        self.session, self.runner, self.reviewer = session, runner, reviewer
+        self.active = False
+        self.views: dict = {}
+        self.which = "after"
+        self.heat = self.errors = True
+        self.generation = 0
+        self._key = None
+        self._cache: dict = {}  # (pair, fits, annotation) -> views, computed once per fit
+        self.ready, self.shown, self.metrics, self.source = Event(), Event(), Event(), Event()
+        self.reviews, self.active_changed = Event(), Event()
+        session.editor.changed.connect(self._changed)
+        session.model_loaded.connect(lambda _model: self.refresh() if self.active else None)
+
+    def set_active(self, on: bool) -> None:
+        self.active = bool(on)
+        self.session.queue = (lambda: items_to_review(self.session.project)) if self.active else None
+        self._key = None
+        self.active_changed.emit(self.active)
+        if self.active:
+            self.refresh()
+        else:
+            self.views = {}
+            self.session.show_stored()
+
+    def _cache_key(self, pair_key: int):
+        project = self.session.project
+        ann = project.annotation(pair_key)
+        return (pair_key, tuple(f.id for f in project.fits(pair_key)), ann.person_a, ann.person_b, ann.correspondences)
+
+    def refresh(self) -> None:
+        """Compute the open pair's before/after views (in the background, unless kept), then draw them."""
+        s, pair_key = self.session, self.session.pair_key
+        self.generation += 1
+        self.views = {}
+        self.metrics.emit(None, None)
+        if not self.active or pair_key is None or s.model is None:
+            return
+        self.reviews.emit(s.project.reviews(pair_key))
+        key = self._cache_key(pair_key)
+        if key in self._cache:
+            self._computed(self.generation, key, self._cache[key])
+            return
+        self.source.emit("computing the metrics...")
+        generation, model, scheme, project = self.generation, s.model, s.scheme, s.project
+
+        def compute():
+            from contactlab.body.proxy import load_proxy
+
+            return review_fits(project, model, scheme, load_proxy(model), pair_key)
+
+        self.runner.run(compute, lambda views: self._computed(generation, key, views),
+                        lambda message: self._failed(generation, message))
+
+    def _computed(self, generation: int, key, views: dict) -> None:
+        self._cache[key] = views
+        if generation != self.generation or not self.active:
+            return
+        self.views = views
+        before, after = views.get("before"), views.get("after")
+        self.metrics.emit(before.metrics if before else None, after.metrics if after else None)
+        self.draw()
+        self.ready.emit()
+
+    def _failed(self, generation: int, message: str) -> None:
+        if generation == self.generation:
+            self.source.emit(f"cannot review this pair: {message}")
+
+    def set_view(self, which: str | None = None, heat: bool | None = None, errors: bool | None = None) -> None:
+        """Show the fit ``which`` ("after" / "before"), with or without heat map and reprojection errors."""
+        self.which = self.which if which is None else which
+        self.heat = self.heat if heat is None else bool(heat)
+        self.errors = self.errors if errors is None else bool(errors)
+        self.draw()
+
+    @property
+    def shown_view(self) -> FitView | None:
+        return self.views.get(self.which) if self.active else None
+
+    def draw(self) -> None:
+        view = self.shown_view
+        if view is None:
+            return
+        self.source.emit(f"{self.which}: {view.label} | reviewer: {self.reviewer}")
+        self.session.show_vertices(view.vertices)
+        self.shown.emit(self.which)
+
+    def shown_depths(self) -> np.ndarray | None:
+        """(2, V) penetration depths of the shown fit when the heat map is on."""
+        view = self.shown_view
+        return view.depths if view is not None and self.heat else None
+
+    def shown_errors(self) -> np.ndarray:
+        view = self.shown_view
+        return error_segments(view.keypoints) if view is not None and self.errors else np.zeros((0, 4))
+
+    def decide(self, decision: str, comment: str = "") -> bool:
+        """Store the decision on the open pair (and its item's status), then open the next item to review."""
+        s = self.session
+        pair_key = s.pair_key
+        if not self.active or pair_key is None or s.item is None:
+            return False
+        if decision == "send_back" and not comment.strip():
+            s.message.emit("Write a comment to send the item back", 5000)
+            return False
+        review_status, item_status = DECISIONS[decision]
+        s.project.review(pair_key, review_status, comment.strip(), reviewer=self.reviewer)
+        s.project.set_item_status(s.item.item.id, item_status)
+        s.message.emit(f"{DECISION_LABELS[decision]}: stored as {review_status} by {self.reviewer}", 5000)
+        self.next_item()
+        return True
+
+    def next_item(self) -> None:
+        """Open the next item that needs review (after the open one, wrapping), or stay."""
+        s = self.session
+        todo = [i.id for i in items_to_review(s.project)]
+        if not todo:
+            s.items_changed.emit()
+            self.refresh()
+            s.message.emit("Nothing left to review", 5000)
+            return
+        here = s.item.item.id if s.item is not None else -1
+        later = [i for i in todo if i > here]
+        self._key = None  # redraw even when the same item opens again
+        s.open_item((later or todo)[0])
+
+    def _changed(self) -> None:
+        s = self.session
+        ann = s.editor.annotation
+        key = (s.pair_key, None if ann is None else (ann.person_a, ann.person_b))
+        if self.active and key != self._key:
+            self._key = key
+            self.refresh()

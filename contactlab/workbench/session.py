@@ -1,0 +1,311 @@
+"""The open project as the annotator walks it (no Qt): item, pair, posed bodies, navigation.
+
+:class:`Session` owns the :class:`~contactlab.workbench.editor.Editor` of the
+open pair and its :class:`~contactlab.workbench.history.History`, the body
+model once it has loaded, the open item (:class:`ItemData`: image, persons,
+pairs), the posed bodies of the open pair's shown fit (the current fit, else
+the reference bodies; :func:`shown_fit`), and what the scene shows instead
+while a fit runs or is reviewed (:meth:`Session.show_vertices`).
+:class:`Suggestions` proposes contacts from the shown bodies.
+
+Events: ``item_opened(item_id)``, ``pair_opened(pair_id)``, ``items_changed()``
+(statuses or the list), ``bodies_changed(frame)`` (what the scene should show),
+``message(text, ms)`` (a status line), ``leaving()`` (before another pair or
+item opens: the window commits typed text).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from contactlab.annotate.signature import PairAnnotation
+from contactlab.io.store import Fit, Item, Pair, Person, Project
+from contactlab.workbench.editor import Editor, PickedPoint
+from contactlab.workbench.events import Event
+from contactlab.workbench.history import History
+
+
+@dataclasses.dataclass
+class ItemData:
+    """One item as shown: its image (H, W, 3 uint8 or None), persons and pairs."""
+
+    item: Item
+    image: np.ndarray | None
+    persons: list[Person]
+    pairs: list[Pair]
+
+    def person(self, idx: int) -> Person | None:
+        return next((p for p in self.persons if p.idx == idx), None)
+
+    def pair_of(self, person_a: int, person_b: int) -> Pair | None:
+        """The stored pair made of these two persons, in either order."""
+        wanted = {person_a, person_b}
+        return next((p for p in self.pairs if {p.annotation.person_a, p.annotation.person_b} == wanted), None)
+
+
+def load_image(path) -> np.ndarray | None:
+    from PIL import Image
+
+    if path is None or not path.is_file():
+        return None
+    with Image.open(path) as image:
+        return np.asarray(image.convert("RGB"))
+
+
+def load_item(project: Project, item_id: int) -> ItemData:
+    item = project.item(item_id)
+    return ItemData(item, load_image(project.image_path(item)), project.persons(item_id), project.pairs(item_id))
+
+
+def shown_fit(project: Project, pair_id: int) -> Fit | None:
+    """The bodies the window shows for a pair: its current fit, else its reference bodies."""
+    return project.current_fit(pair_id) or project.reference_fit(pair_id)
+
+
+def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
+    """Vertices (V, 3) of each person of ``fit``, keyed by person id in the image."""
+    from contactlab.body.posing import posed_fit  # imported late: the window shows before torch has loaded
+
+    return posed_fit(model, fit.params, source=f"fit {fit.id}")
+
+
+def camera_matrix(item: Item, image_shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """The item's 3x3 intrinsics (:func:`contactlab.fit.camera.item_camera`), None when the size is unknown."""
+    from contactlab.errors import ContactLabError
+    from contactlab.fit.camera import item_camera
+
+    size = None if image_shape is None else (image_shape[1], image_shape[0])
+    try:
+        return item_camera(item, size).matrix
+    except ContactLabError:
+        return None
+
+
+def project_to_image(intrinsics: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(V, 2) pixels of camera-frame vertices (OpenCV: x right, y down, z forward)."""
+    depth = np.clip(vertices[:, 2:3], 1e-6, None)
+    return (vertices @ intrinsics.T)[:, :2] / depth
+
+
+class Session:
+    """See the module docstring."""
+
+    def __init__(self, project: Project) -> None:
+        self.project = project
+        self.history = History(project)
+        self.editor = Editor(project, self.history)
+        self.model = None
+        self.scheme = None
+        self.item: ItemData | None = None
+        self.bodies: dict[int, np.ndarray] = {}  # posed shown fit of the open pair, camera frame
+        self.shown: np.ndarray | None = None  # (2, V, 3) drawn instead (a fit running, a candidate, a review)
+        self.overlay_faces: np.ndarray | None = None  # cheaper faces for the image overlay of ``shown``
+        self.item_filter = "all"
+        self.queue = None  # a callable giving the items to walk instead of the list (review mode)
+        self._box_clicks: list[int] = []
+        self.item_opened, self.pair_opened, self.items_changed = Event(), Event(), Event()
+        self.bodies_changed, self.message, self.leaving = Event(), Event(), Event()
+        self.model_loaded = Event()
+
+    # -- model -------------------------------------------------------------------
+    def set_scheme(self, scheme) -> None:
+        self.scheme = scheme
+        self.editor.mirror_scheme = scheme
+
+    def set_model(self, model, scheme=None) -> None:
+        """The body model has loaded: pose the open pair's shown fit."""
+        self.model = model
+        if scheme is not None:
+            self.set_scheme(scheme)
+        self._load_bodies()
+        self.model_loaded.emit(model)
+
+    # -- items and pairs -------------------------------------------------------------
+    @property
+    def pair_key(self) -> int | None:
+        return self.editor.pair_key
+
+    def listed_items(self) -> list[Item]:
+        """The project's items passing the status filter, in order."""
+        return [i for i in self.project.items() if self.item_filter in ("all", i.status)]
+
+    def set_item_filter(self, status: str) -> None:
+        self.item_filter = status
+        self.items_changed.emit()
+
+    def open_item(self, item_id: int, pair_id: int | None = None) -> None:
+        """Show item ``item_id`` and edit ``pair_id`` (default: its first pair)."""
+        self.leaving.emit()
+        self.item = load_item(self.project, item_id)
+        self._box_clicks = []
+        pair_ids = [p.id for p in self.item.pairs]
+        self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None), _left=True)
+        self.items_changed.emit()
+        self.item_opened.emit(item_id)
+
+    def open_pair(self, pair_id: int | None, _left: bool = False) -> None:
+        if not _left:
+            self.leaving.emit()
+        self.shown = self.overlay_faces = None
+        self._load_bodies(pair_id)
+        self.editor.open_pair(pair_id)
+        self.pair_opened.emit(pair_id)
+
+    def refresh_pairs(self) -> None:
+        """Read the open item's pairs again (their roles or statuses changed)."""
+        if self.item is not None:
+            self.item.pairs = self.project.pairs(self.item.item.id)
+
+    def walk_items(self) -> list[Item]:
+        """The items next/previous walks: the review queue in review mode, else the listed items, else all."""
+        return (self.queue() if self.queue is not None else None) or self.listed_items() or self.project.items()
+
+    def step_item(self, step: int) -> None:
+        items = self.walk_items()
+        if not items or self.item is None:
+            return
+        ids = [i.id for i in items]
+        here = ids.index(self.item.item.id) if self.item.item.id in ids else -1
+        self.open_item(ids[(here + step) % len(ids)])
+
+    def step_pair(self, step: int = 1) -> None:
+        if self.item is None or not self.item.pairs:
+            return
+        ids = [p.id for p in self.item.pairs]
+        here = ids.index(self.pair_key) if self.pair_key in ids else -1
+        self.open_pair(ids[(here + step) % len(ids)])
+
+    def submit_and_next(self) -> None:
+        """Mark the item annotated and open the next one."""
+        if self.item is None:
+            return
+        self.leaving.emit()
+        self.project.set_item_status(self.item.item.id, "annotated")
+        self.step_item(1)
+
+    def choose_person(self, index: int) -> None:
+        """Two clicks on persons' boxes make them persons A and B (a new pair if needed)."""
+        if self.item is None:
+            return
+        idx = self.item.persons[index].idx
+        self._box_clicks = (self._box_clicks + [idx])[-2:]
+        if len(self._box_clicks) < 2 or self._box_clicks[0] == self._box_clicks[1]:
+            self.message.emit(f"Person #{idx} chosen as A; click person B's box", 4000)
+            self._box_clicks = [idx]
+            return
+        person_a, person_b = self._box_clicks
+        self._box_clicks = []
+        pair = self.item.pair_of(person_a, person_b)
+        pair_id = pair.id if pair is not None else self.project.add_pair(self.item.item.id,
+                                                                          PairAnnotation(person_a, person_b))
+        self.open_item(self.item.item.id, pair_id)
+
+    # -- bodies ----------------------------------------------------------------------
+    def _load_bodies(self, pair_id: int | None = -1) -> None:
+        pair_id = self.pair_key if pair_id == -1 else pair_id
+        self.bodies = {}
+        if pair_id is None or self.model is None:
+            return
+        fit = shown_fit(self.project, pair_id)
+        if fit is not None:
+            self.bodies = posed_bodies(self.model, fit)
+
+    def pair_vertices(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(A, B) camera-frame vertices the scene shows for the open pair, or None (no fit, no model)."""
+        ann = self.editor.annotation
+        if ann is None:
+            return None
+        if self.shown is not None:
+            return self.shown[0], self.shown[1]
+        if ann.person_a not in self.bodies or ann.person_b not in self.bodies:
+            return None
+        return self.bodies[ann.person_a], self.bodies[ann.person_b]
+
+    def show_vertices(self, vertices: np.ndarray, overlay_faces: np.ndarray | None = None,
+                      frame: bool = False) -> None:
+        """Show the open pair posed by (2, V, 3) ``vertices`` (a fit running or proposed, a reviewed fit);
+        ``frame`` asks the scene to frame them (a fit's first step may start far from the stored bodies)."""
+        if self.editor.annotation is None or self.model is None:
+            return
+        self.shown, self.overlay_faces = vertices, overlay_faces
+        self.bodies_changed.emit(frame)
+
+    def show_stored(self) -> None:
+        """Show the pair's stored shown fit again (after a cancel, keep, revert or undo)."""
+        self.shown = self.overlay_faces = None
+        self._load_bodies()
+        self.bodies_changed.emit(False)
+
+
+class Suggestions:
+    """Contact suggestions for the open pair: propose (G), accept (Y), dismiss (N).
+
+    :meth:`suggest` runs :func:`~contactlab.annotate.suggestions.suggest_contacts`
+    on the bodies the scene shows; the first proposal is marked as both sides'
+    pending picks; accepting adds it as an (undoable) correspondence.
+    ``changed`` fires when the list changes.
+    """
+
+    def __init__(self, session: Session, threshold: float | None = None) -> None:
+        from contactlab.annotate.suggestions import SUGGEST_DISTANCE_M
+
+        self.session = session
+        self.threshold = SUGGEST_DISTANCE_M if threshold is None else threshold
+        self.suggestions: list = []
+        self._pair = None
+        self.changed = Event()
+        session.editor.changed.connect(self._pair_changed)
+
+    @property
+    def current(self):
+        return self.suggestions[0] if self.suggestions else None
+
+    def suggest(self) -> int:
+        """Propose the close region pairs of the shown bodies; returns how many."""
+        from contactlab.annotate.suggestions import suggest_contacts
+
+        s = self.session
+        posed, ann = s.pair_vertices(), s.editor.annotation
+        if posed is None or ann is None or s.scheme is None or s.model is None:
+            s.message.emit("No fitted bodies to suggest contacts from", 5000)
+            return 0
+        self._pair = s.pair_key
+        self.suggestions = suggest_contacts(posed[0], posed[1], s.model.faces, s.scheme.vertex_region,
+                                            s.scheme.face_region, self.threshold, ann.correspondences)
+        self._show()
+        return len(self.suggestions)
+
+    def accept(self) -> None:
+        suggestion = self.current
+        if suggestion is None:
+            return
+        self.suggestions.pop(0)
+        self.session.editor.cancel()
+        self.session.editor.add_correspondence(suggestion.correspondence)
+        self._show()
+
+    def dismiss(self) -> None:
+        if self.current is not None:
+            self.suggestions.pop(0)
+            self._show()
+
+    def _show(self) -> None:
+        s, suggestion = self.session, self.current
+        if suggestion is None:
+            s.editor.cancel()
+            s.message.emit("No (more) contact suggestions", 5000)
+        else:
+            corr = suggestion.correspondence
+            s.editor.set_pending(PickedPoint(corr.region_a, corr.face_a, corr.vertex_a),
+                                 PickedPoint(corr.region_b, corr.face_b, corr.vertex_b))
+            names = s.scheme.names
+            s.message.emit(f"Suggestion ({len(self.suggestions)} left): A {names[corr.region_a]} \u2194 "
+                           f"B {names[corr.region_b]}, {1000 * suggestion.distance:.0f} mm apart - Y accept, N dismiss", 0)
+        self.changed.emit()
+
+    def _pair_changed(self) -> None:
+        if self.suggestions and self.session.pair_key != self._pair:
+            self.suggestions = []
+            self.changed.emit()
