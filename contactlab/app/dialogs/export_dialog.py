@@ -17,7 +17,8 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.app.threads import Job
-from contactlab.io.export import EXPORT_FORMATS, MESH_FORMATS
+from contactlab.io.formats.meshes import MESH_FORMATS
+from contactlab.io.formats.registry import export_formats
 from contactlab.workbench.jobs import run_export
 
 LISTED_FILES = 30
@@ -57,7 +58,7 @@ class ExportDialog(QDialog):
         self.setWindowTitle("Export project")
         self.project_folder = Path(project_folder)
         self.job: ExportJob | None = None
-        self.checks = {name: QCheckBox(name) for name in EXPORT_FORMATS}
+        self.checks = {name: QCheckBox(name) for name in export_formats()}
         grid = QGridLayout()
         for k, box in enumerate(self.checks.values()):
             grid.addWidget(box, k // 3, k % 3)

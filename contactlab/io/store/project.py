@@ -1,0 +1,476 @@
+"""The project store: one folder, one SQLite database (WAL), the images it names.
+
+A project folder holds ``contactlab.db`` and, when images were copied in,
+``images/``. The database keeps items (images), persons (box, keypoints),
+pairs (a :class:`~contactlab.annotate.signature.PairAnnotation` each, with
+its correspondences on the project's body model topology), fits, reviews
+and an append-only history of edits.
+
+Every edit method is one ``BEGIN IMMEDIATE`` transaction that also appends a
+history row holding the entity's state before and after, so that
+
+- a process killed at any moment leaves every completed edit on disk;
+- two processes writing the same project serialise and lose nothing
+  (read-modify-write edits such as :meth:`Project.add_correspondence` read
+  inside the write transaction);
+- an undo stack can be rebuilt after a restart (:meth:`Project.undo_stack`),
+  and :meth:`Project.revert` / :meth:`Project.apply` undo and redo an entry.
+
+Importers build an :class:`ImportBatch` first (validating everything) and
+write it with :meth:`Project.import_batch` in a single transaction: a bad
+file never leaves a half-imported project.
+
+This module is the :class:`Project` class (opening, reading, editing); the
+schema, the connection, the records, the history and the import merge each
+have their own module in this package.
+"""
+
+from __future__ import annotations
+
+import getpass
+import os
+import sqlite3
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from contactlab.annotate.signature import Correspondence, PairAnnotation, topology_size
+from contactlab.errors import ContactLabError
+from contactlab.io.formats.common import paused_gc
+from contactlab.io.store import history
+from contactlab.io.store.batches import merge_item
+from contactlab.io.store.connection import Database, Rows, connect
+from contactlab.io.store.records import (
+    FIT_KINDS, ITEM_STATUSES, REVIEW_STATUSES, Fit, HistoryEntry, ImportBatch, Item, Pair, Person, Review,
+    Snapshot, current_fit, dumps,
+)
+from contactlab.io.store.rows import (
+    ITEM_COLUMNS, PERSON_COLUMNS, fit_record, item_record, person_record, read_pairs,
+)
+from contactlab.io.store.schema import DB_NAME, migrate
+
+
+
+class Project:
+    """An open project. Use :meth:`create` or :meth:`open`; close it (or use ``with``)."""
+
+    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str) -> None:
+        self.folder = folder
+        self.actor = actor
+        self._db = Database(connection)
+        self.body_model = self._meta("body_model")
+
+    # ------------------------------------------------------------ opening
+
+    @classmethod
+    def create(cls, folder: str | os.PathLike, body_model: str = "anny", *, actor: str | None = None) -> "Project":
+        """Make a new project in ``folder`` (created if needed) for ``body_model``."""
+        folder = Path(folder)
+        if (folder / DB_NAME).exists():
+            raise ContactLabError("a project already exists here", file=folder)
+        if topology_size(body_model) is None:
+            raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
+        folder.mkdir(parents=True, exist_ok=True)
+        connection = connect(folder / DB_NAME)
+        migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
+        return cls(folder, connection, actor or _default_actor())
+
+    @classmethod
+    def open(cls, folder: str | os.PathLike, *, actor: str | None = None) -> "Project":
+        """Open an existing project, upgrading an older schema; refuse a newer one."""
+        folder = Path(folder)
+        path = folder / DB_NAME
+        if not path.is_file():
+            raise ContactLabError(f"not a ContactLab project (no {DB_NAME})", file=folder)
+        try:
+            connection = connect(path)
+            migrate(connection, folder)
+        except sqlite3.DatabaseError as exc:
+            raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
+        return cls(folder, connection, actor or _default_actor())
+
+    @classmethod
+    def open_or_create(cls, folder: str | os.PathLike, body_model: str = "anny", **kwargs: Any) -> "Project":
+        folder = Path(folder)
+        if (folder / DB_NAME).exists():
+            return cls.open(folder, **kwargs)
+        return cls.create(folder, body_model, **kwargs)
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> "Project":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    @property
+    def schema_version(self) -> int:
+        return int(self._run("PRAGMA user_version").fetchone()[0])
+
+    @property
+    def db_path(self) -> Path:
+        return self.folder / DB_NAME
+
+    def topology_size(self) -> tuple[int, int]:
+        """(faces, vertices) of the project's body model topology."""
+        return topology_size(self.body_model)  # type: ignore[return-value]
+
+    # ------------------------------------------------------------ transactions
+
+    def _tx(self, write: bool):
+        return self._db.transaction(write)
+
+    def _run(self, sql: str, args: tuple | list = ()) -> Rows:
+        return self._db.run(sql, args)
+
+    def _meta(self, key: str) -> str | None:
+        row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
+
+    def _log(self, cur: sqlite3.Cursor, action: str, entity: str, entity_id: int | None,
+             before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
+        return history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+
+    def _edit(self, action: str, entity: str, entity_id: int | None,
+              change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
+        """Read an entity's state, change it, write it and log it, in one transaction."""
+        reader, writer = history.STATES[entity]
+        with self._tx(write=True) as cur:
+            before = None if entity_id is None else reader(cur, entity_id)
+            after = change(before)
+            entity_id = writer(cur, entity_id, after)
+            return self._log(cur, action, entity, entity_id, *history.trim(before, after), ref=ref)
+
+    # ------------------------------------------------------------ reading
+
+    def items(self, status: str | None = None) -> list[Item]:
+        """All items in import order (or those with ``status``)."""
+        sql = f"SELECT {ITEM_COLUMNS} FROM items"
+        rows = self._run(sql + (" WHERE status = ?" if status else "") + " ORDER BY id",
+                                (status,) if status else ()).fetchall()
+        return [item_record(row) for row in rows]
+
+    def item(self, item_id: int) -> Item:
+        row = self._run(
+            f"SELECT {ITEM_COLUMNS} FROM items WHERE id = ?", (item_id,)
+        ).fetchone()
+        if row is None:
+            raise ContactLabError(f"no item {item_id}", file=self.folder)
+        return item_record(row)
+
+    def item_by_name(self, name: str) -> Item | None:
+        row = self._run(
+            f"SELECT {ITEM_COLUMNS} FROM items WHERE name = ?", (name,)
+        ).fetchone()
+        return None if row is None else item_record(row)
+
+    def image_path(self, item: Item) -> Path | None:
+        """The item's image as an absolute path (None when it has none)."""
+        return None if item.image is None else (self.folder / item.image)
+
+    def relative_path(self, path: str | os.PathLike) -> str:
+        """``path`` relative to the project folder (absolute when on another drive)."""
+        try:
+            return os.path.relpath(os.path.abspath(path), os.path.abspath(self.folder))
+        except ValueError:
+            return os.path.abspath(path)
+
+    def missing_images(self) -> list[Item]:
+        """Items whose image file is not on disk."""
+        return [item for item in self.items() if item.image is None or not self.image_path(item).is_file()]
+
+    def persons(self, item_id: int) -> list[Person]:
+        rows = self._run(
+            f"SELECT {PERSON_COLUMNS} FROM persons WHERE item_id = ? ORDER BY idx",
+            (item_id,),
+        ).fetchall()
+        return [person_record(row) for row in rows]
+
+    def pairs(self, item_id: int | None = None) -> list[Pair]:
+        """The pairs of one item (or of all), in image then file order."""
+        with self._tx(write=False) as cur:
+            return read_pairs(cur, item_id)
+
+    def pair(self, pair_id: int) -> Pair:
+        with self._tx(write=False) as cur:
+            found = read_pairs(cur, None, pair_id=pair_id)
+        if not found:
+            raise ContactLabError(f"no pair {pair_id}", file=self.folder)
+        return found[0]
+
+    def annotation(self, pair_id: int) -> PairAnnotation:
+        return self.pair(pair_id).annotation
+
+    def snapshot(self) -> Snapshot:
+        """Everything but history and references, read in one transaction."""
+        with paused_gc(), self._tx(write=False) as cur:
+            items = [item_record(r) for r in cur.execute(
+                f"SELECT {ITEM_COLUMNS} FROM items ORDER BY id")]
+            persons: dict[int, list[Person]] = {}
+            for row in cur.execute(
+                f"SELECT {PERSON_COLUMNS} FROM persons ORDER BY item_id, idx"
+            ):
+                persons.setdefault(row[1], []).append(person_record(row))
+            pairs: dict[int, list[Pair]] = {}
+            for pair in read_pairs(cur, None):
+                pairs.setdefault(pair.item_id, []).append(pair)
+            fits: dict[int, list[Fit]] = {}
+            for row in cur.execute("SELECT * FROM fits WHERE kind = 'fit' ORDER BY id"):
+                fit = fit_record(row)
+                fits.setdefault(fit.pair_id, []).append(fit)
+        return Snapshot(self.body_model, self.folder, items, persons, pairs, fits)
+
+    def fits(self, pair_id: int, kind: str | None = None) -> list[Fit]:
+        """The pair's fits, oldest first; ``kind`` "fit" or "reference" filters."""
+        sql = "SELECT * FROM fits WHERE pair_id = ?" + (" AND kind = ?" if kind else "") + " ORDER BY id"
+        rows = self._run(sql, (pair_id, kind) if kind else (pair_id,)).fetchall()
+        return [fit_record(row) for row in rows]
+
+    def current_fit(self, pair_id: int) -> Fit | None:
+        """The pair's current fit (:func:`current_fit`), or None before its first fit."""
+        return current_fit(self.fits(pair_id, "fit"))
+
+    def reference_fit(self, pair_id: int) -> Fit | None:
+        """The pair's newest reference bodies (synthetic ground truth, imported bodies), if any."""
+        references = self.fits(pair_id, "reference")
+        return references[-1] if references else None
+
+    def all_fits(self, kind: str = "fit") -> list[Fit]:
+        rows = self._run("SELECT * FROM fits WHERE kind = ? ORDER BY id", (kind,)).fetchall()
+        return [fit_record(row) for row in rows]
+
+    def reviews(self, pair_id: int) -> list[Review]:
+        rows = self._run(
+            "SELECT id, pair_id, status, comment, reviewer, time FROM reviews WHERE pair_id = ? ORDER BY id", (pair_id,)
+        ).fetchall()
+        return [Review(*row) for row in rows]
+
+    def counts(self) -> dict[str, Any]:
+        """Counts for ``contactlab status``: items by status, pairs by review status, totals."""
+        return {
+            "items": self._run("SELECT COUNT(*) FROM items").fetchone()[0],
+            "persons": self._run("SELECT COUNT(*) FROM persons").fetchone()[0],
+            "pairs": self._run("SELECT COUNT(*) FROM pairs").fetchone()[0],
+            "correspondences": self._run("SELECT COUNT(*) FROM correspondences").fetchone()[0],
+            "fits": self._run("SELECT COUNT(*) FROM fits WHERE kind = 'fit'").fetchone()[0],
+            "items_by_status": dict(self._run("SELECT status, COUNT(*) FROM items GROUP BY status ORDER BY status")),
+            "pairs_by_review": dict(
+                self._run("SELECT review_status, COUNT(*) FROM pairs GROUP BY review_status ORDER BY review_status")
+            ),
+            "pairs_by_class": dict(
+                self._run("SELECT contact_class, COUNT(*) FROM pairs GROUP BY contact_class ORDER BY contact_class")
+            ),
+        }
+
+    def history(self, pair_id: int | None = None, *, entity: str | None = None,
+                entity_id: int | None = None, after_id: int = 0) -> list[HistoryEntry]:
+        """History rows, oldest first: of one pair, of an entity, or all after ``after_id``."""
+        if pair_id is not None:
+            entity, entity_id = "pair", pair_id
+        sql, args = f"SELECT {history.HISTORY_COLUMNS} FROM history WHERE id > ?", [after_id]
+        if entity is not None:
+            sql, args = sql + " AND entity = ?", args + [entity]
+        if entity_id is not None:
+            sql, args = sql + " AND entity_id = ?", args + [entity_id]
+        rows = self._run(sql + " ORDER BY id", args).fetchall()
+        return [history.history_entry(row) for row in rows]
+
+    def undo_stack(self, pair_id: int) -> tuple[list[HistoryEntry], list[HistoryEntry]]:
+        """(done, undone) edits of a pair, rebuilt from history: what undo and redo would act on.
+
+        ``done[-1]`` is the next edit to :meth:`revert`, ``undone[-1]`` the next to :meth:`apply`.
+        """
+        return history.undo_stack(self.history(pair_id))
+
+    # ------------------------------------------------------------ undo / redo
+
+    def revert(self, entry: HistoryEntry, *, force: bool = False) -> HistoryEntry:
+        """Undo ``entry``: put its entity back to ``entry.before`` (one transaction, logged).
+
+        Refuses when the entity changed since (another edit or another process),
+        unless ``force``.
+        """
+        return self._restore(entry, entry.after, entry.before, "undo", force)
+
+    def apply(self, entry: HistoryEntry, *, force: bool = False) -> HistoryEntry:
+        """Redo ``entry``: put its entity to ``entry.after`` (one transaction, logged)."""
+        return self._restore(entry, entry.before, entry.after, "redo", force)
+
+    def _restore(self, entry: HistoryEntry, expected: Any, target: Any, action: str, force: bool) -> HistoryEntry:
+        change = history.restoring(entry, expected, target, force)
+        return self._edit(action, entry.entity, entry.entity_id, change, ref=entry.id)
+
+    # ------------------------------------------------------------ edits
+
+    def add_item(self, name: str, image: str | None = None, width: int | None = None,
+                 height: int | None = None, status: str = "todo", extra: dict | None = None) -> int:
+        """Add one image; returns its item id."""
+        _check_status(status, ITEM_STATUSES, "status")
+        state = {"name": name, "image": image, "width": width, "height": height, "status": status,
+                 "extra": extra or {}}
+        return self._edit("item.add", "item", None, lambda _: state).entity_id
+
+    def set_item_status(self, item_id: int, status: str) -> HistoryEntry:
+        _check_status(status, ITEM_STATUSES, "status")
+        return self._edit("item.status", "item", item_id, lambda s: _require(s, "item", item_id) | {"status": status})
+
+    def add_person(self, item_id: int, box: list[float] | None = None, keypoints: list | None = None,
+                   layout: str | None = None, source: str | None = None, idx: int | None = None) -> Person:
+        """Add a person to an image (``idx`` defaults to the next free id)."""
+        with self._tx(write=True) as cur:
+            if idx is None:
+                idx = cur.execute("SELECT COALESCE(MAX(idx) + 1, 0) FROM persons WHERE item_id = ?",
+                                  (item_id,)).fetchone()[0]
+            state = {"item_id": item_id, "idx": idx, "box": box, "keypoints": keypoints, "layout": layout,
+                     "source": source, "extra": {}}
+            person_id = self._edit("person.add", "person", None, lambda _: state).entity_id
+            return person_record(cur.execute(f"SELECT {PERSON_COLUMNS} FROM persons WHERE id = ?", (person_id,)).fetchone())
+
+    def update_person(self, person_id: int, **changes: Any) -> HistoryEntry:
+        """Change a person's ``box``, ``keypoints``, ``layout`` or ``source``."""
+        unknown = set(changes) - {"box", "keypoints", "layout", "source"}
+        if unknown:
+            raise ContactLabError(f"cannot change {sorted(unknown)} of a person")
+        return self._edit("person.update", "person", person_id,
+                          lambda s: _require(s, "person", person_id) | changes)
+
+    def add_pair(self, item_id: int, annotation: PairAnnotation, extra: dict | None = None) -> int:
+        """Add a pair of persons of ``item_id``; returns the pair id."""
+        self._check_annotation(annotation)
+        with self._tx(write=True) as cur:
+            ord_ = cur.execute("SELECT COALESCE(MAX(ord) + 1, 0) FROM pairs WHERE item_id = ?", (item_id,)).fetchone()[0]
+            state = {"item_id": item_id, "ord": ord_, "review_status": "unreviewed",
+                     "annotation": annotation.to_dict(), "extra": extra or {}}
+            return self._edit("pair.add", "pair", None, lambda _: state).entity_id
+
+    def delete_pair(self, pair_id: int) -> HistoryEntry:
+        def delete(state: Any) -> None:
+            _require(state, "pair", pair_id)
+
+        return self._edit("pair.delete", "pair", pair_id, delete)
+
+    def update_annotation(self, pair_id: int, change: Callable[[PairAnnotation], PairAnnotation],
+                          action: str = "pair.update") -> HistoryEntry:
+        """Read the pair's annotation, apply ``change`` and store it, in one transaction.
+
+        Reading inside the write transaction makes concurrent edits of one pair
+        from two processes compose instead of overwriting each other.
+        """
+
+        def edit(state: Any) -> dict:
+            state = _require(state, "pair", pair_id)
+            new = change(PairAnnotation.from_dict(state["annotation"]))
+            self._check_annotation(new)
+            return state | {"annotation": new.to_dict()}
+
+        return self._edit(action, "pair", pair_id, edit)
+
+    def save_annotation(self, pair_id: int, annotation: PairAnnotation) -> HistoryEntry:
+        """Replace the pair's whole annotation."""
+        return self.update_annotation(pair_id, lambda _: annotation, "pair.save")
+
+    def add_correspondence(self, pair_id: int, correspondence: Correspondence) -> HistoryEntry:
+        return self.update_annotation(pair_id, lambda a: a.with_correspondence(correspondence),
+                                      "pair.add_correspondence")
+
+    def remove_correspondence(self, pair_id: int, index: int) -> HistoryEntry:
+        return self.update_annotation(pair_id, lambda a: a.without_correspondence(index),
+                                      "pair.remove_correspondence")
+
+    def set_contact_class(self, pair_id: int, contact_class: int) -> HistoryEntry:
+        return self.update_annotation(pair_id, lambda a: a.replace(contact_class=contact_class),
+                                      "pair.contact_class")
+
+    def set_description(self, pair_id: int, description: str) -> HistoryEntry:
+        return self.update_annotation(pair_id, lambda a: a.replace(description=description), "pair.description")
+
+    def set_comment(self, pair_id: int, comment: str) -> HistoryEntry:
+        return self.update_annotation(pair_id, lambda a: a.replace(comment=comment), "pair.comment")
+
+    def review(self, pair_id: int, status: str, comment: str = "", reviewer: str | None = None) -> HistoryEntry:
+        """Set the pair's review status and keep the review (status, comment, reviewer)."""
+        _check_status(status, REVIEW_STATUSES, "review_status")
+        reviewer = reviewer or self.actor
+        with self._tx(write=True) as cur:
+            entry = self._edit("pair.review", "pair", pair_id,
+                               lambda s: _require(s, "pair", pair_id) | {"review_status": status})
+            cur.execute("INSERT INTO reviews (pair_id, status, comment, reviewer, time) VALUES (?,?,?,?,?)",
+                        (pair_id, status, comment, reviewer, time.time()))
+            return entry
+
+    def add_fit(self, pair_id: int, params: dict[int, Any], metrics: dict | None = None, *,
+                kind: str = "fit", accepted: bool = False, body_model: str | None = None) -> int:
+        """Store fitted bodies of a pair: ``params`` maps person id to ``BodyParams`` (or its dict)."""
+        _check_status(kind, FIT_KINDS, "kind")
+        dicts = {str(k): (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in params.items()}
+        _check_params(dicts)
+        state = {"pair_id": pair_id, "kind": kind, "body_model": body_model or self.body_model,
+                 "params": dicts, "metrics": metrics or {}, "accepted": bool(accepted)}
+        dumps(state["metrics"])  # refuses NaN before the transaction
+        return self._edit("fit.add", "fit", None, lambda _: state).entity_id
+
+    def set_fit_accepted(self, fit_id: int, accepted: bool = True) -> HistoryEntry:
+        return self._edit("fit.accept", "fit", fit_id,
+                          lambda s: _require(s, "fit", fit_id) | {"accepted": bool(accepted)})
+
+    def _check_annotation(self, annotation: PairAnnotation) -> None:
+        faces, vertices = self.topology_size()
+        annotation.validate_topology(faces, vertices)
+
+    # ------------------------------------------------------------ import
+
+    def import_batch(self, batch: ImportBatch, progress: Callable[[int], None] | None = None) -> dict[str, int]:
+        """Write a validated import in one transaction (all or nothing), with one history row."""
+        faces, vertices = self.topology_size()
+        for item in batch.items:
+            for pair in item.pairs:
+                try:
+                    pair.annotation.validate_topology(faces, vertices)
+                except ContactLabError as exc:
+                    raise ContactLabError(exc.message, file=batch.source, entry=f"{item.name} pair {pair.ord}",
+                                          field=exc.field) from None
+        for item in batch.items:
+            if item.image is not None and os.path.isabs(item.image):
+                item.image = self.relative_path(item.image)
+        stats = {"items": 0, "persons": 0, "pairs": 0}
+        with paused_gc(), self._tx(write=True) as cur:
+            for item in batch.items:
+                merge_item(cur, item, stats)
+                if progress:
+                    progress(1)
+            self._log(cur, "import", "project", None, None,
+                      {"source": batch.source, "format": batch.format, **stats,
+                       "missing_images": len(batch.missing_images)})
+        return stats
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def _default_actor() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):
+        return "unknown"
+
+
+
+def _check_status(value: str, allowed: tuple[str, ...], field: str) -> None:
+    if value not in allowed:
+        raise ContactLabError(f"{value!r} is not one of {', '.join(allowed)}", field=field)
+
+
+def _check_params(params: dict[str, dict]) -> None:
+    from contactlab.body.params import BodyParams
+
+    for person, data in params.items():
+        BodyParams.from_dict(data, source=f"person {person}")
+
+
+def _require(state: Any, entity: str, entity_id: int) -> Any:
+    if state is None:
+        raise ContactLabError(f"no {entity} {entity_id}")
+    return state
+
