@@ -1,0 +1,276 @@
+"""The workbench without Qt or VTK: navigation, edits with undo that survives a
+restart, the live fit with the real body model, suggestions and review decisions.
+
+Everything here drives :mod:`contactlab.workbench` the way the window does,
+through its methods and events, with no window at all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from contactlab.annotate.signature import Correspondence
+from contactlab.io.store import Project
+from contactlab.workbench.session import Session
+from tests.app_fixtures import build_project
+
+CORR = Correspondence(10, 20, None, None, None, None)
+
+
+@pytest.fixture
+def project(tmp_path, anny):
+    project = build_project(tmp_path / "project", anny, num_items=3)
+    yield project
+    project.close()
+
+
+def test_the_workbench_imports_no_qt_and_no_vtk():
+    code = ("import sys; import contactlab.workbench.session, contactlab.workbench.live, contactlab.workbench.review, "
+            "contactlab.workbench.jobs; print(sorted(m for m in ('PySide6', 'vtk', 'vtkmodules', 'pyvista', 'torch') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_navigation_items_pairs_filter_and_submit(project):
+    session = Session(project)
+    opened, pairs = [], []
+    session.item_opened.connect(opened.append)
+    session.pair_opened.connect(pairs.append)
+    first, second, third = [i.id for i in project.items()]
+    session.open_item(first)
+    assert session.item.item.id == first and session.pair_key == project.pairs(first)[0].id
+    session.step_item(1)
+    session.step_item(1)
+    assert opened == [first, second, third]
+    session.step_item(1)  # wraps
+    assert session.item.item.id == first
+    session.step_item(-1)
+    assert session.item.item.id == third
+    session.submit_and_next()
+    assert project.item(third).status == "annotated" and session.item.item.id == first
+    session.set_item_filter("annotated")
+    assert [i.id for i in session.listed_items()] == [third]
+    session.set_item_filter("all")
+    # two clicks on persons' boxes make a new pair, which opens
+    session.choose_person(2)
+    session.choose_person(0)
+    new_pair = session.pair_key
+    assert len(project.pairs(first)) == 2 and (session.editor.annotation.person_a, session.editor.annotation.person_b) == (2, 0)
+    session.step_pair(1)
+    assert session.pair_key != new_pair
+    session.step_pair(-1)
+    assert session.pair_key == new_pair and pairs[-1] == new_pair
+
+
+def test_edits_and_undo_survive_a_restart(project):
+    folder = project.folder
+    session = Session(project)
+    session.open_item(project.items()[0].id)
+    editor, pair = session.editor, session.pair_key
+    changes = []
+    editor.changed.connect(lambda: changes.append(editor.annotation))
+    editor.pick("a", 5, 7, CORR.region_a)  # facet mode: face 5, vertex 7
+    editor.pick("b", 6, 8, CORR.region_b)
+    editor.set_contact_class(1)
+    editor.swap()
+    stored = project.annotation(pair)
+    assert (stored.person_a, stored.person_b, stored.contact_class) == (1, 0, 1)
+    assert stored.correspondences[0].region_a == CORR.region_b  # swapped sides
+    assert changes[-1] == stored
+    assert session.history.undo_text(pair) == "swap persons A and B"
+    assert [e.action for e in project.history(pair)][-3:] == [
+        "app: add correspondence 1", "app: class: uncertain", "app: swap persons A and B"]  # no "redo" labels
+    project.close()
+
+    reopened = Project.open(folder)
+    try:
+        again = Session(reopened)
+        again.open_item(reopened.pair(pair).item_id, pair)
+        assert again.history.undo_text(pair) == "swap persons A and B"
+        assert again.editor.undo()
+        assert (again.editor.annotation.person_a, again.editor.annotation.contact_class) == (0, 1)
+        assert again.editor.undo()
+        assert reopened.annotation(pair).contact_class == 2
+        assert again.history.redo_text(pair) == "class: uncertain"
+        assert again.editor.redo()
+        assert reopened.annotation(pair).contact_class == 1
+        again.editor.set_description("A touches B")  # a new edit clears what could be redone
+        assert again.history.redo_text(pair) is None
+        assert again.editor.undo() and reopened.annotation(pair).description == ""
+        assert again.editor.undo() and reopened.annotation(pair).contact_class == 2
+        assert again.editor.undo() and reopened.annotation(pair).correspondences == ()
+        assert not again.editor.undo()  # the import's pair creation is never undone from the app
+        assert len(reopened.pairs()) == 3
+    finally:
+        reopened.close()
+
+
+def test_undo_is_per_pair(project):
+    session = Session(project)
+    first, second = project.items()[0].id, project.items()[1].id
+    session.open_item(first)
+    session.editor.set_contact_class(0)
+    session.open_item(second)
+    assert session.history.undo_text(session.pair_key) is None
+    assert not session.editor.undo()
+    assert project.annotation(project.pairs(first)[0].id).contact_class == 0
+
+
+def short_config(stage1: int = 12, stage2: int = 6):
+    from contactlab.fit.config import FitConfig
+
+    config = FitConfig()
+    first, second = config.stages
+    config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
+                     dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
+    return config
+
+
+@pytest.fixture(scope="module")
+def scene(anny):
+    from contactlab.synth.scene import generate_scene
+
+    return generate_scene(anny, "handshake", 1)
+
+
+@pytest.fixture
+def scene_project(tmp_path, scene):
+    from contactlab.synth.project import write_scene
+
+    project = Project.create(tmp_path / "scene")
+    write_scene(project, scene)
+    yield project
+    project.close()
+
+
+def test_live_fit_keep_undo_redo_and_revert(scene_project, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.live import LiveFitting
+
+    session = Session(scene_project)
+    fitting = LiveFitting(session, config=short_config())
+    statuses, shown = [], []
+    fitting.status.connect(statuses.append)
+    session.bodies_changed.connect(lambda _frame: shown.append(session.pair_vertices()))
+    session.open_item(scene_project.items()[0].id)
+    pair = session.pair_key
+    assert not fitting.refit()  # the model has not loaded: the fit waits for it
+    assert "starts when it has loaded" in statuses[-1]
+    session.set_model(anny, load_region_scheme("anny"))
+    assert fitting.running  # started once loaded
+    finished = []
+    fitting.finished.connect(finished.append)
+    assert fitting.live_fit.wait(lambda: bool(finished))
+    candidate = finished[0]
+    assert candidate.iterations == 18 and session.editor.candidate is candidate
+    assert fitting.updates >= 1 and fitting.curves[pair]
+    np.testing.assert_allclose(session.pair_vertices()[0], candidate.vertices[0])
+    assert "Keep or Revert" in fitting.text
+    assert fitting.keep()
+    (fit,) = scene_project.fits(pair, "fit")
+    assert fit.accepted and session.editor.candidate is None and "stored fit" in fitting.text
+    assert session.editor.undo()  # the kept fit goes; the proposal is back
+    assert scene_project.fits(pair, "fit") == [] and session.editor.candidate is candidate
+    assert "Keep or Revert" in fitting.text
+    assert session.editor.redo()
+    assert [f.id for f in scene_project.fits(pair, "fit")] == [fit.id] and session.editor.candidate is None
+    assert "stored fit" in fitting.text
+    assert session.editor.undo() and session.editor.revert_fit()
+    assert session.editor.candidate is None and scene_project.fits(pair, "fit") == []
+    assert session.editor.undo() and session.editor.candidate is candidate  # revert undone
+    fitting.shutdown()
+
+
+def test_live_restarts_on_edits_and_drops_stale_results(scene_project, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.live import LiveFitting
+
+    session = Session(scene_project)
+    session.set_model(anny, load_region_scheme("anny"))
+    fitting = LiveFitting(session, config=short_config(40, 10))
+    fitting.model_ready(anny)
+    session.open_item(scene_project.items()[0].id)
+    fitting.set_live(True)
+    editor = session.editor
+    editor.delete_correspondence(0)  # an edit while Live is on starts a fit
+    first = fitting.live_fit.generation
+    assert fitting.running
+    editor.delete_correspondence(0)  # an edit during the fit restarts it
+    assert fitting.live_fit.generation == first + 1
+    finished = []
+    fitting.finished.connect(finished.append)
+    assert fitting.live_fit.wait(lambda: bool(finished))
+    assert finished[0].generation == first + 1 and finished[0].correspondences == editor.annotation.correspondences
+    dropped = fitting.live_fit.dropped
+    fitting.live_fit.worker.post_outcome("finished", first, finished[0])  # a late result of the older fit
+    fitting.poll()
+    assert fitting.live_fit.dropped == dropped + 1 and len(finished) == 1
+    fitting.shutdown()
+
+
+def test_suggestions_accept_and_dismiss(scene_project, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.session import Suggestions
+
+    session = Session(scene_project)
+    session.set_model(anny, load_region_scheme("anny"))
+    suggestions = Suggestions(session)
+    session.open_item(scene_project.items()[0].id)
+    editor = session.editor
+    while editor.annotation.correspondences:
+        editor.delete_correspondence(0)
+    count = suggestions.suggest()
+    assert count >= 2 and editor.pending["a"] is not None
+    first, second = suggestions.suggestions[:2]
+    suggestions.dismiss()
+    suggestions.accept()
+    assert scene_project.annotation(session.pair_key).correspondences == (second.correspondence,)
+    assert first.correspondence not in editor.annotation.correspondences
+    assert editor.undo() and editor.annotation.correspondences == ()
+
+
+def test_review_decisions_and_views_kept_per_fit(scene_project, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.jobs import InlineRunner
+    from contactlab.workbench.review import Review
+
+    session = Session(scene_project)
+    session.set_model(anny, load_region_scheme("anny"))
+    computed = []
+
+    class CountingRunner(InlineRunner):
+        def run(self, work, done, failed):
+            computed.append(1)
+            super().run(work, done, failed)
+
+    review = Review(session, CountingRunner(), reviewer="alice")
+    ready, messages = [], []
+    review.ready.connect(lambda: ready.append(session.pair_key))
+    session.message.connect(lambda text, _ms: messages.append(text))
+    review.set_active(True)
+    session.open_item(scene_project.items()[0].id)
+    pair, item = session.pair_key, session.item.item.id
+    assert set(review.views) == {"before", "after"} and ready == [pair]
+    assert review.views["before"].label == "start from keypoints"
+    np.testing.assert_allclose(session.pair_vertices()[0], review.views["after"].vertices[0])
+    review.set_view(which="before")
+    np.testing.assert_allclose(session.pair_vertices()[0], review.views["before"].vertices[0])
+    assert review.shown_depths() is not None and len(review.shown_errors()) > 20
+    assert not review.decide("send_back", "")  # a comment is needed
+    assert scene_project.reviews(pair) == []
+    assert review.decide("send_back", "left hand floats")
+    (stored,) = scene_project.reviews(pair)
+    assert (stored.status, stored.comment, stored.reviewer) == ("needs_changes", "left hand floats", "alice")
+    assert scene_project.item(item).status == "in_progress"
+    assert len(computed) == 1  # the same item opened again: its views were kept, not computed anew
+    assert review.decide("accept")
+    assert scene_project.item(item).status == "reviewed"
+    assert messages[-1] == "Nothing left to review"
+    review.set_active(False)
+    assert session.shown is None
