@@ -274,3 +274,81 @@ def test_review_decisions_and_views_kept_per_fit(scene_project, anny):
     assert messages[-1] == "Nothing left to review"
     review.set_active(False)
     assert session.shown is None
+
+
+def three_pair_project(folder, anny):
+    """One image of three persons with three fitted pairs, and a second item with one fitted pair."""
+    from contactlab.annotate.signature import PairAnnotation
+
+    project = build_project(folder, anny, num_items=2)
+    first, second = [i.id for i in project.items()]
+    project.add_pair(first, PairAnnotation(0, 2))
+    project.add_pair(first, PairAnnotation(1, 2))
+    for pair in project.pairs():
+        params = project.reference_fit(project.pairs(pair.item_id)[0].id).params
+        project.add_fit(pair.id, params, {"note": "own fit"}, kind="fit")
+    return project, first, second
+
+
+def test_review_decides_pairs_and_every_reader_agrees(tmp_path, anny):
+    import csv
+
+    from contactlab.cli import main
+    from contactlab.workbench.jobs import InlineRunner
+    from contactlab.workbench.review import Review, items_to_review, project_review
+
+    project, first, second = three_pair_project(tmp_path / "p", anny)
+    session = Session(project)
+    review = Review(session, InlineRunner(), reviewer="bob")
+    messages = []
+    session.message.connect(lambda text, _ms: messages.append(text))
+    review.set_active(True)
+    session.open_item(first)
+    pairs = [p.id for p in project.pairs(first)]
+    assert session.pair_key == pairs[0]
+    assert review.decide("accept")
+    assert project.item(first).status == "todo"  # two pairs still wait: the item is not reviewed
+    assert session.item.item.id == first and session.pair_key == pairs[1]  # the item's next pair is offered
+    assert review.decide("send_back", "B's hand floats")
+    assert session.pair_key == pairs[2]
+    assert project.item(first).status == "todo"
+    assert [i.id for i in items_to_review(project)] == [first, second]
+    assert review.decide("accept")
+    assert project.item(first).status == "in_progress"  # one pair was sent back: the annotator's turn
+    assert session.item.item.id == second  # nothing waits in the first item any more
+    state = project_review(project)
+    assert [state.pairs[p] for p in pairs] == ["accepted", "sent_back", "accepted"]
+    assert state.items == {first: "sent_back", second: "waiting"}
+    assert "Nothing left to review" not in messages
+
+    # the three readers agree: the workbench, `contactlab status` and the summary export
+    project.close()
+    assert main(["export", str(tmp_path / "p"), str(tmp_path / "out"), "--format", "summary"]) == 0
+    rows = list(csv.DictReader((tmp_path / "out" / "summary.csv").open()))
+    assert [r["pair_review"] for r in rows] == ["accepted", "sent_back", "accepted", "waiting"]
+    assert {r["item"]: r["item_review"] for r in rows} == {"scene_000.png": "sent_back", "scene_001.png": "waiting"}
+    assert [r["review_status"] for r in rows] == ["accepted", "needs_changes", "accepted", "unreviewed"]
+    assert rows[0]["fit_kept"] == "0"  # a command-line fit, not kept by the annotator
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["status", str(tmp_path / "p")]) == 0
+    text = out.getvalue()
+    assert "review (per pair): 1 waiting, 1 sent_back, 2 accepted, 0 rejected, 0 not_fitted" in text
+    assert "review (items): 1 waiting, 1 sent_back, 0 reviewed, 0 rejected, 0 open" in text
+
+    with Project.open(tmp_path / "p") as again:
+        session = Session(again)
+        review = Review(session, InlineRunner(), reviewer="bob")
+        review.set_active(True)
+        session.open_item(second)
+        assert review.decide("accept")
+        assert again.item(second).status == "reviewed"
+        assert review.session.item.item.id == second
+        state = project_review(again)
+        assert state.items == {first: "sent_back", second: "reviewed"}
+        # the sent-back pair waits again once the annotator fits it anew
+        again.add_fit(pairs[1], again.fits(pairs[1], "fit")[0].params, {"note": "refit"}, kind="fit")
+        assert project_review(again).items[first] == "waiting"

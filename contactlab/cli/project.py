@@ -123,11 +123,13 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def run_status(args: argparse.Namespace) -> int:
+    from contactlab.annotate.review import review_state
     from contactlab.io.store import Project
 
     with Project.open(args.project) as project:
         counts = project.counts()
         missing = len(project.missing_images())
+        review = review_state(project.snapshot())
         print(f"project {args.project}: body model {project.body_model}, schema {project.schema_version}")
     print(f"items: {counts['items']} ({missing} without image file)")
     for status, count in counts["items_by_status"].items():
@@ -138,4 +140,6 @@ def run_status(args: argparse.Namespace) -> int:
         print(f"  review {status}: {count}")
     for contact_class, count in counts["pairs_by_class"].items():
         print(f"  contact class {contact_class}: {count}")
+    print("review (per pair): " + ", ".join(f"{n} {s}" for s, n in review.pair_counts().items()))
+    print("review (items): " + ", ".join(f"{n} {s}" for s, n in review.item_counts().items()))
     return 0

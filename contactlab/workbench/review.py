@@ -10,7 +10,10 @@ their targets (the reprojection errors drawn on the image).
 :class:`Review` is review mode's state: the open pair's views (computed in
 the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
 fit and kept), which of them is shown, and the decisions, stored with the
-reviewer's name, after which the next item to review opens.
+reviewer's name, after which the next pair waiting for review opens (the
+open item's next one first). Which pairs and items wait is the one rule of
+:mod:`contactlab.annotate.review`, which ``contactlab status`` and the
+summary export read too.
 """
 
 from __future__ import annotations
@@ -123,22 +126,24 @@ def metric_rows(metrics: dict) -> list[tuple[str, str]]:
     return rows
 
 
-DONE_ITEM_STATUSES = ("reviewed", "rejected", "skipped")
-DECIDED_REVIEWS = ("accepted", "rejected")
-# Review decision -> (pair review status, item status).
-DECISIONS = {"accept": ("accepted", "reviewed"), "send_back": ("needs_changes", "in_progress"),
-             "reject": ("rejected", "rejected")}
+def project_review(project: Project):
+    """The review rule (:mod:`contactlab.annotate.review`) over the whole project, read in one snapshot."""
+    from contactlab.annotate.review import review_state
+
+    return review_state(project.snapshot())
 
 
-def needs_review(project: Project, item) -> bool:
-    """An item waits for review when it is not done and one of its pairs has a fit and no final decision."""
-    if item.status in DONE_ITEM_STATUSES:
-        return False
-    return any(p.review_status not in DECIDED_REVIEWS and project.fits(p.id) for p in project.pairs(item.id))
+def items_to_review(project: Project, state=None) -> list:
+    """The items with a pair waiting for review (skipped items aside), in order."""
+    state = state or project_review(project)
+    return [item for item in project.items() if state.items.get(item.id) == "waiting" and item.status != "skipped"]
 
 
-def items_to_review(project: Project) -> list:
-    return [item for item in project.items() if needs_review(project, item)]
+def counts_line(state) -> str:
+    """``3 pairs wait, 1 sent back, 2 accepted, 0 rejected`` for the review panel."""
+    c = state.pair_counts()
+    return (f"{c['waiting']} pair(s) wait, {c['sent_back']} sent back, {c['accepted']} accepted, "
+            f"{c['rejected']} rejected")
 
 
 def error_segments(keypoints: list[tuple[np.ndarray, np.ndarray]], min_confidence: float = 0.1) -> np.ndarray:
@@ -153,7 +158,7 @@ class Review:
 
     Events: ``ready()`` (the open pair's views arrived), ``shown(which)`` (after each redraw),
     ``metrics(before, after)`` (the table's content; None, None while computing),
-    ``source(text)``, ``reviews(list)``, ``active_changed(on)``.
+    ``source(text)``, ``reviews(list)``, ``active_changed(on)``, ``counts(text)`` (pairs per review state).
     """
 
     def __init__(self, session, runner, reviewer: str = "unknown") -> None:
@@ -166,7 +171,7 @@ class Review:
         self._key = None
         self._cache: dict = {}  # (pair, fits, annotation) -> views, computed once per fit
         self.ready, self.shown, self.metrics, self.source = Event(), Event(), Event(), Event()
-        self.reviews, self.active_changed = Event(), Event()
+        self.reviews, self.active_changed, self.counts = Event(), Event(), Event()
         session.editor.changed.connect(self._changed)
         session.model_loaded.connect(lambda _model: self.refresh() if self.active else None)
 
@@ -195,6 +200,7 @@ class Review:
         if not self.active or pair_key is None or s.model is None:
             return
         self.reviews.emit(s.project.reviews(pair_key))
+        self.counts.emit(counts_line(project_review(s.project)))
         key = self._cache_key(pair_key)
         if key in self._cache:
             self._computed(self.generation, key, self._cache[key])
@@ -261,26 +267,45 @@ class Review:
         if decision == "send_back" and not comment.strip():
             s.message.emit("Write a comment to send the item back", 5000)
             return False
-        review_status, item_status = DECISIONS[decision]
+        from contactlab.annotate.review import DECISION_STATUS, item_status_after
+
+        review_status, item = DECISION_STATUS[decision], s.item.item
         s.project.review(pair_key, review_status, comment.strip(), reviewer=self.reviewer)
-        s.project.set_item_status(s.item.item.id, item_status)
-        s.message.emit(f"{DECISION_LABELS[decision]}: stored as {review_status} by {self.reviewer}", 5000)
-        self.next_item()
+        state = project_review(s.project)
+        status = item_status_after([state.pairs[p] for p in state.item_pairs[item.id]], s.project.item(item.id).status)
+        if status != s.project.item(item.id).status:
+            s.project.set_item_status(item.id, status)
+        s.message.emit(f"{DECISION_LABELS[decision]}: stored as {review_status} by {self.reviewer}"
+                       f" ({counts_line(state)})", 5000)
+        self.next_pair(state)
         return True
 
-    def next_item(self) -> None:
-        """Open the next item that needs review (after the open one, wrapping), or stay."""
+    def next_pair(self, state=None) -> None:
+        """Open the next pair waiting for review: the open item's next one, else the first of the next
+        item with one (wrapping); "Nothing left to review" only when no pair waits anywhere."""
         s = self.session
-        todo = [i.id for i in items_to_review(s.project)]
+        state = state or project_review(s.project)
+        here_item = s.item.item.id if s.item is not None else -1
+        waiting_here = state.waiting_pairs(here_item)
+        self._key = None  # redraw even when the same pair opens again
+        if waiting_here:
+            later = [p for p in waiting_here if p > (s.pair_key or -1)]
+            s.refresh_pairs()
+            s.items_changed.emit()
+            s.open_pair((later or waiting_here)[0])
+            return
+        todo = [i.id for i in items_to_review(s.project, state)]
         if not todo:
             s.items_changed.emit()
             self.refresh()
             s.message.emit("Nothing left to review", 5000)
             return
-        here = s.item.item.id if s.item is not None else -1
-        later = [i for i in todo if i > here]
-        self._key = None  # redraw even when the same item opens again
-        s.open_item((later or todo)[0])
+        later = [i for i in todo if i > here_item]
+        target = (later or todo)[0]
+        s.open_item(target, state.waiting_pairs(target)[0])
+
+    def next_item(self) -> None:
+        self.next_pair()
 
     def _changed(self) -> None:
         s = self.session

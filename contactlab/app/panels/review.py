@@ -48,6 +48,8 @@ class ReviewPanel(QGroupBox):
         self.buttons = {key: QPushButton(label) for key, label in DECISION_LABELS.items()}
         self.history = QLabel("")
         self.history.setWordWrap(True)
+        self.counts = QLabel("")
+        self.counts.setWordWrap(True)
         layout = QVBoxLayout(self)
         row = QHBoxLayout()
         row.addWidget(QLabel("Show"))
@@ -66,6 +68,7 @@ class ReviewPanel(QGroupBox):
             button.clicked.connect(lambda _c=False, k=key: self.decided.emit(k, self.comment.text()))
         layout.addLayout(buttons)
         layout.addWidget(self.history)
+        layout.addWidget(self.counts)
 
     def set_metrics(self, before: dict | None, after: dict | None) -> None:
         rows_after = dict(metric_rows(after or {}))
@@ -103,6 +106,7 @@ class ReviewCoordinator(QObject):
         review.metrics.connect(panel.set_metrics)
         review.source.connect(panel.source.setText)
         review.reviews.connect(panel.set_reviews)
+        review.counts.connect(panel.counts.setText)
         review.shown.connect(self.shown.emit)
         review.ready.connect(self.ready.emit)
 

@@ -7,13 +7,16 @@ import io
 import json
 from pathlib import Path
 
+from contactlab.annotate.review import review_state
 from contactlab.atomic import write_text_atomic
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
 from contactlab.io.store import Snapshot, current_fit
 
 SUMMARY_COLUMNS = ["item", "image", "image_found", "item_status", "persons", "pair", "person_a", "person_b",
                    "contact_class", "correspondences", "facet_level", "review_status", "described", "fit_id",
-                   "fit_accepted", "metrics"]
+                   "fit_kept", "metrics", "pair_review", "item_review"]
+# fit_kept: the annotator kept that fit in the app; review_status: the reviewer's decision;
+# pair_review / item_review: the review rule's states (contactlab.annotate.review).
 
 
 def export_summary(snapshot: Snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
@@ -21,6 +24,7 @@ def export_summary(snapshot: Snapshot, out: Path, progress: Progress, options: E
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(SUMMARY_COLUMNS)
+    review = review_state(snapshot)
     for item in snapshot.items:
         advance(1)
         found = item.image is not None and (snapshot.folder / item.image).is_file()
@@ -36,6 +40,7 @@ def export_summary(snapshot: Snapshot, out: Path, progress: Progress, options: E
                 sum(c.facet_level for c in a.correspondences), pair.review_status, int(bool(a.description)),
                 "" if fit is None else fit.id, "" if fit is None else int(fit.accepted),
                 "" if fit is None else json.dumps(fit.metrics, sort_keys=True),
+                review.pairs[pair.id], review.items[item.id],
             ])
     path = out / "summary.csv"
     write_text_atomic(path, buffer.getvalue())

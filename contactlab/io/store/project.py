@@ -220,7 +220,8 @@ class Project:
             for row in cur.execute("SELECT * FROM fits WHERE kind = 'fit' ORDER BY id"):
                 fit = fit_record(row)
                 fits.setdefault(fit.pair_id, []).append(fit)
-        return Snapshot(self.body_model, self.folder, items, persons, pairs, fits)
+            last_reviewed = dict(cur.execute("SELECT pair_id, MAX(time) FROM reviews GROUP BY pair_id"))
+        return Snapshot(self.body_model, self.folder, items, persons, pairs, fits, last_reviewed)
 
     def fits(self, pair_id: int, kind: str | None = None) -> list[Fit]:
         """The pair's fits, oldest first; ``kind`` "fit" or "reference" filters."""

@@ -204,3 +204,4 @@ class Snapshot:
     persons: dict[int, list[Person]]
     pairs: dict[int, list[Pair]]
     fits: dict[int, list[Fit]]
+    last_reviewed: dict[int, float] = dataclasses.field(default_factory=dict)  # pair id -> newest review time
