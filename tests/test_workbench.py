@@ -352,3 +352,58 @@ def test_review_decides_pairs_and_every_reader_agrees(tmp_path, anny):
         # the sent-back pair waits again once the annotator fits it anew
         again.add_fit(pairs[1], again.fits(pairs[1], "fit")[0].params, {"note": "refit"}, kind="fit")
         assert project_review(again).items[first] == "waiting"
+
+
+def test_keyboard_flow_first_item_to_last(tmp_path, anny):
+    """Every step by its action name (what a key runs), from the first item to the last, then review."""
+    from contactlab.annotate.signature import PairAnnotation
+    from contactlab.workbench.commands import COMMANDS, Workbench
+
+    project = build_project(tmp_path / "p", anny, num_items=3)
+    items = [i.id for i in project.items()]
+    project.add_pair(items[0], PairAnnotation(0, 2))
+    for pair in project.pairs():
+        project.add_fit(pair.id, project.reference_fit(project.pairs(pair.item_id)[0].id).params, kind="fit")
+    bench = Workbench.create(project, reviewer="carol")
+    session, editor = bench.session, bench.editor
+    session.open_item(items[0])
+    first_pairs = [p.id for p in project.pairs(items[0])]
+    bench.run("class_1")
+    editor.set_description("A holds B's arm")  # typed into the description box
+    bench.run("next_pair")
+    assert session.pair_key == first_pairs[1]
+    bench.run("class_0")
+    bench.run("swap")
+    bench.run("previous_pair")
+    assert session.pair_key == first_pairs[0]
+    bench.run("next_pair")
+    bench.run("undo")  # the swap of the second pair
+    assert (project.annotation(first_pairs[1]).person_a, project.annotation(first_pairs[1]).contact_class) == (0, 0)
+    bench.run("redo")
+    assert project.annotation(first_pairs[1]).person_a == 2
+    bench.run("submit_next")
+    assert session.item.item.id == items[1] and project.item(items[0]).status == "annotated"
+    bench.run("previous_item")
+    assert session.item.item.id == items[0]
+    bench.run("next_item")
+    bench.run("class_2")
+    bench.run("submit_next")
+    bench.run("submit_next")
+    assert [project.item(i).status for i in items] == ["annotated"] * 3
+    assert (project.annotation(first_pairs[0]).contact_class, project.annotation(first_pairs[0]).description) == (
+        1, "A holds B's arm")
+
+    bench.run("review_mode")
+    assert bench.review.active
+    session.open_item(session.walk_items()[0].id)
+    assert session.item.item.id == items[0]
+    assert bench.run("review_accept")
+    assert session.pair_key == first_pairs[1]  # the item's next pair
+    assert not bench.run("review_send_back", "")  # needs a comment
+    assert bench.run("review_send_back", "wrong person A")
+    assert session.item.item.id == items[1] and project.item(items[0]).status == "in_progress"
+    assert bench.run("review_accept") and bench.run("review_reject")
+    assert [project.item(i).status for i in items] == ["in_progress", "reviewed", "rejected"]
+    assert [i.id for i in session.walk_items()] == [i.id for i in project.items()]  # nothing waits: walk all
+    assert set(COMMANDS) >= {"next_pair", "previous_pair", "submit_next", "review_accept"}
+    project.close()

@@ -32,9 +32,7 @@ from contactlab.app.settings import AppSettings
 from contactlab.app.threads import GuiCall, QtRunner, thread_for
 from contactlab.app.views import CAMERA_PRESETS, ImageView, MeshView, PickView, SceneView
 from contactlab.io.store import Project
-from contactlab.workbench.live import LiveFitting
-from contactlab.workbench.review import Review
-from contactlab.workbench.session import Session, Suggestions
+from contactlab.workbench.commands import COMMANDS, Workbench
 
 LEVELS = ("75", "37", "17", "9")
 
@@ -69,8 +67,11 @@ class MainWindow(QMainWindow):
         self.settings = AppSettings(settings, project.folder)
         self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
-        self.session = Session(project)
-        self.controller = self.session.editor
+        self.runner = QtRunner(self)
+        self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
+                                      notify=GuiCall(lambda: self.live.poll(), self))
+        self.session, self.live, self.reviewing = self.bench.session, self.bench.live, self.bench.review
+        self.suggestions, self.controller = self.bench.suggestions, self.bench.editor
         self.setWindowTitle(f"ContactLab - {project.folder}")
         self._build_views()
         self._build_panels()
@@ -122,33 +123,24 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(self.splitter)
 
     def _build_workbench(self) -> None:
-        """The workbench models and their binders (which know the models and their panel, not the window)."""
-        s = self.session
-        self.runner = QtRunner(self)
-        self.live = LiveFitting(s, notify=GuiCall(lambda: self.live.poll(), self))
+        """The binders of the fit and review panels (they know a workbench model and a panel, not the window)
+        and the drawing."""
         self.fitting = FitCoordinator(self.live, self.fit_panel, self)
-        self.reviewing = Review(s, self.runner, self.settings.reviewer())
         self.review = ReviewCoordinator(self.reviewing, self.review_panel, self)
-        self.suggestions = Suggestions(s)
-        self.drawing = Drawing(s, self.image_view, self.pick_a, self.pick_b, self.scene_view, self.reviewing)
+        self.drawing = Drawing(self.session, self.image_view, self.pick_a, self.pick_b, self.scene_view,
+                               self.reviewing)
 
     def _slots(self) -> dict:
-        s, c, f, sg = self.session, self.controller, self.live, self.suggestions
-        slots = {
-            "previous_item": lambda: s.step_item(-1), "next_item": lambda: s.step_item(1),
-            "submit_next": s.submit_and_next, "next_pair": lambda: s.step_pair(1),
+        """Each action's slot: the workbench command of its name, or what the window itself does."""
+        slots = {name: (lambda n=name: COMMANDS[n](self.bench)) for name in COMMANDS}
+        slots.update({
+            "edit_description": self._type_description, "edit_comment": self._type_comment,
             "import": self.open_import_dialog, "export": self.open_export_dialog,
-            "undo": self._undo, "redo": self._redo, "delete": c.delete_correspondence, "deselect": c.cancel,
-            "mirror": c.mirror, "swap": c.swap, "shortcuts": self._edit_shortcuts,
-            "region_mode": lambda: c.set_mode("region"), "facet_mode": lambda: c.set_mode("facet"),
-            "refit": f.refit, "live_fit": lambda: f.set_live(self.actions["live_fit"].isChecked()),
-            "cancel_fit": f.cancel, "keep_fit": f.keep, "revert_fit": f.revert,
-            "suggest_contacts": sg.suggest, "suggestion_accept": sg.accept, "suggestion_dismiss": sg.dismiss,
+            "undo": self._undo, "redo": self._redo, "deselect": self._escape, "shortcuts": self._edit_shortcuts,
+            "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
             "reset_views": self.reset_views, "keys": self.show_keys,
-        }
-        for value in (0, 1, 2):
-            slots[f"class_{value}"] = lambda v=value: c.set_contact_class(v)
+        })
         for key in ("accept", "send_back", "reject"):
             slots[f"review_{key}"] = lambda k=key: self.review.decide(k)
         for name in CAMERA_PRESETS:
@@ -431,6 +423,21 @@ class MainWindow(QMainWindow):
         if index is not None:
             self.controller.select(index)
             self.corr_panel.set_correspondences(self.controller.annotation.correspondences, self._region_names(), index)
+
+    def _type_description(self) -> None:
+        if not self.reviewing.active:
+            self.description_panel.description.setFocus()
+
+    def _type_comment(self) -> None:
+        (self.review_panel.comment if self.reviewing.active else self.description_panel.comment).setFocus()
+
+    def _escape(self) -> None:
+        """Escape: leave a text box (its text is written) and forget a waiting pick and the selection."""
+        if self.focusWidget() in (self.description_panel.description, self.description_panel.comment,
+                                  self.review_panel.comment):
+            self.description_panel.commit_text()
+            self.scene_view.setFocus()
+        self.controller.cancel()
 
     def _mode_changed(self, mode: str) -> None:
         self.settings.set_state("mode", mode)

@@ -22,6 +22,8 @@ from contactlab.io.store import HistoryEntry, Project
 from contactlab.workbench.events import Event
 
 APP_PREFIX = "app: "
+TYPING_STEPS = ("edit description", "edit comment")  # written every few keystrokes: undone as one burst
+TYPING_GAP_S = 2.0
 
 
 @dataclasses.dataclass
@@ -138,7 +140,8 @@ class History:
         done, _ = self.stacks(pair_id)
         if not done:
             return None
-        self.project.revert(done[-1])
+        for entry in self._burst(done):
+            self.project.revert(entry)
         self.changed.emit()
         return done[-1]
 
@@ -153,9 +156,22 @@ class History:
         _, undone = self.stacks(pair_id)
         if not undone:
             return None
-        self.project.apply(undone[-1])
+        for entry in self._burst(undone):
+            self.project.apply(entry)
         self.changed.emit()
         return undone[-1]
+
+    @staticmethod
+    def _burst(stack: list[HistoryEntry]) -> list[HistoryEntry]:
+        """The top of ``stack`` and, for typed text, the writes of the same burst of typing below it
+        (same field, each within :data:`TYPING_GAP_S` of the next), newest first."""
+        burst = [stack[-1]]
+        if step_text(stack[-1]) in TYPING_STEPS:
+            for entry in reversed(stack[:-1]):
+                if step_text(entry) != step_text(burst[-1]) or abs(burst[-1].time - entry.time) > TYPING_GAP_S:
+                    break
+                burst.append(entry)
+        return burst
 
     def record(self, pair_id: int, change, text: str) -> HistoryEntry:
         """Store an annotation edit of the pair (one transaction) as the annotator's step ``text``."""

@@ -69,6 +69,7 @@ class ImportDialog(QDialog):
         self.summary = QPlainTextEdit()
         self.summary.setReadOnly(True)
         self.import_button = QPushButton("Import")
+        self.import_button.setDefault(True)  # Enter imports
         self.import_button.clicked.connect(self.start)
         close = QPushButton("Close")
         close.clicked.connect(self.close)
@@ -99,6 +100,7 @@ class ImportDialog(QDialog):
 
     def _browse_button(self, target: QLineEdit, folder: bool) -> QPushButton:
         button = QPushButton("Browse...")
+        button.setAutoDefault(False)
         button.clicked.connect(lambda: self._browse(target, folder))
         return button
 

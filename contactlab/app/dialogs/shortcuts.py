@@ -37,7 +37,12 @@ def clashes(keys: dict[str, str]) -> list[tuple[str, str, str]]:
 
 
 class KeyEdit(QKeySequenceEdit):
-    """A key edit that takes Tab and Backtab as keys instead of moving the focus."""
+    """A key edit that takes Tab and Backtab as keys instead of moving the focus (or ending the edit)."""
+
+    def __init__(self, sequence: QKeySequence) -> None:
+        super().__init__(sequence)
+        self.setFinishingKeyCombinations([])
+        self.setMaximumSequenceLength(1)
 
     def event(self, event):  # noqa: D102
         if event.type() == event.Type.KeyPress and event.key() in (Qt.Key.Key_Tab, Qt.Key.Key_Backtab):
@@ -57,7 +62,6 @@ class ShortcutDialog(QDialog):
         form = QFormLayout()
         for spec in ACTIONS:
             edit = KeyEdit(QKeySequence(settings.shortcut(spec.name, spec.key)))
-            edit.setMaximumSequenceLength(1)
             self.edits[spec.name] = edit
             form.addRow(spec.text.replace("&", ""), edit)
         holder = QWidget()

@@ -18,7 +18,7 @@ from contactlab.annotate.signature import CONTACT_CLASSES, Correspondence
 from contactlab.app.drawing import correspondence_color
 from contactlab.io.store import ITEM_STATUSES
 
-TEXT_COMMIT_MS = 400
+TEXT_COMMIT_MS = 80  # typed text reaches the store within 100 ms of the last keystroke
 
 
 class ItemsPanel(QGroupBox):
@@ -128,8 +128,23 @@ class CorrespondencesPanel(QGroupBox):
         self.list.blockSignals(False)
 
 
+class _TextBox(QPlainTextEdit):
+    """The description box: Tab moves the focus on (never typed), leaving writes the text."""
+
+    left = Signal()
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.setTabChangesFocus(True)
+
+    def focusOutEvent(self, event) -> None:  # noqa: N802
+        self.left.emit()
+        super().focusOutEvent(event)
+
+
 class DescriptionPanel(QGroupBox):
-    """Contact class, description and comment of the pair; text commits after a short pause."""
+    """Contact class, description and comment of the pair; text is written 80 ms after the last
+    keystroke, when the focus leaves a box, and when asked (before another pair opens, on close)."""
 
     class_chosen = Signal(int)
     description_edited = Signal(str)
@@ -143,7 +158,7 @@ class DescriptionPanel(QGroupBox):
             button = QRadioButton(f"{value} {name}")
             self.class_buttons.addButton(button, value)
             row.addWidget(button)
-        self.description = QPlainTextEdit()
+        self.description = _TextBox()
         self.description.setPlaceholderText("Describe the contact, naming person A and person B")
         self.comment = QLineEdit()
         self.comment.setPlaceholderText("Comment")
@@ -156,6 +171,8 @@ class DescriptionPanel(QGroupBox):
         self._timer.timeout.connect(self.commit_text)
         self.description.textChanged.connect(self._timer.start)
         self.comment.textEdited.connect(lambda _text: self._timer.start())
+        self.description.left.connect(self.commit_text)
+        self.comment.editingFinished.connect(self.commit_text)
 
     def commit_text(self) -> None:
         """Send pending text edits now (also called before switching pairs)."""
