@@ -5,9 +5,12 @@ event loop running, to the first item shown and pickable, drawn from the
 cached neutral mesh, and to its stored fits drawn once the body model has
 loaded in the background), pick-to-highlight
 latency (a click on a pick view until its recoloured frame is rendered,
-targets under 50 ms), and resident memory after browsing 200 items.
+targets under 50 ms), reaction times (edit, mirror, swap, undo, redo until
+every view is redrawn, target <= 50 ms; contact suggestions; the review table
+computed once per fit, <= 300 ms, then kept), and resident memory after
+browsing 200 items. ``--quick`` skips the launch runs and the browsing.
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py [--quick]
 """
 
 from __future__ import annotations
@@ -93,6 +96,78 @@ def bench_pick(window, app, clicks: int = 30) -> list[float]:
     return times
 
 
+def timed(app, action, repeat: int = 1) -> float:
+    """Milliseconds from triggering ``action`` until the events it caused (redraws included) are processed."""
+    start = time.perf_counter()
+    for _ in range(repeat):
+        action()
+        app.processEvents()
+    return (time.perf_counter() - start) * 1000 / repeat
+
+
+def bench_reactions(window, app, rounds: int = 10) -> dict[str, list[float]]:
+    """Reaction times of the edits the annotator makes most, each until the views are redrawn."""
+    a = window.actions
+    out: dict[str, list[float]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
+    for k in range(rounds):
+        out["class"].append(timed(app, a[f"class_{k % 2}"].trigger))
+        out["mirror"].append(timed(app, a["mirror"].trigger))
+        out["swap"].append(timed(app, a["swap"].trigger))
+        out["undo"].append(timed(app, a["undo"].trigger))
+        out["redo"].append(timed(app, a["redo"].trigger))
+    return out
+
+
+def wait_for(app, done, timeout_s: float = 300.0) -> None:
+    end = time.perf_counter() + timeout_s
+    while not done():
+        if time.perf_counter() > end:
+            raise TimeoutError("the window did not answer in time")
+        app.processEvents()
+        time.sleep(0.001)
+
+
+def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float, float, float]:
+    """On a synthetic scene with keypoints: contact suggestions (G), then review mode's table: ms the first
+    time for a fit (measured), after leaving and re-entering review mode (kept in memory), and in a new
+    window (kept on disk)."""
+    from PySide6.QtCore import QSettings
+
+    from contactlab.app.main_window import MainWindow
+    from contactlab.io.store import Project
+    from contactlab.synth.project import write_scene
+    from contactlab.synth.scene import generate_scene
+
+    project = Project.create(folder)
+    write_scene(project, generate_scene(model, "handshake", 1))
+    times = []
+    for round_ in range(2):
+        window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
+        shown, ready = [], []
+        window.item_shown.connect(shown.append)
+        window.review.ready.connect(lambda: ready.append(time.perf_counter()))
+        window.resize(1600, 950)
+        window.show()
+        wait_for(app, lambda: shown)
+        if round_ == 0:
+            times.append(timed(app, window.actions["suggest_contacts"].trigger))
+        start = time.perf_counter()
+        window.actions["review_mode"].trigger()
+        wait_for(app, lambda: ready)
+        times.append((ready[-1] - start) * 1000)
+        if round_ == 0:
+            window.actions["review_mode"].trigger()  # off, then on again: kept in memory
+            app.processEvents()
+            start = time.perf_counter()
+            window.actions["review_mode"].trigger()
+            wait_for(app, lambda: len(ready) > 1)
+            times.append((ready[-1] - start) * 1000)
+        window.close()
+    project.close()
+    suggest, first, again, disk = times
+    return first, again, disk, suggest
+
+
 def main() -> int:
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
@@ -101,13 +176,15 @@ def main() -> int:
     from contactlab.body import load_body_model
     from tests.app_fixtures import build_project
 
+    quick = "--quick" in sys.argv
     app = QApplication.instance() or QApplication([])
     with tempfile.TemporaryDirectory() as tmp:
         folder, settings = Path(tmp) / "project", Path(tmp) / "settings.ini"
         model = load_body_model("anny")
-        project = build_project(folder, model, num_items=200, persons_per_item=2)
-        loops, visible, shown = zip(*bench_launch(folder, settings))
-        print(f"launch (warm cache): event loop after median {statistics.median(loops):.2f} s, first item shown "
+        project = build_project(folder, model, num_items=20 if quick else 200, persons_per_item=2)
+        if not quick:
+            loops, visible, shown = zip(*bench_launch(folder, settings))
+            print(f"launch (warm cache): event loop after median {statistics.median(loops):.2f} s, first item shown "
               f"and pickable after median {statistics.median(visible):.2f} s "
               f"(runs: {', '.join(f'{t:.2f}' for t in visible)}; target < 5 s), its fits drawn after median "
               f"{statistics.median(shown):.2f} s (runs: {', '.join(f'{t:.2f}' for t in shown)}); "
@@ -123,6 +200,25 @@ def main() -> int:
         picks = bench_pick(window, app)
         print(f"pick to highlight: median {statistics.median(picks):.1f} ms, max {max(picks):.1f} ms "
               f"over {len(picks)} clicks (target < 50 ms)")
+        reactions = bench_reactions(window, app)
+        print("reaction until every view is redrawn (target <= 50 ms): " + ", ".join(
+            f"{name} median {statistics.median(t):.0f} ms (max {max(t):.0f})" for name, t in reactions.items())
+            + f"; {len(window.controller.annotation.correspondences)} correspondences, load average "
+              f"{os.getloadavg()[0]:.1f}")
+        if not quick:
+            browse(window, app)
+        window.close()
+        project.close()
+        first, again, disk, suggest = bench_review(Path(tmp) / "scene", settings, model, app)
+        print(f"review table: {first:.0f} ms the first time for a fit (measured), then {again:.0f} ms (kept in "
+              f"memory) and {disk:.0f} ms in a new window (kept on disk; target <= 300 ms); contact suggestions "
+              f"{suggest:.0f} ms; load average {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def browse(window, app) -> None:
+    """Resident memory and time per item over 200 items."""
+    if True:
         before = rss_mb()
         start = time.perf_counter()
         for _ in range(199):
@@ -131,9 +227,6 @@ def main() -> int:
         browse = time.perf_counter() - start
         print(f"browsing 200 items: {browse / 199 * 1000:.0f} ms per item; resident memory "
               f"{before:.0f} MB before, {rss_mb():.0f} MB after")
-        window.close()
-        project.close()
-    return 0
 
 
 if __name__ == "__main__":

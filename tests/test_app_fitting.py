@@ -89,8 +89,10 @@ def test_keep_stores_the_fit_and_undo_redo(qtbot, window, project):
     window.actions["undo"].trigger()
     assert project.fits(pair, "fit") == []
     assert window.controller.candidate is candidate
+    assert "Keep or Revert" in window.fit_panel.status.text() and window.fit_panel.keep.isEnabled()
     window.actions["redo"].trigger()
     assert [f.id for f in project.fits(pair, "fit")] == [fit.id]
+    assert f"stored fit {fit.id}" in window.fit_panel.status.text() and not window.fit_panel.keep.isEnabled()
 
 
 def test_revert_drops_the_fit_and_undo_offers_it_again(qtbot, window, project):

@@ -407,3 +407,38 @@ def test_keyboard_flow_first_item_to_last(tmp_path, anny):
     assert [i.id for i in session.walk_items()] == [i.id for i in project.items()]  # nothing waits: walk all
     assert set(COMMANDS) >= {"next_pair", "previous_pair", "submit_next", "review_accept"}
     project.close()
+
+
+def test_review_views_are_measured_once_per_fit_and_kept_on_disk(scene_project, anny, monkeypatch, tmp_path):
+    import contactlab.workbench.review as review_module
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.jobs import InlineRunner
+
+    monkeypatch.setenv("CONTACTLAB_CACHE_DIR", str(tmp_path / "cache"))
+    scheme = load_region_scheme("anny")
+    first = Session(scene_project)
+    first.set_model(anny, scheme)
+    review = review_module.Review(first, InlineRunner())
+    review.set_active(True)
+    first.open_item(scene_project.items()[0].id)
+    measured = review.views
+    assert set(measured) == {"before", "after"} and list((tmp_path / "cache" / "review").glob("*.npz"))
+
+    def never(*_args):
+        raise AssertionError("measured again")
+
+    monkeypatch.setattr(review_module, "review_fits", never)
+    again = Session(scene_project)  # a new launch: nothing in memory
+    again.set_model(anny, scheme)
+    kept = review_module.Review(again, InlineRunner())
+    kept.set_active(True)
+    again.open_item(scene_project.items()[0].id)
+    for which in ("before", "after"):
+        assert kept.views[which].label == measured[which].label
+        np.testing.assert_array_equal(kept.views[which].depths, measured[which].depths)
+        assert review_module.metric_rows(kept.views[which].metrics) == review_module.metric_rows(measured[which].metrics)
+    sources = []
+    kept.source.connect(sources.append)
+    again.editor.delete_correspondence(0)  # another annotation: measured anew
+    kept.refresh()
+    assert "measured again" in sources[-1]

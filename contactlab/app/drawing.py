@@ -133,11 +133,13 @@ class Drawing:
         self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None
         self._bodies_key: tuple | None = None
         self._links_key: tuple | None = None
+        self._persons_key: tuple | None = None
+        self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
         editor.pending_changed.connect(self.draw_marks)
         session.bodies_changed.connect(self.draw_bodies)
-        session.item_opened.connect(lambda _item: self.image_view.set_image(session.item.image))
+        session.item_loaded.connect(self._item_loaded)
         session.leaving.connect(self._forget_bodies)
         session.pair_opened.connect(lambda _pair: self.scene_view.reset_camera())
         session.model_loaded.connect(lambda _model: self._model_loaded())
@@ -167,6 +169,11 @@ class Drawing:
         self.overlay_style = style
         self.draw_overlay()
 
+    def _item_loaded(self, _item_id: int) -> None:
+        """A new image: shown before its pair opens (which draws its persons and overlay)."""
+        self.image_view.set_image(self.session.item.image)
+        self._persons_key = None
+
     def _forget_bodies(self) -> None:
         """Another pair (or the same again) opens: its bodies are drawn anew."""
         self._bodies_key = None
@@ -187,9 +194,10 @@ class Drawing:
         """Redraw what shows the pair's annotation: persons, posed bodies (when the pair or its roles
         changed), overlay, marks."""
         ann = self.session.editor.annotation
-        if self.session.item is not None:
-            self.draw_persons()
         key = (self.session.pair_key, ann.person_a, ann.person_b) if ann else None
+        if self.session.item is not None and (id(self.session.item), key) != self._persons_key:
+            self._persons_key = (id(self.session.item), key)  # boxes change colour only with the pair or its roles
+            self.draw_persons()
         if key != self._bodies_key:
             self._bodies_key = key
             self._draw_scene_bodies()
@@ -273,8 +281,23 @@ class Drawing:
             self.image_view.set_overlay(None)
             return
         faces = s.model.faces if faces is None else faces
-        meshes = [(project_to_image(intrinsics, v), faces, ROLE_COLORS[r]) for v, r in zip(posed, "AB")]
-        self.image_view.set_overlay(rasterize_meshes(s.item.image.shape[:2], meshes, self.overlay_style))
+        size = s.item.image.shape[:2]
+        canvas = np.zeros((*size, 4), dtype=np.uint8)
+        for vertices, role in zip(posed, "AB"):  # B over A, as one rasterization would draw them
+            canvas[self._mask(vertices, faces, intrinsics, size)] = (*ROLE_COLORS[role], 255)
+        self.image_view.set_overlay(canvas)
+
+    def _mask(self, vertices: np.ndarray, faces: np.ndarray, intrinsics: np.ndarray, size) -> np.ndarray:
+        """The pixels one posed body covers (kept for the last few bodies: a swap only recolours them)."""
+        for entry in self._masks:
+            if entry[0] is vertices and entry[1] is faces and entry[2] == (self.overlay_style, size) \
+                    and np.array_equal(entry[3], intrinsics):
+                return entry[4]
+        rgba = rasterize_meshes(size, [(project_to_image(intrinsics, vertices), faces, (255, 255, 255))],
+                                self.overlay_style)
+        mask = rgba[..., 3] > 0
+        self._masks = [(vertices, faces, (self.overlay_style, size), intrinsics, mask)] + self._masks[:3]
+        return mask
 
     # -- review ----------------------------------------------------------------------
     def draw_review(self) -> None:

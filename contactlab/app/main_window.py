@@ -67,6 +67,7 @@ class MainWindow(QMainWindow):
         self.settings = AppSettings(settings, project.folder)
         self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
+        self._shown_corrs = self._shown_roles = None  # what the panels show (redrawn only when it changes)
         self.runner = QtRunner(self)
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
@@ -202,6 +203,7 @@ class MainWindow(QMainWindow):
         c.mode_changed.connect(self._mode_changed)
         s.history.changed.connect(self._undo_state)
         s.items_changed.connect(self._refresh_items)
+        s.item_loaded.connect(lambda _item: setattr(self, "_shown_roles", None))
         s.item_opened.connect(self._item_opened)
         s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state()))
         s.message.connect(lambda text, ms: self.statusBar().showMessage(text, ms))
@@ -231,13 +233,17 @@ class MainWindow(QMainWindow):
 
     def _annotation_changed(self) -> None:
         """Refresh the panels that show the pair's annotation (the views redraw themselves)."""
-        ann, names = self.controller.annotation, self._region_names()
-        self.corr_panel.set_correspondences(ann.correspondences if ann else (), names, self.controller.selected)
+        ann, c = self.controller.annotation, self.controller
+        shown = (c.pair_key, ann.correspondences if ann else (), c.selected, self.scheme is None)
+        if shown != self._shown_corrs:  # a class or text edit leaves the list alone
+            self._shown_corrs = shown
+            self.corr_panel.set_correspondences(ann.correspondences if ann else (), self._region_names(), c.selected)
         self.description_panel.set_annotation(ann)
-        if self.item is not None:
+        roles = (id(self.item), c.pair_key, ann.person_a if ann else None, ann.person_b if ann else None)
+        if self.item is not None and roles != self._shown_roles:  # pairs change with the pair or its roles
+            self._shown_roles = roles
             self.session.refresh_pairs()
-            self.persons_panel.set_state(self.item.persons, self.item.pairs, self.controller.pair_key,
-                                         self.drawing.roles())
+            self.persons_panel.set_state(self.item.persons, self.item.pairs, c.pair_key, self.drawing.roles())
         self.title_a.setText(f"Person A (#{ann.person_a})" if ann else "Person A")
         self.title_b.setText(f"Person B (#{ann.person_b})" if ann else "Person B")
         self._show_mode()

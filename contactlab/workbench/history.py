@@ -55,6 +55,7 @@ class History:
         self._fit_entries: list[HistoryEntry] = []
         self._fits_seen = 0
         self._session: list[SessionStep] = []
+        self._pair_entries: dict[int, list[HistoryEntry]] = {}  # read once, then only the newer rows
 
     # -- the log ---------------------------------------------------------------
     def _fit_history(self, pair_id: int) -> list[HistoryEntry]:
@@ -67,6 +68,12 @@ class History:
             self._fits_seen = entry.id
         return [e for e in self._fit_entries if self._fit_pairs.get(e.entity_id) == pair_id]
 
+    def _pair_history(self, pair_id: int) -> list[HistoryEntry]:
+        """The pair's own rows (ids only grow, so only rows newer than those read are fetched)."""
+        entries = self._pair_entries.setdefault(pair_id, [])
+        entries += self.project.history(pair_id, after_id=entries[-1].id if entries else 0)
+        return entries
+
     @staticmethod
     def _undoable(entry: HistoryEntry) -> bool:
         if entry.entity == "pair":
@@ -76,7 +83,7 @@ class History:
 
     def stacks(self, pair_id: int) -> tuple[list[HistoryEntry], list[HistoryEntry]]:
         """(done, undone) of the pair: ``done[-1]`` is the next undo, ``undone[-1]`` the next redo."""
-        entries = sorted(self.project.history(pair_id) + self._fit_history(pair_id), key=lambda e: e.id)
+        entries = sorted(self._pair_history(pair_id) + self._fit_history(pair_id), key=lambda e: e.id)
         by_id = {e.id: e for e in entries}
         done: list[HistoryEntry] = []
         undone: list[HistoryEntry] = []
@@ -94,7 +101,7 @@ class History:
         return done, undone
 
     def _newest_id(self, pair_id: int) -> int:
-        entries = self.project.history(pair_id)[-1:] + self._fit_history(pair_id)[-1:]
+        entries = self._pair_history(pair_id)[-1:] + self._fit_history(pair_id)[-1:]
         return max((e.id for e in entries), default=0)
 
     # -- session steps -----------------------------------------------------------

@@ -85,6 +85,73 @@ def review_fits(project: Project, model, scheme, proxy, pair_id: int) -> dict[st
     return views
 
 
+REVIEW_CACHE_VERSION = 1
+
+
+def review_key(project: Project, pair_id: int, model_name: str) -> str:
+    """What a pair's review views depend on (its fits, annotation, persons, body model), hashed."""
+    import hashlib
+    import json
+
+    pair = project.pair(pair_id)
+    fits = [(f.id, f.kind, f.accepted, f.updated) for f in project.fits(pair_id)]
+    persons = [(p.idx, p.keypoints, p.box) for p in project.persons(pair.item_id)]
+    state = [REVIEW_CACHE_VERSION, str(project.folder), pair_id, model_name, fits, pair.annotation.to_dict(), persons]
+    return hashlib.sha1(json.dumps(state, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _cache_file(project: Project, key: str):
+    from contactlab import paths
+
+    return paths.cache_dir() / "review" / f"{key}.npz"
+
+
+def save_views(path, views: dict[str, FitView]) -> None:
+    """Write review views to ``path`` (npz, atomically)."""
+    import json
+
+    from contactlab.atomic import atomic_path
+    from contactlab.workbench.editor import json_safe
+
+    arrays, meta = {}, {}
+    for which, view in views.items():
+        arrays[f"{which}_vertices"], arrays[f"{which}_depths"] = view.vertices, view.depths
+        for p, (projected, target) in enumerate(view.keypoints):
+            arrays[f"{which}_kp{p}_projected"], arrays[f"{which}_kp{p}_target"] = projected, target
+        meta[which] = {"label": view.label, "metrics": json_safe(view.metrics), "persons": len(view.keypoints)}
+    arrays["meta"] = np.array(json.dumps(meta))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as out:
+            np.savez(out, **arrays)
+
+
+def load_views(path) -> dict[str, FitView] | None:
+    """Review views written by :func:`save_views`, or None (absent or unreadable: computed again)."""
+    import json
+
+    try:
+        with np.load(path) as data:
+            meta = json.loads(str(data["meta"]))
+            return {which: FitView(m["label"], data[f"{which}_vertices"], m["metrics"], data[f"{which}_depths"],
+                                   [(data[f"{which}_kp{p}_projected"], data[f"{which}_kp{p}_target"])
+                                    for p in range(m["persons"])])
+                    for which, m in meta.items()}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def kept_review_fits(project: Project, model, scheme, proxy, pair_id: int, key: str | None = None) -> dict[str, FitView]:
+    """:func:`review_fits`, computed once per state of the pair (its fits, annotation, persons) and kept
+    on disk (``<cache>/review/``), so a fit is measured once however often it is reviewed."""
+    path = _cache_file(project, key or review_key(project, pair_id, model.name))
+    views = load_views(path) if path.is_file() else None
+    if views is None:
+        views = review_fits(project, model, scheme, proxy, pair_id)
+        save_views(path, views)
+    return views
+
+
 def _label(fit) -> str:
     if fit.kind == "reference":
         return f"reference bodies (fit {fit.id})"
@@ -167,9 +234,10 @@ class Review:
         self.views: dict = {}
         self.which = "after"
         self.heat = self.errors = True
+        self.prefetch = True  # measure the next waiting pair while this one is judged
         self.generation = 0
         self._key = None
-        self._cache: dict = {}  # (pair, fits, annotation) -> views, computed once per fit
+        self._cache: dict = {}  # review_key -> views (also kept on disk: kept_review_fits)
         self.ready, self.shown, self.metrics, self.source = Event(), Event(), Event(), Event()
         self.reviews, self.active_changed, self.counts = Event(), Event(), Event()
         session.editor.changed.connect(self._changed)
@@ -186,10 +254,8 @@ class Review:
             self.views = {}
             self.session.show_stored()
 
-    def _cache_key(self, pair_key: int):
-        project = self.session.project
-        ann = project.annotation(pair_key)
-        return (pair_key, tuple(f.id for f in project.fits(pair_key)), ann.person_a, ann.person_b, ann.correspondences)
+    def _cache_key(self, pair_key: int) -> str:
+        return review_key(self.session.project, pair_key, self.session.model.name)
 
     def refresh(self) -> None:
         """Compute the open pair's before/after views (in the background, unless kept), then draw them."""
@@ -211,7 +277,7 @@ class Review:
         def compute():
             from contactlab.body.proxy import load_proxy
 
-            return review_fits(project, model, scheme, load_proxy(model), pair_key)
+            return kept_review_fits(project, model, scheme, load_proxy(model), pair_key, key)
 
         self.runner.run(compute, lambda views: self._computed(generation, key, views),
                         lambda message: self._failed(generation, message))
@@ -225,6 +291,8 @@ class Review:
         self.metrics.emit(before.metrics if before else None, after.metrics if after else None)
         self.draw()
         self.ready.emit()
+        if self.prefetch:
+            self._prefetch()
 
     def _failed(self, generation: int, message: str) -> None:
         if generation == self.generation:
@@ -280,29 +348,56 @@ class Review:
         self.next_pair(state)
         return True
 
+    def _next_target(self, state) -> tuple[int, int] | None:
+        """(item id, pair id) of the next pair waiting for review after the open one, or None."""
+        s = self.session
+        here_item = s.item.item.id if s.item is not None else -1
+        waiting_here = [p for p in state.waiting_pairs(here_item) if p != s.pair_key]
+        if waiting_here:
+            later = [p for p in waiting_here if p > (s.pair_key or -1)]
+            return here_item, (later or waiting_here)[0]
+        todo = [i.id for i in items_to_review(s.project, state) if i.id != here_item]
+        if not todo:
+            return None
+        target = ([i for i in todo if i > here_item] or todo)[0]
+        return target, state.waiting_pairs(target)[0]
+
     def next_pair(self, state=None) -> None:
         """Open the next pair waiting for review: the open item's next one, else the first of the next
         item with one (wrapping); "Nothing left to review" only when no pair waits anywhere."""
         s = self.session
         state = state or project_review(s.project)
-        here_item = s.item.item.id if s.item is not None else -1
-        waiting_here = state.waiting_pairs(here_item)
+        target = self._next_target(state)
+        if target is None and s.pair_key is not None and state.pairs.get(s.pair_key) == "waiting":
+            target = (s.item.item.id, s.pair_key)  # the open pair is the only one left
         self._key = None  # redraw even when the same pair opens again
-        if waiting_here:
-            later = [p for p in waiting_here if p > (s.pair_key or -1)]
-            s.refresh_pairs()
-            s.items_changed.emit()
-            s.open_pair((later or waiting_here)[0])
-            return
-        todo = [i.id for i in items_to_review(s.project, state)]
-        if not todo:
-            s.items_changed.emit()
+        s.items_changed.emit()
+        if target is None:
             self.refresh()
             s.message.emit("Nothing left to review", 5000)
+        elif target[0] == s.item.item.id:
+            s.refresh_pairs()
+            s.open_pair(target[1])
+        else:
+            s.open_item(*target)
+
+    def _prefetch(self) -> None:
+        """Measure the next waiting pair in the background, so that opening it shows its table at once."""
+        s = self.session
+        target = self._next_target(project_review(s.project))
+        if target is None or s.model is None:
             return
-        later = [i for i in todo if i > here_item]
-        target = (later or todo)[0]
-        s.open_item(target, state.waiting_pairs(target)[0])
+        project, model, scheme, pair_id = s.project, s.model, s.scheme, target[1]
+        key = review_key(project, pair_id, model.name)
+        if key in self._cache:
+            return
+
+        def compute():
+            from contactlab.body.proxy import load_proxy
+
+            return kept_review_fits(project, model, scheme, load_proxy(model), pair_id, key)
+
+        self.runner.run(compute, lambda views: self._cache.setdefault(key, views), lambda _message: None)
 
     def next_item(self) -> None:
         self.next_pair()

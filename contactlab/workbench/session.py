@@ -8,7 +8,8 @@ the reference bodies; :func:`shown_fit`), and what the scene shows instead
 while a fit runs or is reviewed (:meth:`Session.show_vertices`).
 :class:`Suggestions` proposes contacts from the shown bodies.
 
-Events: ``item_opened(item_id)``, ``pair_opened(pair_id)``, ``items_changed()``
+Events: ``item_loaded(item_id)`` (read, its pair not open yet), ``item_opened(item_id)``,
+``pair_opened(pair_id)``, ``items_changed()``
 (statuses or the list), ``bodies_changed(frame)`` (what the scene should show),
 ``message(text, ms)`` (a status line), ``leaving()`` (before another pair or
 item opens: the window commits typed text).
@@ -107,7 +108,7 @@ class Session:
         self._box_clicks: list[int] = []
         self.item_opened, self.pair_opened, self.items_changed = Event(), Event(), Event()
         self.bodies_changed, self.message, self.leaving = Event(), Event(), Event()
-        self.model_loaded = Event()
+        self.model_loaded, self.item_loaded = Event(), Event()
 
     # -- model -------------------------------------------------------------------
     def set_scheme(self, scheme) -> None:
@@ -139,6 +140,7 @@ class Session:
         """Show item ``item_id`` and edit ``pair_id`` (default: its first pair)."""
         self.leaving.emit()
         self.item = load_item(self.project, item_id)
+        self.item_loaded.emit(item_id)
         self._box_clicks = []
         pair_ids = [p.id for p in self.item.pairs]
         self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None), _left=True)
