@@ -9,9 +9,11 @@ second, which bound the updates), the time from the click
 to the first visible update (the scene view's first rendered frame of the
 new fit), the longest stall of the event loop during the fit (a window that
 freezes shows it here) and the fit's length. ``--screenshot OUT.png`` saves
-the window in the middle of the fit.
+the window in the middle of the fit; ``--busy`` keeps another core busy with
+a second process meanwhile; ``--thread`` fits in a thread of the window's
+process instead of the worker process (to compare).
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_live.py
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_live.py [--busy] [--thread]
 """
 
 from __future__ import annotations
@@ -93,7 +95,23 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--screenshot", metavar="OUT.png", help="save the window in the middle of the fit")
     parser.add_argument("--item", type=int, default=0, help="index of the item to fit (default 0)")
+    parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
+    parser.add_argument("--thread", action="store_true", help="fit in a thread of the window's process (as before)")
     args = parser.parse_args()
+    busy = None
+    if args.busy:
+        import subprocess
+
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        return run(args)
+    finally:
+        if busy is not None:
+            busy.kill()
+            busy.wait()
+
+
+def run(args) -> int:
 
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
@@ -104,6 +122,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         project = project_copy(Path(tmp) / "project")
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.Format.IniFormat)
+        if args.thread:
+            import contactlab.workbench.live as live
+
+            live.FIT_IN_PROCESS = False
         window = MainWindow(project, settings, quiet=True)
         shown: list[int] = []
         window.item_shown.connect(shown.append)
@@ -111,6 +133,11 @@ def main() -> int:
         window.show()
         while not shown:
             app.processEvents()
+        window.live.warm()  # what switching Live on does: the fit process loads its body model, once
+        ready = getattr(window.fitting.live_fit.worker, "ready", None)
+        if ready is not None:
+            while not ready.is_set():
+                app.processEvents()
         window.open_item(project.items()[args.item].id)
         window.set_camera_preset("front")
         app.processEvents()
@@ -158,6 +185,9 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")
     print(f"longest event-loop stall between the first and last update: {1000 * max(gaps, default=0):.0f} ms"
           f" (timer every {TICK_MS} ms)")
+    import os
+
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 def window_rate_cap() -> float:

@@ -1,7 +1,9 @@
-"""Live re-fitting without Qt: a worker thread steps the fitter; the rules of what lands.
+"""Live re-fitting without Qt: a worker process steps the fitter; the rules of what lands.
 
 :class:`FitWorker` is a thread that steps a :class:`~contactlab.fit.fitter.Fitter`
-(one torch thread). Every request carries a *generation*; a newer request
+(one torch thread); :class:`~contactlab.workbench.fit_process.ProcessFitWorker`
+runs one in its own process (``spawn``), so the fit never competes with the
+window for the GIL, and is what the app uses. Every request carries a *generation*; a newer request
 restarts the running fit (warm-started from its current parameters when it is
 the same pair) and any output of an older generation is dropped, so a stale
 result never lands. Progress is coalesced in a one-slot mailbox: the reader
@@ -34,6 +36,7 @@ from contactlab.errors import ContactLabError
 from contactlab.workbench.events import Event
 
 MAX_RATE_HZ = 20.0
+FIT_IN_PROCESS = True  # LiveFitting's default: the fit in a worker process (False: a thread, as before)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,13 +244,18 @@ class LiveFit:
     until one of the last three.
     """
 
-    def __init__(self, model, config=None, notify: Callable[[], None] | None = None) -> None:
+    def __init__(self, model, config=None, notify: Callable[[], None] | None = None, process: bool = True) -> None:
         self.generation = 0
         self.running = False
         self.started_at = 0.0
         self.dropped = 0  # stale events seen and dropped (for tests and the benchmark)
         self.progress, self.finished, self.cancelled, self.failed = Event(), Event(), Event(), Event()
-        self.worker = FitWorker(model, config, notify=notify)
+        if process:
+            from contactlab.workbench.fit_process import ProcessFitWorker
+
+            self.worker = ProcessFitWorker(model.name, config, notify)
+        else:
+            self.worker = FitWorker(model, config, notify=notify)
         self.worker.start()
 
     def start(self, pair_key: int, person_ids: tuple[int, int], problem, correspondences: tuple = ()) -> int:
@@ -331,10 +339,12 @@ class LiveFitting:
     ``live_changed(on)``, ``started(generation)``, ``finished(candidate)``, ``cancelled()``.
     """
 
-    def __init__(self, session, notify: Callable[[], None] | None = None, config=None) -> None:
+    def __init__(self, session, notify: Callable[[], None] | None = None, config=None,
+                 process: bool | None = None) -> None:
         self.session = session
         self.notify = notify
         self.config = config
+        self.process = FIT_IN_PROCESS if process is None else process  # else a thread of this process
         self.live_fit: LiveFit | None = None
         self.live = False
         self.updates = 0
@@ -354,11 +364,13 @@ class LiveFitting:
 
     # -- actions -------------------------------------------------------------------
     def model_ready(self, model) -> None:
-        self.live_fit = LiveFit(model, self.config, notify=self.notify)
+        self.live_fit = LiveFit(model, self.config, notify=self.notify, process=self.process)
         self.live_fit.progress.connect(self._progress)
         self.live_fit.finished.connect(self._finished)
         self.live_fit.cancelled.connect(self._stopped)
         self.live_fit.failed.connect(self._failed)
+        if self.live:
+            self.warm()
         if self._waiting_for_model:
             self._waiting_for_model = False
             self.refit()
@@ -371,6 +383,14 @@ class LiveFitting:
         if bool(on) != self.live:
             self.live = bool(on)
             self.live_changed.emit(self.live)
+        if self.live:
+            self.warm()
+
+    def warm(self) -> None:
+        """Have the fit worker ready before the first fit (a worker process loads its model once)."""
+        warm = getattr(self.live_fit.worker, "warm", None) if self.live_fit is not None else None
+        if warm is not None:
+            warm()
 
     @property
     def running(self) -> bool:

@@ -1,0 +1,144 @@
+"""The live fit in its own process, so that it never holds the window's GIL.
+
+:class:`ProcessFitWorker` has the methods of :class:`~contactlab.workbench.live.FitWorker`
+and runs one in a ``spawn``-ed process (one torch thread) on that process's
+own body model; requests and cancels go down a pipe, progress and outcomes
+come back up it, into the same one-slot mailbox and outbox, and ``notify()``
+wakes the owner as the thread worker does. The process starts with the first
+request, or when Live is switched on (:meth:`ProcessFitWorker.warm`).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from typing import Callable
+
+from contactlab.workbench.live import FitProgress, FitRequest, FitWorker
+
+
+def _serve(model_name: str, connection) -> None:
+    """The fit process: a :class:`FitWorker` thread on its own body model, driven over ``connection``."""
+    import torch
+
+    from contactlab.body import load_body_model
+
+    torch.set_num_threads(1)
+    worker = FitWorker(load_body_model(model_name))
+    send_lock = threading.Lock()
+
+    def forward() -> None:  # from the fit thread: newest progress and any outcome go to the window's process
+        progress, outcomes = worker.take_progress(), worker.take_outcomes()
+        with send_lock:
+            if progress is not None:
+                connection.send(("progress", progress))
+            for outcome in outcomes:
+                connection.send(("outcome", outcome))
+
+    worker.notify = forward
+    worker.start()
+    connection.send(("ready", None))
+    while True:
+        try:
+            command, *args = connection.recv()
+        except (EOFError, OSError):
+            command = "stop"
+        if command == "submit":
+            worker.config = args[1]
+            worker.submit(args[0])
+        elif command == "cancel":
+            worker.cancel(args[0])
+        else:
+            worker.stop()
+            return
+
+
+class ProcessFitWorker:
+    """A :class:`FitWorker` in its own process (``spawn``, one torch thread): the fit never holds the
+    window's GIL. Same methods as :class:`FitWorker`; ``config`` goes with each request. A reader
+    thread moves what the process sends into the mailbox and outbox and calls ``notify()``."""
+
+    def __init__(self, model_name: str, config=None, notify: Callable[[], None] | None = None) -> None:
+        import multiprocessing
+
+        context = multiprocessing.get_context("spawn")
+        self.config = config
+        self.notify = notify or (lambda: None)
+        self._connection, child = context.Pipe()
+        self._process = context.Process(target=_serve, args=(model_name, child), daemon=True, name="contactlab-fit")
+        self._send_lock = threading.Lock()
+        self._mail_lock = threading.Lock()
+        self._mailbox: FitProgress | None = None
+        self._outbox: deque = deque()
+        self._reader = threading.Thread(target=self._read, name="contactlab-fit-reader", daemon=True)
+        self.ready = threading.Event()  # set once the process has loaded its body model
+
+    def start(self) -> None:
+        """Nothing yet: the process starts with the first request or :meth:`warm` (most sessions never fit)."""
+
+    def warm(self) -> None:
+        """Start the process now (it loads its body model: a few seconds, once)."""
+        with self._send_lock:
+            if self._process.pid is None:
+                self._process.start()
+                self._reader.start()
+
+    def _send(self, *message) -> None:
+        if self._process.pid is None:
+            if message[0] != "submit":
+                return
+            self.warm()
+        with self._send_lock:
+            try:
+                self._connection.send(message)
+            except (BrokenPipeError, OSError):
+                self.post_outcome("failed", message[1].generation if message[0] == "submit" else -1,
+                                  "the fit process has stopped")
+
+    def submit(self, request: FitRequest) -> None:
+        self._send("submit", request, self.config)
+
+    def cancel(self, generation: int) -> None:
+        self._send("cancel", generation)
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        if self._process.pid is None:
+            return
+        self._send("stop")
+        self._process.join(timeout_s)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout_s)
+        self._connection.close()
+
+    def take_progress(self) -> FitProgress | None:
+        with self._mail_lock:
+            progress, self._mailbox = self._mailbox, None
+        return progress
+
+    def take_outcomes(self) -> list[tuple]:
+        with self._mail_lock:
+            out = list(self._outbox)
+            self._outbox.clear()
+        return out
+
+    def post_outcome(self, *outcome) -> None:
+        with self._mail_lock:
+            self._outbox.append(outcome)
+        self.notify()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                kind, value = self._connection.recv()
+            except (EOFError, OSError):
+                return
+            if kind == "ready":
+                self.ready.set()
+            elif kind == "progress":
+                with self._mail_lock:
+                    was_empty, self._mailbox = self._mailbox is None, value
+                if was_empty:
+                    self.notify()
+            else:
+                self.post_outcome(*value)
