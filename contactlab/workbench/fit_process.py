@@ -36,6 +36,10 @@ def _serve(model_name: str, connection) -> None:
                 connection.send(("outcome", outcome))
 
     worker.notify = forward
+    worker.prepare()
+    from contactlab.body.posing import posed_vertices
+
+    posed_vertices(worker.model, worker.model.neutral_params(2))  # the first forward pass is the slow one
     worker.start()
     connection.send(("ready", None))
     while True:

@@ -182,13 +182,7 @@ class FitWorker:
         if running is not None:
             running.restart(dataclasses.replace(request.problem, init_params=None))  # warm start from where it is
             return running
-        if self._region_vertices is None:
-            from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
-            from contactlab.body.proxy import load_proxy
-
-            scheme = load_region_scheme(self.model.name)
-            self._region_vertices = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
-            self._proxy = load_proxy(self.model)
+        self.prepare()
         return Fitter(self.model, request.problem, self.config, region_vertices=self._region_vertices, proxy=self._proxy)
 
     def _run_fit(self, fitter, request: FitRequest) -> bool:
@@ -219,6 +213,16 @@ class FitWorker:
             self._mailbox = progress
         if was_empty:
             self.notify()
+
+    def prepare(self) -> None:
+        """Load what every fit needs (region vertices, proxy mesh) once, before the first request."""
+        if self._region_vertices is None:
+            from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
+            from contactlab.body.proxy import load_proxy
+
+            scheme = load_region_scheme(self.model.name)
+            self._region_vertices = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
+            self._proxy = load_proxy(self.model)
 
     def _candidate(self, fitter, request: FitRequest) -> FitCandidate:
         from contactlab.body.posing import posed_vertices
