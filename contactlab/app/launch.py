@@ -21,8 +21,8 @@ SCREENSHOT_SETTLE_MS = 700
 SCREENSHOT_TIMEOUT_MS = 300_000  # a cold Anny build takes up to ~3 minutes
 
 
-def _choose_folder(settings) -> Path | None:
-    """The last project opened, else one the user picks."""
+def _choose_folder(settings) -> Path | str | None:
+    """The last project opened (a folder or a server URL), else one the user picks."""
     last = settings.recent_project()
     if last is not None:
         return last
@@ -30,8 +30,10 @@ def _choose_folder(settings) -> Path | None:
     return Path(chosen) if chosen else None
 
 
-def open_window(folder: Path | None, screenshot: str | None, *, review: bool = False) -> int:
-    """Run the window on ``folder`` until it closes (or the screenshot is saved)."""
+def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False,
+                open_project=None) -> int:
+    """Run the window on ``folder`` (or a project URL) until it closes (or the screenshot is saved);
+    ``open_project(location)`` opens or creates the project (default: a folder's)."""
     from contactlab.io.store import Project
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -41,7 +43,7 @@ def open_window(folder: Path | None, screenshot: str | None, *, review: bool = F
     folder = folder if folder is not None else _choose_folder(settings)
     if folder is None:
         return 0
-    project = Project.open_or_create(folder)
+    project = (open_project or Project.open_or_create)(folder)
     settings.set_recent_project(folder)
     from contactlab.app.main_window import MainWindow
 

@@ -16,7 +16,10 @@ from PySide6.QtCore import QSettings
 
 
 def project_key(folder) -> str:
-    return "projects/" + hashlib.sha1(str(Path(folder).resolve()).encode()).hexdigest()[:16]
+    from contactlab.io.store.postgres import is_url
+
+    where = str(folder) if is_url(str(folder)) else str(Path(folder).resolve())
+    return "projects/" + hashlib.sha1(where.encode()).hexdigest()[:16]
 
 
 class AppSettings:
@@ -77,9 +80,16 @@ class AppSettings:
         except (KeyError, OSError):
             return "unknown"
 
-    def recent_project(self) -> Path | None:
+    def recent_project(self) -> Path | str | None:
+        """The last project opened: a folder that still exists, or a server URL."""
+        from contactlab.io.store.postgres import is_url
+
         last = self.qsettings.value("recent/project")
+        if last and is_url(str(last)):
+            return str(last)
         return Path(str(last)) if last and Path(str(last)).is_dir() else None
 
     def set_recent_project(self, folder) -> None:
-        self.qsettings.setValue("recent/project", str(Path(folder).resolve()))
+        from contactlab.io.store.postgres import is_url
+
+        self.qsettings.setValue("recent/project", str(folder) if is_url(str(folder)) else str(Path(folder).resolve()))

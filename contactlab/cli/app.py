@@ -22,7 +22,8 @@ DEMO_SEED = 0
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("open", help="open a project in the annotation window")
-    parser.add_argument("project", nargs="?", help="project folder (default: the last one opened)")
+    parser.add_argument("project", nargs="?",
+                        help="project folder or postgresql://host/db (default: the last one opened)")
     parser.add_argument("--screenshot", metavar="OUT.png",
                         help="save a picture of the window once the first item is shown, then quit")
     parser.add_argument("--review", action="store_true", help="open in review mode")
@@ -56,11 +57,15 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def run_open(args: argparse.Namespace) -> int:
-    return open_window(None if args.project is None else Path(args.project), args.screenshot, review=args.review)
+    from contactlab.cli.common import project_location
+
+    return open_window(None if args.project is None else project_location(args.project), args.screenshot,
+                       review=args.review)
 
 
-def open_window(folder: Path | None, screenshot: str | None, *, review: bool = False) -> int:
-    """Run the window on ``folder`` until it closes (see :func:`contactlab.app.launch.open_window`)."""
+def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False) -> int:
+    """Run the window on ``folder`` (or a project URL) until it closes (see :func:`contactlab.app.launch.open_window`)."""
     from contactlab.app.launch import open_window as launch
+    from contactlab.cli.common import open_project
 
-    return launch(folder, screenshot, review=review)
+    return launch(folder, screenshot, review=review, open_project=lambda location: open_project(location, create=True))

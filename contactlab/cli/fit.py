@@ -11,13 +11,16 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     fit = subparsers.add_parser("fit", help="fit the bodies of every pair (or one item's) and store the fits")
-    fit.add_argument("project", metavar="PROJECT", help="project folder")
+    fit.add_argument("project", metavar="PROJECT", help="project folder or postgresql://host/db")
     fit.add_argument("--item", metavar="NAME", help="only the pairs of this item")
     fit.add_argument("--workers", type=int, default=None, metavar="N",
                      help="parallel worker processes (default: all cores)")
+    fit.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                     help="fit as Ray tasks on the cluster at ADDRESS, or on a local Ray of --workers CPUs "
+                          "started for the run (needs pip install 'contactlab[ray]')")
     fit.set_defaults(func=run_fit)
     evaluate = subparsers.add_parser("evaluate", help="metrics of the stored fits, per pair and averaged")
-    evaluate.add_argument("project", metavar="PROJECT", help="project folder")
+    evaluate.add_argument("project", metavar="PROJECT", help="project folder or postgresql://host/db")
     evaluate.add_argument("--json", metavar="OUT", help="also write the metrics as JSON")
     evaluate.set_defaults(func=run_evaluate)
 
@@ -38,15 +41,19 @@ def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from contactlab.fit.jobs import run_job, worker_init
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
 
-    project = Project.open(args.project)
+    project = open_project(args.project)
     try:
         jobs = _jobs(project, args.item)
+        if args.ray is not None:
+            from contactlab.fit.cluster import fit_command
+
+            return fit_command(jobs, lambda result: store_result(project, result), args.ray or None, args.workers)
         workers = max(1, min(args.workers or os.cpu_count() or 1, len(jobs) or 1))
         bar = tqdm(total=len(jobs), unit="pair", desc="fitting", file=sys.stderr)
         for result in _results(jobs, workers, run_job, worker_init):
-            project.add_fit(result["pair_id"], result["params"], result["metrics"], kind="fit")
+            store_result(project, result)
             bar.update(1)
         bar.close()
         print(f"stored {len(jobs)} fits in {args.project}")
@@ -55,9 +62,21 @@ def run_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def store_result(project, result) -> None:
+    """Write one job's result (from :func:`contactlab.fit.jobs.run_job`) to the store."""
+    project.add_fit(result["pair_id"], result["params"], result["metrics"], kind="fit")
+
+
 def _results(jobs, workers: int, run_job, worker_init):
     if workers == 1:
-        yield from map(run_job, jobs)
+        import torch
+
+        threads = torch.get_num_threads()
+        worker_init()  # one torch thread as in a worker: a fit set up with two differs in the last bits
+        try:
+            yield from map(run_job, jobs)
+        finally:
+            torch.set_num_threads(threads)
         return
     context = multiprocessing.get_context("spawn")
     with context.Pool(workers, initializer=worker_init) as pool:
@@ -70,9 +89,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from contactlab.body.proxy import load_proxy
     from contactlab.fit.jobs import averaged, evaluate_pair
     from contactlab.atomic import write_json_atomic
-    from contactlab.io.store import Project
+    from contactlab.cli.common import open_project
 
-    project = Project.open(args.project)
+    project = open_project(args.project)
     try:
         model = load_body_model(project.body_model)
         scheme, proxy = load_region_scheme(project.body_model), load_proxy(model)

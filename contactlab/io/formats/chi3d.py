@@ -15,7 +15,8 @@ import os
 from pathlib import Path
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation
-from contactlab.io.formats.common import Checker, load_json
+from contactlab.io.formats.common import Checker
+from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.flickrci3d import check_block
 from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
 from contactlab.io.store import ImportBatch, ItemIn, PairIn, PersonIn
@@ -41,6 +42,7 @@ def _read_subject(path: Path, body_model: str) -> list[ItemIn]:
     subject = path.resolve().parent.name
     items = []
     for action, entry in check.obj(load_json(path)).items():
+        check.name(f"{subject}_{action}", action)
         entry = check.obj(entry, action)
         frames = {}
         for key in FRAME_KEYS:

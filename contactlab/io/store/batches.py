@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import sqlite3
 import time
+from pathlib import Path
 
-from contactlab.io.store.records import ItemIn, PairIn, PersonIn, dumps, loads
+from contactlab.io.store.records import ItemIn, PairIn, PersonIn, decoded, dumps, loads
 from contactlab.io.store.rows import PAIR_COLUMNS, read_pairs, store_pair
 
 
-def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None:
+def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int], folder: Path) -> None:
+    """Insert ``item`` or merge it into the item of the same name (an image that is there is kept
+    when the import's image is not: a re-import never points an item at a missing file)."""
     now = time.time()
-    row = cur.execute("SELECT id, extra FROM items WHERE name = ?", (item.name,)).fetchone()
+    row = cur.execute("SELECT id, extra, image FROM items WHERE name = ?", (item.name,)).fetchone()
     if row is None:
         cur.execute(
             "INSERT INTO items (name, image, width, height, status, extra, created, updated) VALUES (?,?,?,?,?,?,?,?)",
@@ -25,11 +28,13 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None
         stats["items"] += 1
     else:
         item_id = row[0]
+        image = item.image if _better_image(folder, row[2], item.image) else row[2]
         cur.execute(
             "UPDATE items SET image = COALESCE(?, image), width = COALESCE(?, width), height = COALESCE(?, height),"
             " status = CASE WHEN status = 'todo' THEN COALESCE(?, status) ELSE status END, extra = ?, updated = ?"
             " WHERE id = ?",
-            (item.image, item.width, item.height, item.status, dumps(loads(row[1]) | item.extra), now, item_id),
+            (image, item.width if image == item.image else None, item.height if image == item.image else None,
+             item.status, dumps(loads(row[1]) | item.extra), now, item_id),
         )
     for person in item.persons:
         _merge_person(cur, item_id, person)
@@ -39,12 +44,21 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int]) -> None
         stats["pairs"] += 1
 
 
+def _better_image(folder: Path, old: str | None, new: str | None) -> bool:
+    """Take the import's image unless it is missing while the item's current one is on disk."""
+    if new is None:
+        return False
+    if old is None or old == new:
+        return True
+    return (folder / new).is_file() or not (folder / old).is_file()
+
+
 def _merge_person(cur: sqlite3.Cursor, item_id: int, person: PersonIn) -> None:
     cur.execute(
         "INSERT INTO persons (item_id, idx, box, keypoints, layout, source, extra) VALUES (?,?,?,?,?,?,?)"
-        " ON CONFLICT (item_id, idx) DO UPDATE SET box = COALESCE(excluded.box, box),"
-        " keypoints = COALESCE(excluded.keypoints, keypoints), layout = COALESCE(excluded.layout, layout),"
-        " source = COALESCE(excluded.source, source), extra = json_patch(extra, excluded.extra)",
+        " ON CONFLICT (item_id, idx) DO UPDATE SET box = COALESCE(excluded.box, persons.box),"
+        " keypoints = COALESCE(excluded.keypoints, persons.keypoints), layout = COALESCE(excluded.layout, persons.layout),"
+        " source = COALESCE(excluded.source, persons.source), extra = json_patch(persons.extra, excluded.extra)",
         (item_id, person.idx, dumps(person.box), dumps(person.keypoints), person.layout, person.source,
          dumps(person.extra)),
     )
@@ -67,4 +81,4 @@ def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> None:
     merged = old.replace(**{name: getattr(a, name) for name in pair.fields})
     if "correspondences" in pair.fields:
         merged = merged.replace(person_a=a.person_a, person_b=a.person_b)
-    store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | pair.extra, existing.review_status)
+    store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | decoded(pair.extra), existing.review_status)

@@ -1,12 +1,15 @@
-"""The project store: one folder, one SQLite database (WAL), the images it names.
+"""The project store: one folder with one SQLite database (WAL), or one PostgreSQL database; the images it names.
 
 A project folder holds ``contactlab.db`` and, when images were copied in,
-``images/``. The database keeps items (images), persons (box, keypoints),
+``images/``. A team's project is a URL ``postgresql://host/db`` instead
+(:mod:`.postgres`): the same schema, history and guarantees, its images
+kept as absolute paths. The database keeps items (images), persons (box, keypoints),
 pairs (a :class:`~contactlab.annotate.signature.PairAnnotation` each, with
 its correspondences on the project's body model topology), fits, reviews
 and an append-only history of edits.
 
-Every edit method is one ``BEGIN IMMEDIATE`` transaction that also appends a
+Every edit method is one write transaction (SQLite's ``BEGIN IMMEDIATE``,
+PostgreSQL's advisory write lock) that also appends a
 history row holding the entity's state before and after, so that
 
 - a process killed at any moment leaves every completed edit on disk;
@@ -27,19 +30,24 @@ have their own module in this package.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import getpass
 import os
 import sqlite3
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from contactlab.annotate.signature import Correspondence, PairAnnotation, topology_size
 from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import paused_gc
-from contactlab.io.store import history
+from contactlab.io.store import history, postgres
 from contactlab.io.store.batches import merge_item
-from contactlab.io.store.connection import Database, Rows, connect
+from contactlab.atomic import os_errors
+from contactlab.io.store.connection import (
+    Database, Rows, backup, connect, database_error, full_check, quick_check, writable,
+)
 from contactlab.io.store.records import (
     FIT_KINDS, ITEM_STATUSES, REVIEW_STATUSES, Fit, HistoryEntry, ImportBatch, Item, Pair, Person, Review,
     Snapshot, current_fit, dumps,
@@ -47,54 +55,125 @@ from contactlab.io.store.records import (
 from contactlab.io.store.rows import (
     ITEM_COLUMNS, PERSON_COLUMNS, fit_record, item_record, person_record, read_pairs,
 )
-from contactlab.io.store.schema import DB_NAME, migrate
+from contactlab.io.store.schema import DB_NAME, check_version, migrate
 
 
 
 class Project:
     """An open project. Use :meth:`create` or :meth:`open`; close it (or use ``with``)."""
 
-    def __init__(self, folder: Path, connection: sqlite3.Connection, actor: str) -> None:
+    def __init__(self, folder: Path, db: Database, actor: str, location: str | None = None) -> None:
         self.folder = folder
+        self.location = location or str(folder)
         self.actor = actor
-        self._db = Database(connection)
+        self.read_only = db.read_only
+        self._db = db
+        self._own_history: set[int] = set()
         self.body_model = self._meta("body_model")
 
     # ------------------------------------------------------------ opening
 
     @classmethod
     def create(cls, folder: str | os.PathLike, body_model: str = "anny", *, actor: str | None = None) -> "Project":
-        """Make a new project in ``folder`` (created if needed) for ``body_model``."""
-        folder = Path(folder)
-        if (folder / DB_NAME).exists():
-            raise ContactLabError("a project already exists here", file=folder)
+        """Make a new project in ``folder`` (created if needed; or in an empty PostgreSQL database) for ``body_model``."""
         if topology_size(body_model) is None:
             raise ContactLabError(f"unknown body model {body_model!r}", field="body_model")
-        folder.mkdir(parents=True, exist_ok=True)
-        connection = connect(folder / DB_NAME)
-        migrate(connection, folder, initial_meta={"body_model": body_model, "created": str(time.time())})
-        return cls(folder, connection, actor or _default_actor())
+        meta = {"body_model": body_model, "created": str(time.time())}
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            if db.schema_version() > 0:
+                db.close()
+                raise ContactLabError("a project already exists in this database", file=postgres.redacted(folder))
+            return cls._opened(folder, db, actor, meta)
+        folder = Path(folder)
+        path = folder / DB_NAME
+        if path.exists():
+            raise ContactLabError("a project already exists here", file=folder)
+        with os_errors(folder):
+            folder.mkdir(parents=True, exist_ok=True)
+        try:
+            db = Database(connect(path), path)
+        except sqlite3.Error as exc:
+            raise database_error(path, exc) from None
+        try:
+            return cls._opened(folder, db, actor, meta)
+        except BaseException:
+            for name in (DB_NAME, f"{DB_NAME}-wal", f"{DB_NAME}-shm"):  # made just now, by this call
+                (folder / name).unlink(missing_ok=True)
+            raise
 
     @classmethod
-    def open(cls, folder: str | os.PathLike, *, actor: str | None = None) -> "Project":
-        """Open an existing project, upgrading an older schema; refuse a newer one."""
+    def open(cls, folder: str | os.PathLike, *, actor: str | None = None, check: bool = True) -> "Project":
+        """Open an existing project (a folder or a ``postgresql://`` URL), upgrading an older schema;
+        refuse a newer one or a damaged one.
+
+        A project whose folder or database cannot be written opens read-only
+        (reads work, edits raise). ``check`` runs SQLite's quick check within
+        a bounded time (:data:`~.connection.QUICK_CHECK_BUDGET_S`); ``contactlab
+        check`` opens with ``check=False`` and runs the full one.
+        """
+        if postgres.is_url(folder):
+            return cls._opened(folder, postgres.PostgresDatabase(folder), actor)
         folder = Path(folder)
         path = folder / DB_NAME
         if not path.is_file():
             raise ContactLabError(f"not a ContactLab project (no {DB_NAME})", file=folder)
+        read_only = not writable(path)
         try:
-            connection = connect(path)
-            migrate(connection, folder)
-        except sqlite3.DatabaseError as exc:
+            db = Database(connect(path, read_only=read_only), path, read_only=read_only)
+        except sqlite3.Error as exc:
             raise ContactLabError(f"the project database cannot be read ({exc})", file=path) from None
-        return cls(folder, connection, actor or _default_actor())
+        if check:
+            try:
+                with db.whole() as connection:
+                    quick_check(connection, path)
+            except BaseException:
+                db.close()
+                raise
+        return cls._opened(folder, db, actor)
+
+    @classmethod
+    def _opened(cls, location: str | Path, db: Database, actor: str | None, meta: dict | None = None) -> "Project":
+        """Migrate ``db`` (creating the schema when ``meta`` is given; a read-only one must be current)
+        and wrap it; closes it on failure."""
+        url = postgres.is_url(location)
+        shown = postgres.redacted(location) if url else str(location)
+        try:
+            if db.read_only:
+                check_version(db, shown)
+            else:
+                migrate(db, shown, initial_meta=meta)
+            folder = Path.cwd() if url else Path(location)
+            return cls(folder, db, actor or default_actor(), shown)
+        except db.database_errors as exc:
+            db.close()
+            raise ContactLabError(f"the project database cannot be read ({' '.join(str(exc).split())})",
+                                  file=shown) from None
+        except BaseException:
+            db.close()
+            raise
+
+    @classmethod
+    def exists(cls, folder: str | os.PathLike) -> bool:
+        """True when ``folder`` (or the database of a URL) already holds a ContactLab project."""
+        if postgres.is_url(folder):
+            db = postgres.PostgresDatabase(folder)
+            try:
+                return db.schema_version() > 0
+            finally:
+                db.close()
+        return (Path(folder) / DB_NAME).exists()
 
     @classmethod
     def open_or_create(cls, folder: str | os.PathLike, body_model: str = "anny", **kwargs: Any) -> "Project":
-        folder = Path(folder)
-        if (folder / DB_NAME).exists():
+        if cls.exists(folder):
             return cls.open(folder, **kwargs)
         return cls.create(folder, body_model, **kwargs)
+
+    @property
+    def is_server(self) -> bool:
+        """True for a project on a PostgreSQL server (images are then kept as absolute paths)."""
+        return self._db.dialect == "postgresql"
 
     def close(self) -> None:
         self._db.close()
@@ -107,7 +186,7 @@ class Project:
 
     @property
     def schema_version(self) -> int:
-        return int(self._run("PRAGMA user_version").fetchone()[0])
+        return self._db.schema_version()
 
     @property
     def db_path(self) -> Path:
@@ -125,13 +204,20 @@ class Project:
     def _run(self, sql: str, args: tuple | list = ()) -> Rows:
         return self._db.run(sql, args)
 
+    def meta_keys(self) -> list[str]:
+        """The keys of the project's ``meta`` table (what a project records about itself)."""
+        return [row[0] for row in self._run("SELECT key FROM meta ORDER BY key")]
+
     def _meta(self, key: str) -> str | None:
         row = self._run("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]
 
-    def _log(self, cur: sqlite3.Cursor, action: str, entity: str, entity_id: int | None,
+    def _log(self, cur: Any, action: str, entity: str, entity_id: int | None,
              before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
-        return history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        entry = history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
+        self._db.notify(cur, entry.id)
+        self._own_history.add(entry.id)
+        return entry
 
     def _edit(self, action: str, entity: str, entity_id: int | None,
               change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
@@ -152,12 +238,16 @@ class Project:
                                 (status,) if status else ()).fetchall()
         return [item_record(row) for row in rows]
 
+    def item_names(self) -> dict[int, str]:
+        """item id -> name, for every item (without reading the rest)."""
+        return dict(self._run("SELECT id, name FROM items"))
+
     def item(self, item_id: int) -> Item:
         row = self._run(
             f"SELECT {ITEM_COLUMNS} FROM items WHERE id = ?", (item_id,)
         ).fetchone()
         if row is None:
-            raise ContactLabError(f"no item {item_id}", file=self.folder)
+            raise ContactLabError(f"no item {item_id}", file=self.location)
         return item_record(row)
 
     def item_by_name(self, name: str) -> Item | None:
@@ -171,7 +261,9 @@ class Project:
         return None if item.image is None else (self.folder / item.image)
 
     def relative_path(self, path: str | os.PathLike) -> str:
-        """``path`` relative to the project folder (absolute when on another drive)."""
+        """``path`` relative to the project folder (absolute when on another drive or on a server project)."""
+        if self.is_server:
+            return os.path.abspath(path)
         try:
             return os.path.relpath(os.path.abspath(path), os.path.abspath(self.folder))
         except ValueError:
@@ -197,7 +289,7 @@ class Project:
         with self._tx(write=False) as cur:
             found = read_pairs(cur, None, pair_id=pair_id)
         if not found:
-            raise ContactLabError(f"no pair {pair_id}", file=self.folder)
+            raise ContactLabError(f"no pair {pair_id}", file=self.location)
         return found[0]
 
     def annotation(self, pair_id: int) -> PairAnnotation:
@@ -214,7 +306,7 @@ class Project:
             ):
                 persons.setdefault(row[1], []).append(person_record(row))
             pairs: dict[int, list[Pair]] = {}
-            for pair in read_pairs(cur, None):
+            for pair in read_pairs(cur, None, lazy_extra=True):
                 pairs.setdefault(pair.item_id, []).append(pair)
             fits: dict[int, list[Fit]] = {}
             for row in cur.execute("SELECT * FROM fits WHERE kind = 'fit' ORDER BY id"):
@@ -303,6 +395,50 @@ class Project:
         change = history.restoring(entry, expected, target, force)
         return self._edit(action, entry.entity, entry.entity_id, change, ref=entry.id)
 
+    # ------------------------------------------------------------ integrity
+
+    def check(self) -> list[str]:
+        """The full check of ``contactlab check``: SQLite's integrity and foreign-key checks, then every
+        stored value read back (JSON, annotations, fit parameters). Returns the problems found."""
+        if self._db.dialect == "sqlite":  # a server checks its own pages
+            with self._db.whole() as connection:
+                problems = full_check(connection)
+            if problems:
+                return problems
+        else:
+            problems = []
+        try:
+            snapshot = self.snapshot()
+            for pairs in snapshot.pairs.values():
+                for pair in pairs:
+                    dict(pair.extra)  # a snapshot decodes extras lazily; the check reads every one
+            self.history()
+            for fits in snapshot.fits.values():
+                for fit in fits:
+                    _check_params(fit.params)
+            self.all_fits("reference")
+        except ContactLabError as exc:
+            problems.append(exc.message)
+        return problems
+
+    def backup(self, target: str | os.PathLike) -> None:
+        """Write a consistent copy of the database to ``target`` (a new file) with SQLite's online backup."""
+        from contactlab.atomic import atomic_path
+
+        if self._db.dialect != "sqlite":
+            raise ContactLabError("a server project is backed up by the server (pg_dump), or copied to a folder "
+                                  "with `contactlab migrate`", file=self.location)
+        target = Path(target)
+        if target.exists():
+            raise ContactLabError("already exists; choose a new file for the backup", file=target)
+        with atomic_path(target) as tmp, self._db.whole() as connection:
+            backup(connection, tmp)
+            connection = connect(tmp, read_only=True)  # the copy must read back sound before it is renamed
+            try:
+                quick_check(connection, target, budget_s=None)
+            finally:
+                connection.close()
+
     # ------------------------------------------------------------ edits
 
     def add_item(self, name: str, image: str | None = None, width: int | None = None,
@@ -317,6 +453,19 @@ class Project:
         _check_status(status, ITEM_STATUSES, "status")
         return self._edit("item.status", "item", item_id, lambda s: _require(s, "item", item_id) | {"status": status})
 
+    def update_item(self, item_id: int, action: str = "item.update", **changes: Any) -> HistoryEntry:
+        """Change an item's ``image``, ``width`` or ``height`` (one history row)."""
+        unknown = set(changes) - {"image", "width", "height"}
+        if unknown:
+            raise ContactLabError(f"cannot change {sorted(unknown)} of an item")
+        return self._edit(action, "item", item_id, lambda s: _require(s, "item", item_id) | changes)
+
+    @contextlib.contextmanager
+    def edits(self) -> Iterator[None]:
+        """Group several edits into one transaction (all or nothing); each keeps its own history row."""
+        with self._tx(write=True):
+            yield
+
     def add_person(self, item_id: int, box: list[float] | None = None, keypoints: list | None = None,
                    layout: str | None = None, source: str | None = None, idx: int | None = None) -> Person:
         """Add a person to an image (``idx`` defaults to the next free id)."""
@@ -329,12 +478,12 @@ class Project:
             person_id = self._edit("person.add", "person", None, lambda _: state).entity_id
             return person_record(cur.execute(f"SELECT {PERSON_COLUMNS} FROM persons WHERE id = ?", (person_id,)).fetchone())
 
-    def update_person(self, person_id: int, **changes: Any) -> HistoryEntry:
+    def update_person(self, person_id: int, action: str = "person.update", **changes: Any) -> HistoryEntry:
         """Change a person's ``box``, ``keypoints``, ``layout`` or ``source``."""
         unknown = set(changes) - {"box", "keypoints", "layout", "source"}
         if unknown:
             raise ContactLabError(f"cannot change {sorted(unknown)} of a person")
-        return self._edit("person.update", "person", person_id,
+        return self._edit(action, "person", person_id,
                           lambda s: _require(s, "person", person_id) | changes)
 
     def add_pair(self, item_id: int, annotation: PairAnnotation, extra: dict | None = None) -> int:
@@ -436,9 +585,16 @@ class Project:
             if item.image is not None and os.path.isabs(item.image):
                 item.image = self.relative_path(item.image)
         stats = {"items": 0, "persons": 0, "pairs": 0}
+        if self._db.dialect == "sqlite":  # a bulk write goes only into a database that passes the whole quick check
+            with self._db.errors():
+                quick_check(self._db.connection, self.db_path, budget_s=None)
         with paused_gc(), self._tx(write=True) as cur:
             for item in batch.items:
-                merge_item(cur, item, stats)
+                try:
+                    merge_item(cur, item, stats, self.folder)
+                except (OverflowError, RecursionError, ValueError) as exc:
+                    raise ContactLabError(f"cannot store this entry ({exc})", file=batch.source,
+                                          entry=item.name) from None
                 if progress:
                     progress(1)
             self._log(cur, "import", "project", None, None,
@@ -450,11 +606,30 @@ class Project:
 # ---------------------------------------------------------------- helpers
 
 
-def _default_actor() -> str:
+_ACTING_AS: contextvars.ContextVar[str | None] = contextvars.ContextVar("contactlab_actor", default=None)
+
+
+def default_actor() -> str:
+    """Who edits when no ``actor`` is given: ``--user`` (:func:`acting_as`), else ``CONTACTLAB_USER``, else the login name."""
+    name = _ACTING_AS.get() or os.environ.get("CONTACTLAB_USER")
+    if name:
+        return name
     try:
         return getpass.getuser()
     except (KeyError, OSError):
         return "unknown"
+
+
+@contextlib.contextmanager
+def acting_as(user: str | None) -> Iterator[None]:
+    """Attribute the edits of projects opened inside the block to ``user`` (None: leave the default)."""
+    if user is not None and not user.strip():
+        raise ContactLabError("an annotator name cannot be empty", field="--user")
+    token = _ACTING_AS.set(user.strip() if user else None)
+    try:
+        yield
+    finally:
+        _ACTING_AS.reset(token)
 
 
 
