@@ -55,13 +55,15 @@ def test_round_trip_keeps_every_block(tmp_path, body_model):
         assert again.pairs()[0].annotation == Project.open(tmp_path / "p").pairs()[0].annotation
 
 
-def test_real_sample_imports_and_exports_losslessly(tmp_path, shared_dir, store_location):
+def test_real_sample_imports_and_exports_losslessly(tmp_path, shared_dir, store_location, capsys):
     folder = shared_dir / "fixtures" / "flickrci3d-signatures-sample"
     original = json.loads((folder / "interaction_contact_signature.json").read_text())
     project_dir = store_location
     assert main(["import", str(project_dir), str(folder / "interaction_contact_signature.json"),
                  "--format", "flickrci3d"]) == 0
+    capsys.readouterr()
     assert main(["import", str(project_dir), str(folder / "keypoints"), "--format", "openpose"]) == 0
+    assert "missing" not in capsys.readouterr().err  # the items keep the images the signature import found
     assert main(["export", str(project_dir), str(tmp_path / "out"), "--format", "flickrci3d,classification"]) == 0
     written = json.loads((tmp_path / "out" / "interaction_contact_signature.json").read_text())
     for name, entry in original.items():

@@ -84,7 +84,7 @@ class _Bars:
 
 def run_import(args: argparse.Namespace) -> int:
     from contactlab.annotate.signature import topology_size
-    from contactlab.io.importer import copy_images, read_source
+    from contactlab.io.importer import copy_images, read_source, still_missing
     from contactlab.io.store import Project
 
     bars = _Bars()
@@ -109,6 +109,7 @@ def run_import(args: argparse.Namespace) -> int:
         if args.copy_images:
             copy_images(project, batch, bars("copy images", len(batch.items)), created=copied)
         stats = project.import_batch(batch, bars("import", len(batch.items)))
+        missing = still_missing(project, batch)
     except BaseException:
         bars.close()
         _roll_back(project, copied, made)
@@ -117,7 +118,7 @@ def run_import(args: argparse.Namespace) -> int:
     project.close()
     print(f"imported {args.source} ({args.format}) into {args.project}: {stats['items']} new items, "
           f"{stats['persons']} persons, {stats['pairs']} pairs")
-    _report_missing(batch.missing_images)
+    _report_missing(missing)
     return 0
 
 

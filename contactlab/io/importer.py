@@ -96,6 +96,13 @@ def _copy_target(folder: Path, stem: str, source: Path) -> Path:
     raise ContactLabError("too many different images of this name in images/", file=folder / stem)
 
 
+def still_missing(project: Project, batch: ImportBatch) -> list[str]:
+    """The batch's items whose image the project still cannot find after the import (an item that
+    already had a working image keeps it, so a keypoint import without images reports nothing)."""
+    missing = {item.name for item in project.missing_images()}
+    return [item.name for item in batch.items if item.name in missing]
+
+
 def import_source(project: Project, source: str | os.PathLike, fmt: str, *, images: str | os.PathLike | None = None,
                   copy: bool = False, progress: Callable[[int], None] | None = None) -> tuple[ImportBatch, dict]:
     """Read, validate and write ``source``; returns the batch (with ``missing_images``) and counts."""

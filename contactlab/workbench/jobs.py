@@ -34,7 +34,7 @@ def counter(progress: Progress, label: str, total: int) -> Callable[[int], None]
 def run_import(project_folder: Path, source: Path, fmt: str, images: Path | None, copy: bool,
                progress: Progress) -> tuple[dict, list[str]]:
     """Import ``source`` as ``contactlab import`` does; returns (stats, missing images)."""
-    from contactlab.io.importer import copy_images, read_source
+    from contactlab.io.importer import copy_images, read_source, still_missing
     from contactlab.io.store import Project
 
     with Project.open(project_folder) as project:
@@ -43,7 +43,8 @@ def run_import(project_folder: Path, source: Path, fmt: str, images: Path | None
         if copy:
             copy_images(project, batch, counter(progress, "copying images", len(batch.items)))
         stats = project.import_batch(batch, counter(progress, "importing", len(batch.items)))
-    return dict(stats), list(batch.missing_images)
+        missing = still_missing(project, batch)
+    return dict(stats), missing
 
 
 def run_export(project_folder: Path, out: Path, formats: list[str], mesh_format: str, progress: Progress) -> list[str]:
