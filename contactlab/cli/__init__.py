@@ -19,6 +19,7 @@ from contactlab.errors import ContactLabError
 # Modules of this package that add commands, in the order `--help` lists them.
 COMMAND_MODULES = ["info", "cache", "body", "regions", "project", "synth", "fit", "pair", "relink", "detect",
                    "app", "team"]
+COMMAND_MODULES += ["video"]  # video items and contact spans (issue 16)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,184 @@
+"""Video items: frames on demand, per-frame keypoints, contact spans (issue 16)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from contactlab.cli import main
+from contactlab.errors import ContactLabError
+from contactlab.io.store import Project
+from contactlab.video.frames import FrameFolder, open_frames, write_video
+
+FRAMES = 12
+
+
+def numbered_frames(count: int = FRAMES, size=(48, 64)):
+    """Frames whose mean grey level encodes their index (20 levels apart: survives lossy codecs)."""
+    return [np.full((*size, 3), 10 + 20 * k, np.uint8) for k in range(count)]
+
+
+def frame_level(image: np.ndarray) -> int:
+    return round((float(image.mean()) - 10) / 20)
+
+
+@pytest.fixture
+def video(tmp_path):
+    path = tmp_path / "clip.avi"
+    write_video(path, numbered_frames(), fps=10)
+    return path
+
+
+def write_keypoints(folder, count: int, people: int = 2):
+    folder.mkdir()
+    for k in range(count):
+        persons = [{"pose_keypoints_2d": [10.0 + p * 20 + k, 10.0, 0.9] * 25} for p in range(people)]
+        (folder / f"clip_{k:012d}_keypoints.json").write_text(json.dumps({"version": 1.3, "people": persons}))
+    return folder
+
+
+def test_video_frames_are_read_on_demand_in_any_order(video):
+    with open_frames(video, cache_size=3) as frames:
+        assert (frames.count, frames.width, frames.height) == (FRAMES, 64, 48)
+        order = [0, 1, 2, 7, 3, 11, 5, 5, 6, 4]
+        assert [frame_level(frames.frame(k)) for k in order] == order
+        assert frames.cached() == 3
+
+
+@pytest.mark.parametrize("cache_size", [1, 4, 32])
+def test_stepping_back_and_skipping_ahead_give_the_right_frames(video, cache_size):
+    with open_frames(video, cache_size=cache_size) as frames:
+        back = list(range(FRAMES - 1, -1, -1))
+        assert [frame_level(frames.frame(k)) for k in back] == back
+        ahead = [0, 3, 4, 9, 11]
+        assert [frame_level(frames.frame(k)) for k in ahead] == ahead
+        assert frames.cached() <= cache_size
+
+
+def test_frame_folder_reads_frames_in_name_order(tmp_path):
+    import cv2
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k, image in enumerate(numbered_frames(5)):
+        cv2.imwrite(str(folder / f"{k:06d}.png"), image)
+    with FrameFolder(folder) as frames:
+        assert frames.count == 5
+        assert [frame_level(frames.frame(k)) for k in (4, 0, 2)] == [4, 0, 2]
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "missing"])
+def test_unreadable_or_truncated_video_is_one_clear_error(tmp_path, video, damage):
+    path = tmp_path / "bad.avi"
+    if damage == "garbage":
+        path.write_bytes(b"not a video at all" * 100)
+    elif damage == "truncated":
+        path.write_bytes(video.read_bytes()[: video.stat().st_size // 2])
+    with pytest.raises(ContactLabError) as error:
+        open_frames(path)
+    assert error.value.file == str(path)
+
+
+def test_frame_outside_the_video_names_the_file(video):
+    with open_frames(video) as frames:
+        with pytest.raises(ContactLabError, match="outside the video") as error:
+            frames.frame(FRAMES)
+        assert error.value.file == str(video)
+        with pytest.raises(ContactLabError, match="outside"):
+            frames.check_span(3, FRAMES + 4)
+
+
+def test_video_item_with_keypoints(tmp_path, video):
+    from contactlab.video.item import add_video_item, video_frames, video_keypoint_files
+    from contactlab.video.keypoints import frame_people
+
+    keypoints = write_keypoints(tmp_path / "kp", FRAMES)
+    with Project.create(tmp_path / "proj") as project:
+        item_id = add_video_item(project, "clip", video, keypoints)
+        item = project.item(item_id)
+        assert (item.width, item.height) == (64, 48)
+        assert [p.idx for p in project.persons(item_id)] == [0, 1]
+        files = video_keypoint_files(project, item)
+        assert frame_people(files, 7)[1].keypoints[0][0] == 37.0
+        with video_frames(project, item) as frames:
+            assert frame_level(frames.frame(9)) == 9
+
+
+def test_keypoint_count_that_disagrees_with_the_video_writes_nothing(tmp_path, video):
+    from contactlab.video.item import add_video_item
+
+    keypoints = write_keypoints(tmp_path / "kp", FRAMES - 1)
+    with Project.create(tmp_path / "proj") as project:
+        with pytest.raises(ContactLabError, match="11 keypoint files for a video of 12") as error:
+            add_video_item(project, "clip", video, keypoints)
+        assert error.value.file == str(keypoints)
+        assert project.items() == []
+
+
+# ------------------------------------------------------------------ spans
+
+
+def test_span_edits_copy_forward_and_back():
+    from contactlab.video.spans import add_span, copy_signature, set_frame_signature, signature_at
+
+    spans = add_span([], 3, 5, [(1, 2)])
+    spans = add_span(spans, 8, 9, [(4, 4)])
+    with pytest.raises(ContactLabError, match="overlaps"):
+        add_span(spans, 5, 6, [(0, 0)])
+    spans = set_frame_signature(spans, 5, [(1, 2), (3, 3)])
+    spans = copy_signature(spans, 5, 7)  # forward: the span grows to frame 7 with frame 5's signature
+    assert (spans[0].start, spans[0].end) == (3, 7)
+    assert [signature_at(spans, f) for f in (3, 6, 7)] == [((1, 2),), ((1, 2), (3, 3)), ((1, 2), (3, 3))]
+    spans = copy_signature(spans, 3, 1)  # back
+    assert spans[0].start == 1 and signature_at(spans, 1) == ((1, 2),)
+    assert signature_at(spans, 0) == ()
+    with pytest.raises(ContactLabError, match="overlaps"):
+        copy_signature(spans, 7, 8)
+
+
+def run(*args) -> int:
+    return main([str(a) for a in args])
+
+
+def test_span_commands_store_undoable_spans(tmp_path, video, capsys):
+    from contactlab.video.spans import pair_spans
+
+    keypoints = write_keypoints(tmp_path / "kp", FRAMES)
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir).close()
+    assert run("video", "add", project_dir, "clip", video, "--keypoints", keypoints) == 0
+    assert run("pair", "add", project_dir, "clip", 0, 1, "--class", 2) == 0
+    assert run("span", "add", project_dir, "clip", 0, 1, 2, 4, "--regions", "3-5,7-9") == 0
+    assert run("span", "copy", project_dir, "clip", 0, 1, 4, 6) == 0
+    assert run("span", "add", project_dir, "clip", 0, 1, 9, 11, "--regions", "1-1") == 0
+    capsys.readouterr()
+    assert run("span", "list", project_dir, "clip", 0, 1) == 0
+    out = capsys.readouterr().out
+    assert "frames 2..6 (5): 3-5,7-9" in out and "frames 9..11 (3): 1-1" in out and "2 span(s)" in out
+
+    assert run("span", "add", project_dir, "clip", 0, 1, FRAMES, FRAMES + 2) == 1  # outside the video
+    err = capsys.readouterr().err
+    assert "outside the video (frames 0..11)" in err and "clip.avi" in err and len(err.splitlines()) == 1
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        assert [(s.start, s.end) for s in pair_spans(pair)] == [(2, 6), (9, 11)]
+        done, _ = project.undo_stack(pair.id)
+        project.revert(done[-1])  # undo the second add
+        assert [(s.start, s.end) for s in pair_spans(project.pair(pair.id))] == [(2, 6)]
+        project.revert(project.undo_stack(pair.id)[0][-1])  # undo the copy
+        assert [(s.start, s.end) for s in pair_spans(project.pair(pair.id))] == [(2, 4)]
+
+
+def test_span_on_a_still_image_is_refused(tmp_path):
+    from contactlab.annotate.signature import PairAnnotation
+    from contactlab.video.spans import add_span, save_spans
+
+    with Project.create(tmp_path / "proj") as project:
+        item_id = project.add_item("photo", None, 10, 10)
+        project.add_person(item_id)
+        project.add_person(item_id)
+        pair_id = project.add_pair(item_id, PairAnnotation(0, 1))
+        with pytest.raises(ContactLabError, match="not a video item"):
+            save_spans(project, project.pair(pair_id), add_span([], 0, 1, []))
