@@ -33,7 +33,7 @@ def test_every_format_module_registers_and_each_name_once():
     assert owners == modules  # every format module registers something, nothing else does
     assert list(imports) == ["images", "openpose", "coco", "flickrci3d", "flickrci3d-classification", "chi3d"]
     assert list(exports) == ["flickrci3d", "classification", "contact-maps", "descriptions", "fits", "meshes",
-                             "summary"]
+                             "summary", "chi3d"]
     for fmt in [*imports.values(), *exports.values()]:
         assert fmt.description and "\n" not in fmt.description
     with pytest.raises(ValueError, match="two ImportFormats"):

@@ -7,21 +7,39 @@ Keyed by action name (``Hug 1``); each value has ``fr_id``, ``start_fr``,
 0 (the subject who wore markers) and 1 and one pair in contact. Facets are
 imported when the project's body model is ``smplx``; the frame numbers and
 the signature block are kept in ``extra``.
+
+Beside the file, ``camera_parameters/<camera>/<action>.json`` (``extrinsics
+{R, T}``, ``intrinsics_w_distortion {f, c, k, p}``,
+``intrinsics_wo_distortion {f, c}``) are checked and kept per action in the
+item's ``extra["chi3d"]["cameras"]``. The contact span ``start_fr..end_fr``
+becomes the pair's contact span (``extra["spans"]``, see docs/video.md) with
+the action's signature. ``export --format chi3d`` writes the same layout back
+from the project (the span and signature as edited, every other field as
+imported).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
+import numpy as np
+
 from contactlab.annotate.signature import Correspondence, PairAnnotation
-from contactlab.io.formats.common import Checker
+from contactlab.io.formats.common import Checker, inside
 from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.flickrci3d import check_block
-from contactlab.io.formats.registry import ImportFormat, ImportRequest, register
+from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
 from contactlab.io.store import ImportBatch, ItemIn, PairIn, PersonIn
 
 FRAME_KEYS = ("fr_id", "start_fr", "end_fr")
+SIGNATURE_FILE = "interaction_contact_signature.json"
+CAMERA_FOLDER = "camera_parameters"
+# camera block -> its fields and how many numbers each holds
+CAMERA_FIELDS = {"extrinsics": {"R": 9, "T": 3},
+                 "intrinsics_w_distortion": {"f": 2, "c": 2, "k": 3, "p": 2},
+                 "intrinsics_wo_distortion": {"f": 2, "c": 2}}
 
 
 def read_chi3d(source: str | os.PathLike, body_model: str) -> ImportBatch:
@@ -54,15 +72,45 @@ def _read_subject(path: Path, body_model: str) -> list[ItemIn]:
         block = check.obj(entry["smplx_signature"], action, "smplx_signature")
         corrs = _correspondences(check, action, block, facets=body_model == "smplx")
         keep = {k: v for k, v in entry.items() if k not in FRAME_KEYS + ("smplx_signature",)}
+        if frames["end_fr"] < frames["start_fr"]:
+            check.fail(f"end_fr {frames['end_fr']} is before start_fr {frames['start_fr']}", action, "end_fr")
         annotation = PairAnnotation(0, 1, contact_class=2, correspondences=corrs)
         extra = {"blocks": {"smplx_signature": block}} if body_model != "smplx" else {}
+        extra["spans"] = [{"start": frames["start_fr"], "end": frames["end_fr"],
+                           "signature": [list(p) for p in annotation.region_pairs()]}]
+        cameras = _read_cameras(path.parent, action)
         items.append(ItemIn(
             name=f"{subject}_{action}", status="annotated",
-            extra={"chi3d": {"subject": subject, "action": action, **frames, "keys": keep}},
+            extra={"chi3d": {"subject": subject, "action": action, **frames, "keys": keep,
+                             **({"cameras": cameras} if cameras else {})}},
             persons=[PersonIn(idx=0, source="chi3d"), PersonIn(idx=1, source="chi3d")],
             pairs=[PairIn(annotation, ord=0, extra=extra)],
         ))
     return items
+
+
+def _read_cameras(subject: Path, action: str) -> dict[str, dict]:
+    """Every camera's parameters for ``action`` (``camera_parameters/<camera>/<action>.json``), checked."""
+    cameras = {}
+    for path in sorted(subject.glob(f"{CAMERA_FOLDER}/*/{action}.json")):
+        check = Checker(path)
+        data = check.obj(load_json(path))
+        for block, fields in CAMERA_FIELDS.items():
+            if block not in data:
+                check.fail("missing field", field=block)
+            values = check.obj(data[block], field=block)
+            for name, size in fields.items():
+                if name not in values:
+                    check.fail("missing field", field=f"{block}.{name}")
+                numbers = np.asarray(values[name], dtype=object).ravel()
+                if numbers.size != size or not all(_finite(v) for v in numbers):
+                    check.fail(f"must hold {size} finite numbers", field=f"{block}.{name}")
+        cameras[path.parent.name] = data
+    return cameras
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _correspondences(check: Checker, action: str, block: dict, *, facets: bool) -> tuple[Correspondence, ...]:
@@ -91,5 +139,69 @@ def _read(request: ImportRequest) -> ImportBatch:
 register(ImportFormat(
     name="chi3d", order=40, read=_read,
     source="a subject's `interaction_contact_signature.json`, or a folder of `<subject>/` folders",
-    description="one item per action, persons 0 and 1, region pairs, frame numbers",
+    description="one item per action, persons 0 and 1, region pairs, frame numbers and contact span, cameras",
+))
+
+
+# ------------------------------------------------------------------ export
+
+
+def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
+    """``OUT/<subject>/interaction_contact_signature.json`` and ``camera_parameters/`` for every CHI3D item."""
+    from contactlab.atomic import write_json_atomic
+
+    subjects: dict[str, dict] = {}
+    cameras: list[tuple[str, str, str, dict]] = []
+    items = [item for item in snapshot.items if isinstance(item.extra.get("chi3d"), dict)]
+    advance = progress("chi3d", len(items))
+    for item in items:
+        advance(1)
+        meta = item.extra["chi3d"]
+        pairs = snapshot.pairs.get(item.id, [])
+        if not pairs:
+            continue
+        subjects.setdefault(meta["subject"], {})[meta["action"]] = _action_entry(meta, pairs[0], snapshot.body_model)
+        cameras += [(meta["subject"], camera, meta["action"], data)
+                    for camera, data in (meta.get("cameras") or {}).items()]
+    written = []
+    for subject, actions in subjects.items():
+        path = inside(out, out / subject / SIGNATURE_FILE)
+        write_json_atomic(path, actions)
+        written.append(path)
+    for subject, camera, action, data in cameras:
+        path = inside(out, out / subject / CAMERA_FOLDER / camera / f"{action}.json")
+        write_json_atomic(path, data)
+        written.append(path)
+    return written
+
+
+def _action_entry(meta: dict, pair, body_model: str) -> dict:
+    """One action as the dataset writes it: frames (span as edited), signature, other kept keys."""
+    annotation = pair.annotation
+    extra = dict(pair.extra)
+    spans = extra.get("spans") or []  # contactlab.video.spans's layout (io sits below video: read as data)
+    span = next((s for s in spans if s["start"] <= meta["fr_id"] <= s["end"]), spans[0] if spans else None)
+    frames = {"fr_id": meta["fr_id"], "start_fr": meta["start_fr"], "end_fr": meta["end_fr"]}
+    if span is not None:
+        frames |= {"start_fr": int(span["start"]), "end_fr": int(span["end"])}
+    regions = [[c.region_a, c.region_b] for c in annotation.correspondences]
+    kept = (extra.get("blocks") or {}).get("smplx_signature")
+    if body_model == "smplx" and any(c.facet_level for c in annotation.correspondences):
+        def known(value):
+            return -1 if value is None else value
+
+        block = {"face_id": [[known(c.face_a), known(c.face_b)] for c in annotation.correspondences],
+                 "vertex_id": [[known(c.vertex_a), known(c.vertex_b)] for c in annotation.correspondences],
+                 "region_id": regions}
+    elif isinstance(kept, dict) and [list(r) for r in kept.get("region_id", [])] == regions:
+        block = dict(kept)  # unchanged since import: written back whole (its facets too)
+    else:
+        block = {"region_id": regions}
+    return {**frames, "smplx_signature": block, **meta.get("keys", {})}
+
+
+register(ExportFormat(
+    name="chi3d", order=40, write=export_chi3d,
+    description="CHI3D: per subject, actions with frames, contact span, signature, and cameras",
+    writes="`OUT/<subject>/interaction_contact_signature.json`, `OUT/<subject>/camera_parameters/<camera>/<action>.json`",
 ))
