@@ -182,3 +182,36 @@ def test_span_on_a_still_image_is_refused(tmp_path):
         pair_id = project.add_pair(item_id, PairAnnotation(0, 1))
         with pytest.raises(ContactLabError, match="not a video item"):
             save_spans(project, project.pair(pair_id), add_span([], 0, 1, []))
+
+
+# ------------------------------------------------------------------ synthetic videos
+
+
+def test_synth_video_stores_the_ground_truth_span_and_signatures(tmp_path, capsys):
+    from contactlab.synth.video import approach_profile
+    from contactlab.video.item import video_frames, video_keypoint_files
+    from contactlab.video.keypoints import frame_people
+    from contactlab.video.spans import pair_spans, signature_at
+
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        item = project.item_by_name("synth_handshake_0_video")
+        truth = item.extra["synthetic"]
+        offsets = np.asarray(truth["offsets"])
+        assert offsets.shape == (7, 3)
+        profile = approach_profile(7)
+        assert np.allclose(np.linalg.norm(offsets, axis=1), 0.4 * profile)
+        pair = project.pairs(item.id)[0]
+        spans = pair_spans(pair)
+        assert len(spans) == 1 and [spans[0].start, spans[0].end] == truth["span"]
+        # contact exactly where B is at its contact pose, none where it is 40 cm away
+        assert all(signature_at(spans, k) for k in np.flatnonzero(profile == 0))
+        assert not signature_at(spans, 0) and not signature_at(spans, 6)
+        assert list(signature_at(spans, 3)) == pair.annotation.region_pairs()  # the scene's own signature
+        assert project.reference_fit(pair.id) is not None
+        with video_frames(project, item) as frames:
+            assert frames.count == 7 and frames.frame(3).std() > 5  # rendered, not blank
+        assert len(frame_people(video_keypoint_files(project, item), 6)) == 2
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    assert "1 already present" in capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""``contactlab synth PROJECT --scenes N --seed S``: synthetic scenes with ground truth."""
+"""``contactlab synth PROJECT --scenes N --seed S [--video --frames T]``: synthetic scenes (or videos) with ground truth."""
 
 from __future__ import annotations
 
@@ -13,6 +13,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scenes", type=int, default=6, help="number of scenes (cycling through the kinds)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first scene; scene i uses seed + i")
     parser.add_argument("--kinds", help="comma-separated kinds (default: all)")
+    parser.add_argument("--video", action="store_true", help="write each scene as a video item (approach, touch, "
+                        "release) with the ground-truth span and signature per frame")
+    parser.add_argument("--frames", type=int, default=24, help="frames per video (with --video, at least 3)")
     parser.set_defaults(func=run)
 
 
@@ -42,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.scenes < 1:
         raise ContactLabError(f"--scenes must be at least 1, got {args.scenes}", field="--scenes")
+    if args.video and args.frames < 3:
+        raise ContactLabError(f"--frames must be at least 3, got {args.frames}", field="--frames")
     kinds = _kinds(args.kinds)
     project = open_project(args.project, create=True, body_model="anny")
     if project.body_model != "anny":
@@ -53,10 +58,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         for index in tqdm(range(args.scenes), desc="synth", unit="scene"):
             kind, seed = kinds[index % len(kinds)], args.seed + index
-            if project.item_by_name(scene_name(kind, seed)) is not None:
+            name = scene_name(kind, seed) + ("_video" if args.video else "")
+            if project.item_by_name(name) is not None:
                 skipped += 1
                 continue
-            write_scene(project, generate_scene(model, kind, seed, scheme=scheme))
+            if args.video:
+                from contactlab.synth.video import generate_video_scene, write_video_scene
+
+                scene = generate_scene(model, kind, seed, scheme=scheme, render=False)
+                write_video_scene(project, generate_video_scene(model, scene, args.frames, scheme=scheme))
+            else:
+                write_scene(project, generate_scene(model, kind, seed, scheme=scheme))
             written += 1
     finally:
         project.close()

@@ -21,8 +21,10 @@ VIDEO_KEY = "video"
 
 
 def add_video_item(project, name: str, source: str | os.PathLike,
-                   keypoints: str | os.PathLike | None = None) -> int:
-    """Add a video (file or frame folder) as item ``name``, with its per-frame keypoints; returns the item id."""
+                   keypoints: str | os.PathLike | None = None, extra: dict | None = None) -> int:
+    """Add a video (file or frame folder) as item ``name``, with its per-frame keypoints; returns the item id.
+
+    ``extra`` adds keys to the item's ``extra`` (a synthetic video's ground truth)."""
     if project.item_by_name(name) is not None:
         raise ContactLabError(f"an item named {name!r} exists already", file=project.location, field="name")
     with open_frames(source) as frames:
@@ -33,7 +35,7 @@ def add_video_item(project, name: str, source: str | os.PathLike,
     video = {"source": project.relative_path(source), "frames": count, "fps": fps,
              "keypoints": project.relative_path(keypoints) if keypoints is not None else None}
     with project.edits():
-        item_id = project.add_item(name, None, width, height, extra={VIDEO_KEY: video})
+        item_id = project.add_item(name, None, width, height, extra=(extra or {}) | {VIDEO_KEY: video})
         for person in first:
             points = person.keypoints
             project.add_person(item_id, box=box_of_keypoints(points) if points else None, keypoints=points,
