@@ -83,7 +83,10 @@ class Fitter:
         *,
         region_vertices: Sequence[np.ndarray] | None = None,
         proxy=None,
+        extra_terms: dict[str, tuple[float, Callable[[torch.Tensor, BodyParams], torch.Tensor]]] | None = None,
     ) -> None:
+        # extra_terms: name -> (weight in every stage, term(vertices, params)), e.g. fit.temporal's smoothness
+        self.extra_terms = dict(extra_terms or {})
         self.model = model
         self.config = config or FitConfig()
         self._region_vertices = region_vertices
@@ -278,6 +281,8 @@ class Fitter:
         stage = self.config.stages[index]
         self._weights = self.config.stage_weights(stage, self.problem.weights)
         self._final_weights = self.config.stage_weights(self.config.stages[-1], self.problem.weights)
+        extra = {name: weight for name, (weight, _) in self.extra_terms.items()}
+        self._weights, self._final_weights = self._weights | extra, self._final_weights | extra
         for name, tensor in self._tensors.items():
             tensor.requires_grad_(name in stage.params)
         for group in self._optimizer.param_groups:
@@ -357,6 +362,8 @@ class Fitter:
                                         for a, b in self.problem.person_pairs()) / cfg.penetration_unit
         if w.get("ground") and self._ground is not None:
             values["ground"] = terms.ground_loss(vertices, *self._ground)
+        for name, (_, term) in self.extra_terms.items():
+            values[name] = term(vertices, params)
         return values
 
     def _surface_overlap(self) -> terms.SurfaceOverlap:

@@ -1,0 +1,100 @@
+"""Fits over a contact span: frame by frame, each warm-started from the previous frame's result.
+
+Each frame is an ordinary :class:`FitProblem` fitted by the :class:`Fitter`;
+from the second frame on, the fit starts from the previous frame's bodies
+and adds a temporal smoothness term (the Fitter's ``extra_terms`` hook):
+the squared distance (m^2, mean over a fixed subset of vertices of both
+people) between the frame's vertices and the ones predicted by constant
+velocity from the two frames before (by no motion from one frame before),
+so the bodies move without jitter. :func:`span_problems` builds the frames'
+problems of a video item's pair (per-frame keypoints, the span's
+signature per frame, the item's camera).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+import torch
+
+from contactlab.fit.config import FitConfig
+from contactlab.fit.fitter import FitResult, Fitter
+from contactlab.fit.problem import FitProblem
+
+DEFAULT_SMOOTHNESS = 1000.0  # weight of the temporal term: 1 cm off the prediction costs 0.1
+SUBSET_VERTICES = 500  # vertices per person the temporal term follows
+
+
+def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Callable:
+    """The term for the next frame given the vertices of the frames before it (at least one)."""
+    last = previous[-1][:, subset]
+    predicted = 2 * last - previous[-2][:, subset] if len(previous) >= 2 else last
+
+    def term(vertices: torch.Tensor, params) -> torch.Tensor:
+        return ((vertices[:, subset] - predicted) ** 2).sum(-1).mean()
+
+    return term
+
+
+def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
+             smoothness: float = DEFAULT_SMOOTHNESS,
+             progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
+    """Fit the frames' problems in order, each warm-started from the previous result (see module docstring)."""
+    with torch.no_grad():
+        count = model.forward(model.neutral_params(1)).vertices.shape[1]
+    subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))
+    results: list[FitResult] = []
+    previous: list[torch.Tensor] = []
+    for frame, problem in enumerate(problems):
+        extra = {}
+        if results:
+            problem = dataclasses.replace(problem, init_params=results[-1].params)
+            if smoothness > 0:
+                extra["temporal"] = (smoothness, smoothness_term(previous[-2:], subset))
+        result = Fitter(model, problem, config, extra_terms=extra).run()
+        results.append(result)
+        with torch.no_grad():
+            previous.append(model.forward(result.params).vertices.detach())
+        if progress is not None:
+            progress(frame, result)
+    return results
+
+
+def joint_acceleration(model, params_per_frame) -> float:
+    """Mean norm (m / frame^2) of the second difference of the BODY_25 joints over frames."""
+    with torch.no_grad():
+        joints = torch.stack([model.keypoints(model.forward(p), "body25") for p in params_per_frame])
+    if len(joints) < 3:
+        return 0.0
+    return float((joints[2:] - 2 * joints[1:-1] + joints[:-2]).norm(dim=-1).mean())
+
+
+def span_problems(project, item, pair, start: int, end: int) -> list[FitProblem]:
+    """One problem per frame ``start..end`` of a video item's pair: keypoints of the frame, signature there."""
+    from contactlab.errors import ContactLabError
+    from contactlab.fit.camera import item_camera
+    from contactlab.video.item import video_keypoint_files
+    from contactlab.video.keypoints import frame_people
+    from contactlab.video.spans import pair_spans, signature_at
+
+    files = video_keypoint_files(project, item)
+    if not files:
+        raise ContactLabError("the video item has no per-frame keypoints to fit", file=project.location,
+                              entry=item.name, field="keypoints")
+    camera = item_camera(item)
+    spans = pair_spans(pair)
+    ids = (pair.annotation.person_a, pair.annotation.person_b)
+    problems = []
+    for frame in range(start, end + 1):
+        people = {p.idx: p for p in frame_people(files, frame)}
+        missing = [i for i in ids if i not in people or not people[i].keypoints]
+        if missing:
+            raise ContactLabError(f"no keypoints of person {missing[0]} in frame {frame}", file=files[frame])
+        signature = signature_at(spans, frame)
+        problems.append(FitProblem(
+            keypoints=[np.asarray(people[i].keypoints, dtype=np.float64) for i in ids], camera=camera,
+            layout="body25", region_pairs=np.asarray(signature, dtype=np.int64).reshape(-1, 2),
+            entry=f"{item.name} frame {frame}"))
+    return problems
