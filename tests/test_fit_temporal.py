@@ -56,3 +56,24 @@ def test_joint_acceleration_of_the_ground_truth(anny, sequence):
     second = np.linalg.norm(np.diff(sequence.offsets, n=2, axis=0), axis=1).mean()
     measured = joint_acceleration(anny, [sequence.params_at(k) for k in range(len(sequence.offsets))])
     assert measured == pytest.approx(second / 2, rel=1e-4)
+
+
+def test_span_fit_command_stores_one_fit_per_frame(tmp_path, capsys):
+    from contactlab.cli import main
+    from contactlab.io.store import Project
+    from contactlab.video.spans import Span, pair_spans
+
+    project_dir = tmp_path / "proj"
+    assert main(["synth", str(project_dir), "--video", "--frames", "6", "--scenes", "1", "--kinds", "handshake"]) == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        span = pair_spans(pair)[0]
+        # fit two frames only: the test stays short
+        project.set_pair_extra(pair.id, "spans", [Span(span.start, span.start + 1, span.signature).to_dict()])
+        before = len(project.fits(pair.id, kind="fit"))
+    assert main(["span", "fit", str(project_dir), "synth_handshake_0_video", "0", "1", str(span.start)]) == 0
+    assert f"fitted frames {span.start}..{span.start + 1}" in capsys.readouterr().out
+    with Project.open(project_dir) as project:
+        fits = project.fits(pair.id, kind="fit")[before:]
+        assert [f.metrics["frame"] for f in fits] == [span.start, span.start + 1]
+    assert main(["span", "fit", str(project_dir), "synth_handshake_0_video", "0", "1", "0"]) == 1  # no span there

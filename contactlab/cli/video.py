@@ -1,5 +1,8 @@
-"""``contactlab video add|info`` (video items) and ``contactlab span add|remove|list|copy|set``
-(a pair's contact spans over the frames), for scripts; every edit is undoable from the history."""
+"""``contactlab video add|info`` (video items) and ``contactlab span add|remove|list|copy|set|fit``
+(a pair's contact spans over the frames, and their fits), for scripts; every edit is undoable from the history.
+
+``span fit`` stores one fit per frame of the span (kind ``fit``, ``metrics["frame"]`` and ``metrics["span"]``
+say which), all in one transaction once every frame is fitted."""
 
 from __future__ import annotations
 
@@ -56,6 +59,12 @@ def _register_span(subparsers: argparse._SubParsersAction) -> None:
     edit.add_argument("frame", metavar="FRAME", type=int)
     edit.add_argument("--regions", metavar="A-B,...", required=True, help="the frame's region pairs")
     edit.set_defaults(func=run_span_set)
+    fit = sub.add_parser("fit", help="fit the span covering FRAME frame by frame (warm starts, temporal smoothness)")
+    _pair_arguments(fit)
+    fit.add_argument("frame", metavar="FRAME", type=int, help="a frame of the span to fit")
+    fit.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term "
+                     "(default: contactlab.fit.temporal.DEFAULT_SMOOTHNESS; 0 turns it off)")
+    fit.set_defaults(func=run_span_fit)
 
 
 def _pair_arguments(parser: argparse.ArgumentParser) -> None:
@@ -138,6 +147,41 @@ def run_span_set(args: argparse.Namespace) -> int:
     from contactlab.video.spans import parse_regions, set_frame_signature
 
     return _edit_spans(args, lambda pair, spans: set_frame_signature(spans, args.frame, parse_regions(args.regions)))
+
+
+def run_span_fit(args: argparse.Namespace) -> int:
+    import time
+
+    import torch
+
+    from contactlab.body import load_body_model
+    from contactlab.fit.temporal import DEFAULT_SMOOTHNESS, fit_span, joint_acceleration, span_problems
+    from contactlab.video.spans import pair_spans, span_at
+
+    torch.set_num_threads(1)
+    smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
+    if smoothness < 0:
+        raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
+    with open_project(args.project) as project:
+        pair = _open_pair(project, args)
+        span = span_at(pair_spans(pair), args.frame, required=True)
+        item = project.item(pair.item_id)
+        problems = span_problems(project, item, pair, span.start, span.end)
+        model = load_body_model(project.body_model)
+        start = time.monotonic()
+        results = fit_span(model, problems, smoothness=smoothness,
+                           progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
+        seconds = (time.monotonic() - start) / len(results)
+        ids = (pair.annotation.person_a, pair.annotation.person_b)
+        with project.edits():
+            for frame, result in enumerate(results, start=span.start):
+                metrics = {k: float(v) for k, v in result.metrics.items() if isinstance(v, (int, float))}
+                project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
+                                metrics | {"frame": frame, "span": [span.start, span.end], "smoothness": smoothness})
+        acceleration = joint_acceleration(model, [r.params for r in results])
+    print(f"fitted frames {span.start}..{span.end}: {seconds:.2f} s per frame, "
+          f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
+    return 0
 
 
 def run_span_list(args: argparse.Namespace) -> int:
