@@ -9,8 +9,15 @@ in a temporary folder:
 - memory: a ``--memory-frames``-frame video at ``--memory-size`` read through
   once with the frame source's cache; RSS before and after (flat: the cache
   holds at most 32 frames).
+- fit: a synthetic handshake sequence (``contactlab.synth.video``) of
+  ``--fit-frames`` frames fitted over its contact span with
+  ``contactlab.fit.temporal.fit_span`` (default schedule, one thread):
+  seconds per frame (target <= 0.5), PCC at 5 cm over the span's frames
+  (target >= 95 %), joint acceleration against the ground truth's (target
+  <= 2x).
 
     .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--memory-frames 10000] [--memory-size 640x360]
+        [--fit-frames 12]
 """
 
 from __future__ import annotations
@@ -110,11 +117,61 @@ def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
     print(f"  RSS {before:.0f} MB before; {trail}")
 
 
+def bench_fit(count: int, warm_steps: int | None) -> None:
+    import torch
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+    from contactlab.fit.metrics import region_distances
+    from contactlab.fit.problem import FitProblem
+    from contactlab.fit.temporal import fit_span, joint_acceleration
+    from contactlab.synth.scene import generate_scene
+    from contactlab.synth.video import generate_video_scene
+
+    torch.set_num_threads(1)
+    model, scheme = load_body_model("anny"), load_region_scheme("anny")
+    video = generate_video_scene(model, generate_scene(model, "handshake", 0, scheme=scheme, render=False), count,
+                                 scheme=scheme, render=False)
+    if video.span is None:
+        print("  fit: the sequence has no contact span")
+        return
+    start, end = video.span
+    frames = range(count)  # the whole sequence: approach, touch, release
+    problems = [FitProblem(keypoints=list(video.keypoints[k]), camera=video.scene.camera, layout="body25",
+                           region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
+                           entry=f"frame {k}") for k in frames]
+    began = time.perf_counter()
+    results = fit_span(model, problems, warm_steps=warm_steps)
+    seconds = (time.perf_counter() - began) / len(results)
+    vertex_region = np.asarray(scheme.vertex_region)
+    regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
+    hits = []
+    for k, result in zip(frames, results):
+        with torch.no_grad():
+            vertices = model.forward(result.params).vertices
+        pairs = np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2)
+        if not len(pairs):
+            continue
+        hits += list(region_distances(vertices[0], vertices[1], pairs, regions) < 0.05)
+    fitted = joint_acceleration(model, [r.params for r in results])
+    truth = joint_acceleration(model, [video.params_at(k) for k in frames])
+    ratio = fitted / truth if truth > 0 else float("inf")
+    print(f"fit: all {count} frames of a handshake (contact span {start}..{end}), "
+          f"warm-started frames capped at {warm_steps or 'the full'} steps per stage")
+    print(f"  {seconds:.2f} s per frame (target <= 0.5: {'ok' if seconds <= 0.5 else 'ABOVE'})")
+    print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the contact frames "
+          "(target >= 95)")
+    print(f"  joint acceleration {fitted * 1000:.2f} mm/frame^2, ground truth {truth * 1000:.2f} "
+          f"({ratio:.1f}x, target <= 2x)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate-frames", type=int, default=120)
     parser.add_argument("--memory-frames", type=int, default=10000)
     parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
+    parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted sequence (0: skip)")
+    parser.add_argument("--warm-steps", type=int, default=None, help="steps per stage of warm-started frames")
     args = parser.parse_args()
     import cv2
 
@@ -125,6 +182,8 @@ def main() -> None:
         bench_rate(Path(tmp), args.rate_frames)
         if args.memory_frames:
             bench_memory(Path(tmp), args.memory_frames, width, height)
+    if args.fit_frames:
+        bench_fit(args.fit_frames, args.warm_steps)
 
 
 if __name__ == "__main__":

@@ -43,6 +43,11 @@ def test_each_frame_starts_from_the_previous_result_and_adds_the_temporal_term(a
     assert results[1].history[0]["temporal"] < 1e-6
 
 
+def test_warm_steps_cap_the_later_frames_only(anny, sequence):
+    results = fit_span(anny, problems(sequence, range(2)), short_config(), warm_steps=4)
+    assert results[0].iterations == 24 and results[1].iterations <= 8
+
+
 def test_a_strong_smoothness_keeps_the_bodies_still(anny, sequence):
     frames = problems(sequence, range(3))
     free = fit_span(anny, frames, short_config(), smoothness=0.0)

@@ -64,6 +64,8 @@ def _register_span(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("frame", metavar="FRAME", type=int, help="a frame of the span to fit")
     fit.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term "
                      "(default: contactlab.fit.temporal.DEFAULT_SMOOTHNESS; 0 turns it off)")
+    fit.add_argument("--warm-steps", type=int, default=None, help="cap each stage of the warm-started frames "
+                     "at this many steps (default: the full schedule)")
     fit.set_defaults(func=run_span_fit)
 
 
@@ -169,7 +171,7 @@ def run_span_fit(args: argparse.Namespace) -> int:
         problems = span_problems(project, item, pair, span.start, span.end)
         model = load_body_model(project.body_model)
         start = time.monotonic()
-        results = fit_span(model, problems, smoothness=smoothness,
+        results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps,
                            progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
         seconds = (time.monotonic() - start) / len(results)
         ids = (pair.annotation.person_a, pair.annotation.person_b)

@@ -38,10 +38,20 @@ def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Calla
     return term
 
 
+def warm_config(config: FitConfig | None, max_steps: int) -> FitConfig:
+    """``config`` with every stage cut to ``max_steps`` steps: a frame warm-started next to its answer."""
+    config = config or FitConfig()
+    stages = [dataclasses.replace(s, max_steps=max_steps, min_steps=min(s.min_steps, max_steps)) for s in config.stages]
+    return dataclasses.replace(config, stages=stages, penetration_ramp=0)
+
+
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
-             smoothness: float = DEFAULT_SMOOTHNESS,
+             smoothness: float = DEFAULT_SMOOTHNESS, warm_steps: int | None = None,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
-    """Fit the frames' problems in order, each warm-started from the previous result (see module docstring)."""
+    """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
+
+    ``warm_steps`` caps each stage of the warm-started frames (the first frame keeps ``config``)."""
+    later = warm_config(config, warm_steps) if warm_steps else config
     with torch.no_grad():
         count = model.forward(model.neutral_params(1)).vertices.shape[1]
     subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))
@@ -53,7 +63,7 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
             problem = dataclasses.replace(problem, init_params=results[-1].params)
             if smoothness > 0:
                 extra["temporal"] = (smoothness, smoothness_term(previous[-2:], subset))
-        result = Fitter(model, problem, config, extra_terms=extra).run()
+        result = Fitter(model, problem, later if results else config, extra_terms=extra).run()
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
