@@ -117,7 +117,7 @@ def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
     print(f"  RSS {before:.0f} MB before; {trail}")
 
 
-def bench_fit(count: int, warm_steps: int | None) -> None:
+def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
@@ -141,7 +141,7 @@ def bench_fit(count: int, warm_steps: int | None) -> None:
                            region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
                            entry=f"frame {k}") for k in frames]
     began = time.perf_counter()
-    results = fit_span(model, problems, warm_steps=warm_steps)
+    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness)
     seconds = (time.perf_counter() - began) / len(results)
     vertex_region = np.asarray(scheme.vertex_region)
     regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
@@ -157,7 +157,7 @@ def bench_fit(count: int, warm_steps: int | None) -> None:
     truth = joint_acceleration(model, [video.params_at(k) for k in frames])
     ratio = fitted / truth if truth > 0 else float("inf")
     print(f"fit: all {count} frames of a handshake (contact span {start}..{end}), "
-          f"warm-started frames capped at {warm_steps or 'the full'} steps per stage")
+          f"warm-started frames capped at {warm_steps or 'the full'} steps per stage, smoothness {smoothness:g}")
     print(f"  {seconds:.2f} s per frame (target <= 0.5: {'ok' if seconds <= 0.5 else 'ABOVE'})")
     print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the contact frames "
           "(target >= 95)")
@@ -171,6 +171,7 @@ def main() -> None:
     parser.add_argument("--memory-frames", type=int, default=10000)
     parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
     parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted sequence (0: skip)")
+    parser.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps per stage of warm-started frames")
     args = parser.parse_args()
     import cv2
@@ -183,7 +184,9 @@ def main() -> None:
         if args.memory_frames:
             bench_memory(Path(tmp), args.memory_frames, width, height)
     if args.fit_frames:
-        bench_fit(args.fit_frames, args.warm_steps)
+        from contactlab.fit.temporal import DEFAULT_SMOOTHNESS
+
+        bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from contactlab.fit.config import FitConfig
 from contactlab.fit.fitter import FitResult, Fitter
 from contactlab.fit.problem import FitProblem
 
-DEFAULT_SMOOTHNESS = 1000.0  # weight of the temporal term: 1 cm off the prediction costs 0.1
+DEFAULT_SMOOTHNESS = 30.0  # bench_video, 12-frame handshake: 0 -> 7.2x GT acceleration, 30 -> 1.1x, 1000 -> no contact
 SUBSET_VERTICES = 500  # vertices per person the temporal term follows
 
 
