@@ -1,0 +1,193 @@
+"""Frames on demand (contactlab.video.frames): scrub rate of a 1080p video, memory over 10,000 frames.
+
+Makes its own synthetic videos with OpenCV's VideoWriter (mp4v, else MJPG),
+in a temporary folder:
+
+- rate: a ``--rate-frames``-frame 1920x1080 video, read forward (playback),
+  stepped back one frame at a time, and at random frames (scrubbing); frames
+  per second of decoded RGB frames, target >= 25 (issue 16).
+- memory: a ``--memory-frames``-frame video at ``--memory-size`` read through
+  once with the frame source's cache; RSS before and after (flat: the cache
+  holds at most 32 frames).
+- fit: a synthetic handshake sequence (``contactlab.synth.video``) of
+  ``--fit-frames`` frames fitted over its contact span with
+  ``contactlab.fit.temporal.fit_span`` (default schedule, one thread):
+  seconds per frame (target <= 0.5), PCC at 5 cm over the span's frames
+  (target >= 95 %), joint acceleration against the ground truth's (target
+  <= 2x).
+
+    .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--memory-frames 10000] [--memory-size 640x360]
+        [--fit-frames 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from contactlab.video.frames import open_frames, write_video
+
+RATE_TARGET = 25.0
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def synthetic_frames(count: int, width: int, height: int):
+    """A moving gradient with a moving square: codecs cannot reduce it to nothing."""
+    x = np.linspace(0, 255, width, dtype=np.float32)[None, :]
+    y = np.linspace(0, 255, height, dtype=np.float32)[:, None]
+    for k in range(count):
+        image = np.empty((height, width, 3), np.uint8)
+        image[..., 0] = (x + 3 * k) % 256
+        image[..., 1] = (y + 5 * k) % 256
+        image[..., 2] = ((x + y) / 2 + 7 * k) % 256
+        side = height // 6
+        left = (k * 17) % (width - side)
+        image[height // 3:height // 3 + side, left:left + side] = 255
+        yield image
+
+
+def scrub_plan(rng: random.Random, count: int) -> list[int]:
+    """A timeline drag: back and forth by 1 to 8 frames, changing direction now and then."""
+    index, step, plan = count // 2, 1, []
+    for _ in range(count):
+        if rng.random() < 0.1:
+            step = -step
+        index = min(count - 1, max(0, index + step * rng.randint(1, 8)))
+        plan.append(index)
+    return plan
+
+
+def rate(frames, indices) -> float:
+    start = time.perf_counter()
+    for index in indices:
+        frames.frame(index)
+    return len(indices) / (time.perf_counter() - start)
+
+
+def bench_rate(folder: Path, count: int) -> None:
+    path = folder / "rate.mp4"
+    start = time.perf_counter()
+    codec = write_video(path, synthetic_frames(count, 1920, 1080), fps=25)
+    print(f"1080p video: {count} frames, {codec}, written in {time.perf_counter() - start:.1f} s, "
+          f"{path.stat().st_size / 1e6:.1f} MB")
+    rng = random.Random(0)
+    plans = {
+        "forward (playback)": list(range(count)),
+        "step back": list(range(count - 1, -1, -1)),
+        "scrub (jumps of 1..8)": scrub_plan(rng, count),
+        "random frames": [rng.randrange(count) for _ in range(min(count, 60))],
+    }
+    for label, indices in plans.items():
+        with open_frames(path) as frames:  # a fresh source: only what the plan itself caches
+            fps = rate(frames, indices)
+        verdict = "ok" if fps >= RATE_TARGET else "BELOW"
+        print(f"  {label:20s} {fps:7.1f} frames/s decoded  (target >= {RATE_TARGET:.0f}: {verdict})")
+
+
+def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
+    path = folder / "memory.mp4"
+    start = time.perf_counter()
+    codec = write_video(path, synthetic_frames(count, width, height), fps=25)
+    print(f"{width}x{height} video: {count} frames, {codec}, written in {time.perf_counter() - start:.1f} s")
+    with open_frames(path) as frames:
+        before = rss_mb()
+        marks = {}
+        start = time.perf_counter()
+        for index in range(frames.count):
+            frames.frame(index)
+            if index + 1 in (count // 10, count // 2, count):
+                marks[index + 1] = rss_mb()
+        seconds = time.perf_counter() - start
+        print(f"  read {frames.count} frames in {seconds:.1f} s ({frames.count / seconds:.0f} frames/s), "
+              f"{frames.cached()} cached")
+    trail = ", ".join(f"{mb:.0f} MB after {n}" for n, mb in marks.items())
+    print(f"  RSS {before:.0f} MB before; {trail}")
+
+
+def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
+    import torch
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+    from contactlab.fit.metrics import region_distances
+    from contactlab.fit.problem import FitProblem
+    from contactlab.fit.temporal import fit_span, joint_acceleration
+    from contactlab.synth.scene import generate_scene
+    from contactlab.synth.video import generate_video_scene
+
+    torch.set_num_threads(1)
+    model, scheme = load_body_model("anny"), load_region_scheme("anny")
+    video = generate_video_scene(model, generate_scene(model, "handshake", 0, scheme=scheme, render=False), count,
+                                 scheme=scheme, render=False)
+    if video.span is None:
+        print("  fit: the sequence has no contact span")
+        return
+    start, end = video.span
+    frames = range(count)  # the whole sequence: approach, touch, release
+    problems = [FitProblem(keypoints=list(video.keypoints[k]), camera=video.scene.camera, layout="body25",
+                           region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
+                           entry=f"frame {k}") for k in frames]
+    began = time.perf_counter()
+    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness)
+    seconds = (time.perf_counter() - began) / len(results)
+    vertex_region = np.asarray(scheme.vertex_region)
+    regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
+    hits = []
+    for k, result in zip(frames, results):
+        with torch.no_grad():
+            vertices = model.forward(result.params).vertices
+        pairs = np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2)
+        if not len(pairs):
+            continue
+        hits += list(region_distances(vertices[0], vertices[1], pairs, regions) < 0.05)
+    fitted = joint_acceleration(model, [r.params for r in results])
+    truth = joint_acceleration(model, [video.params_at(k) for k in frames])
+    ratio = fitted / truth if truth > 0 else float("inf")
+    print(f"fit: all {count} frames of a handshake (contact span {start}..{end}), "
+          f"warm-started frames capped at {warm_steps or 'the full'} steps per stage, smoothness {smoothness:g}")
+    print(f"  {seconds:.2f} s per frame (target <= 0.5: {'ok' if seconds <= 0.5 else 'ABOVE'})")
+    print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the contact frames "
+          "(target >= 95)")
+    print(f"  joint acceleration {fitted * 1000:.2f} mm/frame^2, ground truth {truth * 1000:.2f} "
+          f"({ratio:.1f}x, target <= 2x)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rate-frames", type=int, default=120)
+    parser.add_argument("--memory-frames", type=int, default=10000)
+    parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
+    parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted sequence (0: skip)")
+    parser.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term")
+    parser.add_argument("--warm-steps", type=int, default=None, help="steps per stage of warm-started frames")
+    args = parser.parse_args()
+    import cv2
+
+    cv2.setNumThreads(1)
+    print(f"OpenCV {cv2.__version__}, one thread, load average {os.getloadavg()[0]:.1f}")
+    width, height = (int(v) for v in args.memory_size.lower().split("x"))
+    with tempfile.TemporaryDirectory(prefix="bench_video.") as tmp:
+        bench_rate(Path(tmp), args.rate_frames)
+        if args.memory_frames:
+            bench_memory(Path(tmp), args.memory_frames, width, height)
+    if args.fit_frames:
+        from contactlab.fit.temporal import DEFAULT_SMOOTHNESS
+
+        bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness)
+
+
+if __name__ == "__main__":
+    main()
