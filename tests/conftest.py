@@ -21,6 +21,28 @@ def shared_dir() -> Path:
     return SHARED
 
 
+def _start_threads() -> int:
+    import torch
+
+    return torch.get_num_threads()
+
+
+# torch's thread count as the process started, before any test or fit changed it:
+# results that must be bit-exact (the region table) are computed with it.
+START_TORCH_THREADS = _start_threads()
+
+
+@pytest.fixture
+def start_torch_threads():
+    """Run the test with torch's start-up thread count, restoring the current one after."""
+    import torch
+
+    current = torch.get_num_threads()
+    torch.set_num_threads(START_TORCH_THREADS)
+    yield START_TORCH_THREADS
+    torch.set_num_threads(current)
+
+
 @pytest.fixture(scope="session")
 def anny():
     from contactlab.body import load_body_model

@@ -23,9 +23,13 @@ def sequence(anny):
     from contactlab.synth.scene import generate_scene
     from contactlab.synth.video import generate_video_scene
 
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    scene = generate_scene(anny, "handshake", 0, render=False)
-    return generate_video_scene(anny, scene, frames=6, render=False)
+    try:
+        scene = generate_scene(anny, "handshake", 0, render=False)
+        return generate_video_scene(anny, scene, frames=6, render=False)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def problems(video, frames):

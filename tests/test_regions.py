@@ -192,10 +192,12 @@ def test_regions_sit_on_their_body_areas(scheme, body_data, geometry):
     assert abs(centre(50)[0]) < 1e-9  # front pelvis centred on the midline
 
 
-def test_generator_reproduces_the_committed_table(scheme, body_data):
-    from contactlab.annotate.build_regions import build_scheme
+def test_generator_reproduces_the_committed_table(scheme, start_torch_threads):
+    # The table was generated with torch's default thread count; the last bits of the
+    # model's forward pass (and so a few border faces) depend on it.
+    from contactlab.annotate.build_regions import build_scheme, load_anny_data
 
-    fresh = build_scheme(body_data)
+    fresh = build_scheme(load_anny_data())
     assert np.array_equal(fresh.face_region, scheme.face_region)
     assert np.array_equal(fresh.vertex_region, scheme.vertex_region)
     assert np.array_equal(fresh.face_mirror, scheme.face_mirror)

@@ -160,30 +160,34 @@ def run_span_fit(args: argparse.Namespace) -> int:
     from contactlab.fit.temporal import DEFAULT_SMOOTHNESS, fit_span, joint_acceleration, span_problems
     from contactlab.video.spans import pair_spans, span_at
 
-    torch.set_num_threads(1)
-    smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
-    if smoothness < 0:
-        raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
-    with open_project(args.project) as project:
-        pair = _open_pair(project, args)
-        span = span_at(pair_spans(pair), args.frame, required=True)
-        item = project.item(pair.item_id)
-        problems = span_problems(project, item, pair, span.start, span.end)
-        model = load_body_model(project.body_model)
-        start = time.monotonic()
-        results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps,
-                           progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
-        seconds = (time.monotonic() - start) / len(results)
-        ids = (pair.annotation.person_a, pair.annotation.person_b)
-        with project.edits():
-            for frame, result in enumerate(results, start=span.start):
-                metrics = {k: float(v) for k, v in result.metrics.items() if isinstance(v, (int, float))}
-                project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
-                                metrics | {"frame": frame, "span": [span.start, span.end], "smoothness": smoothness})
-        acceleration = joint_acceleration(model, [r.params for r in results])
-    print(f"fitted frames {span.start}..{span.end}: {seconds:.2f} s per frame, "
-          f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
-    return 0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread, as every fit here; restored for an in-process caller
+    try:
+        smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
+        if smoothness < 0:
+            raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
+        with open_project(args.project) as project:
+            pair = _open_pair(project, args)
+            span = span_at(pair_spans(pair), args.frame, required=True)
+            item = project.item(pair.item_id)
+            problems = span_problems(project, item, pair, span.start, span.end)
+            model = load_body_model(project.body_model)
+            start = time.monotonic()
+            results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps,
+                               progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
+            seconds = (time.monotonic() - start) / len(results)
+            ids = (pair.annotation.person_a, pair.annotation.person_b)
+            with project.edits():
+                for frame, result in enumerate(results, start=span.start):
+                    metrics = {k: float(v) for k, v in result.metrics.items() if isinstance(v, (int, float))}
+                    project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
+                                    metrics | {"frame": frame, "span": [span.start, span.end], "smoothness": smoothness})
+            acceleration = joint_acceleration(model, [r.params for r in results])
+        print(f"fitted frames {span.start}..{span.end}: {seconds:.2f} s per frame, "
+              f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
+        return 0
+    finally:
+        torch.set_num_threads(threads)
 
 
 def run_span_list(args: argparse.Namespace) -> int:
