@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import shutil
 import sys
 import tempfile
@@ -116,10 +117,13 @@ def evaluate(project_dir: Path, model, scheme) -> dict:
 
 
 def fit_and_evaluate(project_dir: Path, model, scheme) -> tuple[dict, float]:
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     _cli("fit", str(project_dir), "--workers", "1")
-    wall = time.perf_counter() - start
-    return evaluate(project_dir, model, scheme), wall
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    rows = evaluate(project_dir, model, scheme)
+    for row in rows.values():
+        row["cpu"] = cpu  # the fit command's CPU seconds: steadier than wall time under load
+    return rows, wall
 
 
 def pooled_pcc5(rows: dict) -> float:
@@ -139,7 +143,8 @@ def print_rows(label: str, rows: dict, wall: float) -> None:
           f"inside outside contact max {max(r['inside'] for r in rows.values())} (mean {np.mean([r['inside'] for r in rows.values()]):.0f}); "
           f"deepest max {max(r['deepest_cm'] for r in rows.values()):.2f} cm; "
           f"reprojection mean {np.mean([r['reproj_pct'] for r in rows.values()]):.2f} % (max {max(r['reproj_pct'] for r in rows.values()):.2f}); "
-          f"{np.nanmean([r['seconds'] for r in rows.values()]):.2f} s per pair (fit command wall {wall:.1f} s for {len(rows)} pairs, model load included)")
+          f"{np.nanmean([r['seconds'] for r in rows.values()]):.2f} s per pair (fit command wall {wall:.1f} s, "
+          f"CPU {next(iter(rows.values()))['cpu']:.1f} s for {len(rows)} pairs, model load included; load average {os.getloadavg()[0]:.1f})")
 
 
 def bench_real(keypoints: str, noise_runs: int, model, scheme, render: tuple[str, Path] | None = None) -> None:

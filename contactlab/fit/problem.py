@@ -75,11 +75,15 @@ class FitProblem:
         return len(self.keypoints)
 
     def person_pairs(self) -> list[tuple[int, int]]:
-        """The pairs of persons that have correspondences (always (0, 1) for two people)."""
+        """The unordered pairs of persons that have correspondences, as (low, high); always (0, 1) for two people.
+
+        A correspondence stored as (1, 0) names the same pair as (0, 1): both
+        directions of a pair are tested once, and its depth order is tried once.
+        """
         pairs = {(0, 1)} if self.num_people == 2 else set()
         for people in (self.region_people, self.facet_people):
             if people is not None:
-                pairs |= {(int(a), int(b)) for a, b in np.asarray(people).reshape(-1, 2)}
+                pairs |= {(min(int(a), int(b)), max(int(a), int(b))) for a, b in np.asarray(people).reshape(-1, 2)}
         return sorted(pairs)
 
     @property
