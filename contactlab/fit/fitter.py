@@ -452,7 +452,7 @@ def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
     return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)
 
 
-def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 20,
+def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 10,
                         region_vertices=None, callback: ProgressCallback | None = None) -> FitResult:
     """Fit ``problem``, first trying the plausible starts where the keypoints leave depth order or facing open.
 
