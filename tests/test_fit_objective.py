@@ -130,6 +130,9 @@ def test_problem_of_several_people_checks_person_indices():
     base = dict(keypoints=[kp, kp, kp], camera=Camera.default(100, 100), region_pairs=[(1, 2), (3, 4)])
     checked = FitProblem(**base, region_people=[(0, 1), (1, 2)]).checked(75, 100)
     assert checked.person_pairs() == [(0, 1), (1, 2)]
+    # a pair named in either order is one pair: tested once, its depth order tried once
+    reversed_ = FitProblem(**base, region_people=[(1, 0), (2, 1)]).checked(75, 100)
+    assert reversed_.person_pairs() == [(0, 1), (1, 2)]
     with pytest.raises(ContactLabError, match="two different values"):
         FitProblem(**base, region_people=[(0, 0), (1, 2)]).checked(75, 100)
     with pytest.raises(ContactLabError, match="one per pair"):
