@@ -11,10 +11,9 @@ request, or when Live is switched on (:meth:`ProcessFitWorker.warm`).
 from __future__ import annotations
 
 import threading
-from collections import deque
 from typing import Callable
 
-from contactlab.workbench.live import FitProgress, FitRequest, FitWorker
+from contactlab.workbench.live import FitRequest, FitWorker, Mailbox
 
 
 def _serve(model_name: str, connection) -> None:
@@ -57,7 +56,7 @@ def _serve(model_name: str, connection) -> None:
             return
 
 
-class ProcessFitWorker:
+class ProcessFitWorker(Mailbox):
     """A :class:`FitWorker` in its own process (``spawn``, one torch thread): the fit never holds the
     window's GIL. Same methods as :class:`FitWorker`; ``config`` goes with each request. A reader
     thread moves what the process sends into the mailbox and outbox and calls ``notify()``."""
@@ -65,15 +64,12 @@ class ProcessFitWorker:
     def __init__(self, model_name: str, config=None, notify: Callable[[], None] | None = None) -> None:
         import multiprocessing
 
+        super().__init__(notify)
         context = multiprocessing.get_context("spawn")
         self.config = config
-        self.notify = notify or (lambda: None)
         self._connection, child = context.Pipe()
         self._process = context.Process(target=_serve, args=(model_name, child), daemon=True, name="contactlab-fit")
         self._send_lock = threading.Lock()
-        self._mail_lock = threading.Lock()
-        self._mailbox: FitProgress | None = None
-        self._outbox: deque = deque()
         self._reader = threading.Thread(target=self._read, name="contactlab-fit-reader", daemon=True)
         self.ready = threading.Event()  # set once the process has loaded its body model
 
@@ -115,22 +111,6 @@ class ProcessFitWorker:
             self._process.join(timeout_s)
         self._connection.close()
 
-    def take_progress(self) -> FitProgress | None:
-        with self._mail_lock:
-            progress, self._mailbox = self._mailbox, None
-        return progress
-
-    def take_outcomes(self) -> list[tuple]:
-        with self._mail_lock:
-            out = list(self._outbox)
-            self._outbox.clear()
-        return out
-
-    def post_outcome(self, *outcome) -> None:
-        with self._mail_lock:
-            self._outbox.append(outcome)
-        self.notify()
-
     def _read(self) -> None:
         while True:
             try:
@@ -140,9 +120,6 @@ class ProcessFitWorker:
             if kind == "ready":
                 self.ready.set()
             elif kind == "progress":
-                with self._mail_lock:
-                    was_empty, self._mailbox = self._mailbox is None, value
-                if was_empty:
-                    self.notify()
+                self.post_progress(value)
             else:
                 self.post_outcome(*value)

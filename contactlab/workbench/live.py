@@ -80,21 +80,55 @@ class FitCandidate:
         return {pid: self.params.select(p).to_dict() for p, pid in enumerate(self.person_ids)}
 
 
-class FitWorker:
+class Mailbox:
+    """What a fit worker hands its owner: the newest progress (one slot, older ones dropped) and a
+    queue of outcomes (``"finished", generation, candidate`` / ``"cancelled", gen`` / ``"failed", gen,
+    text``). ``notify()`` wakes the owner when something new is there; any thread may post."""
+
+    def __init__(self, notify: Callable[[], None] | None = None) -> None:
+        self.notify = notify or (lambda: None)
+        self._mail_lock = threading.Lock()
+        self._mailbox: FitProgress | None = None
+        self._outbox: deque = deque()
+
+    def take_progress(self) -> FitProgress | None:
+        """The newest progress posted since the last call (older ones were dropped)."""
+        with self._mail_lock:
+            progress, self._mailbox = self._mailbox, None
+        return progress
+
+    def take_outcomes(self) -> list[tuple]:
+        with self._mail_lock:
+            out = list(self._outbox)
+            self._outbox.clear()
+        return out
+
+    def post_outcome(self, *outcome) -> None:
+        """Queue an outcome and wake the owner."""
+        with self._mail_lock:
+            self._outbox.append(outcome)
+        self.notify()
+
+    def post_progress(self, progress: FitProgress) -> None:
+        """Replace the waiting progress; wake the owner only if the slot was empty (it reads the newest)."""
+        with self._mail_lock:
+            was_empty, self._mailbox = self._mailbox is None, progress
+        if was_empty:
+            self.notify()
+
+
+class FitWorker(Mailbox):
     """Runs fit requests one after another in a thread; see the module docstring."""
 
     def __init__(self, model, config=None, max_rate_hz: float = MAX_RATE_HZ,
                  notify: Callable[[], None] | None = None) -> None:
+        super().__init__(notify)
         self.model, self.config = model, config
         self.min_interval = 1.0 / max_rate_hz
-        self.notify = notify or (lambda: None)
         self._wake = threading.Condition()
         self._request: FitRequest | None = None
         self._cancelled_generation = -1
         self._stopping = False
-        self._mail_lock = threading.Lock()
-        self._mailbox: FitProgress | None = None
-        self._outbox: deque = deque()  # ("finished", gen, candidate) / ("cancelled", gen) / ("failed", gen, text)
         self._region_vertices = None
         self._proxy = None
         self._thread = threading.Thread(target=self.run, name="contactlab-fit", daemon=True)
@@ -121,24 +155,6 @@ class FitWorker:
             self._wake.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout_s)
-
-    def take_progress(self) -> FitProgress | None:
-        """The newest progress posted since the last call (older ones were dropped)."""
-        with self._mail_lock:
-            progress, self._mailbox = self._mailbox, None
-        return progress
-
-    def take_outcomes(self) -> list[tuple]:
-        with self._mail_lock:
-            out = list(self._outbox)
-            self._outbox.clear()
-        return out
-
-    def post_outcome(self, *outcome) -> None:
-        """Queue an outcome (``"finished", generation, candidate`` ...) and wake the owner."""
-        with self._mail_lock:
-            self._outbox.append(outcome)
-        self.notify()
 
     # -- worker thread -----------------------------------------------------------
     def run(self) -> None:  # noqa: D102
@@ -199,20 +215,13 @@ class FitWorker:
                 break
             now = time.monotonic()
             if now - last_post >= self.min_interval or event.done:
-                self._post(FitProgress(request.generation, event.iteration, event.stage, dict(event.losses),
+                self.post_progress(FitProgress(request.generation, event.iteration, event.stage, dict(event.losses),
                                        event.vertices, now))
                 last_post = now
             if event.done:
                 break
         self.post_outcome("finished", request.generation, self._candidate(fitter, request))
         return False
-
-    def _post(self, progress: FitProgress) -> None:
-        with self._mail_lock:
-            was_empty = self._mailbox is None
-            self._mailbox = progress
-        if was_empty:
-            self.notify()
 
     def prepare(self) -> None:
         """Load what every fit needs (region vertices, proxy mesh) once, before the first request."""
