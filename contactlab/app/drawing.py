@@ -171,7 +171,11 @@ class Drawing:
 
     def _item_loaded(self, _item_id: int) -> None:
         """A new image: shown before its pair opens (which draws its persons and overlay)."""
-        self.image_view.set_image(self.session.item.image)
+        missing = self.session.missing_image_text()
+        if missing is None:
+            self.image_view.set_image(self.session.item.image)
+        else:
+            self.image_view.show_message(missing)
         self._persons_key = None
 
     def _forget_bodies(self) -> None:

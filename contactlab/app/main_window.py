@@ -58,6 +58,7 @@ class MainWindow(QMainWindow):
     item_shown = Signal(int)
     item_visible = Signal(int)  # the item is shown and can be annotated (the fits may still be loading)
     load_failed = Signal(str)
+    job_finished = Signal(str)  # a background job of the Item menu is done: what the status bar says
 
     def __init__(self, project: Project, settings: QSettings | None = None, *, quiet: bool = False,
                  review: bool = False) -> None:
@@ -137,6 +138,7 @@ class MainWindow(QMainWindow):
         slots.update({
             "edit_description": self._type_description, "edit_comment": self._type_comment,
             "import": self.open_import_dialog, "export": self.open_export_dialog,
+            "relink_images": self.relink_images, "detect_keypoints": self.detect_keypoints,
             "undo": self._undo, "redo": self._redo, "deselect": self._escape, "shortcuts": self._edit_shortcuts,
             "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
@@ -186,11 +188,13 @@ class MainWindow(QMainWindow):
         return slider
 
     def _build_status_bar(self) -> None:
-        self.mode_label, self.hover_label = QLabel(), QLabel()
+        self.mode_label, self.hover_label, self.image_label = QLabel(), QLabel(), QLabel()
+        self.image_label.setStyleSheet("color: #c08000;")
         self.progress = QProgressBar()
         self.progress.setRange(0, 0)
         self.progress.setMaximumWidth(160)
         bar = self.statusBar()
+        bar.addPermanentWidget(self.image_label)
         bar.addPermanentWidget(self.hover_label)
         bar.addPermanentWidget(self.mode_label)
         bar.addPermanentWidget(self.progress)
@@ -204,6 +208,7 @@ class MainWindow(QMainWindow):
         s.history.changed.connect(self._undo_state)
         s.items_changed.connect(self._refresh_items)
         s.item_loaded.connect(lambda _item: setattr(self, "_shown_roles", None))
+        s.item_loaded.connect(lambda _item: self.image_label.setText(s.missing_image_text() or ""))
         s.item_opened.connect(self._item_opened)
         s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state()))
         s.message.connect(lambda text, ms: self.statusBar().showMessage(text, ms))
@@ -488,6 +493,58 @@ class MainWindow(QMainWindow):
         self.export_dialog = ExportDialog(Path(self.project.folder), self)
         self.export_dialog.show()
         return self.export_dialog
+
+    # ------------------------------------------------------------------ background jobs of the Item menu
+    def relink_images(self, folder: str | None = None) -> None:
+        """Item > Relink images...: a folder (asked), then ``contactlab relink`` in a thread."""
+        from PySide6.QtWidgets import QFileDialog
+
+        from contactlab.workbench.jobs import run_relink
+
+        folder = folder or QFileDialog.getExistingDirectory(self, "Folder of the missing images",
+                                                            str(self.project.folder))
+        if not folder:
+            return
+        self.statusBar().showMessage(f"Relinking images from {folder}...")
+        self.runner.run(lambda: run_relink(Path(self.project.folder), Path(folder)), self._relinked,
+                        self._job_done)
+
+    def _relinked(self, result) -> None:
+        still = f": {', '.join(result.still_missing[:5])}{'...' if len(result.still_missing) > 5 else ''}" \
+            if result.still_missing else ""
+        self._reopen_item()
+        self._job_done(f"{len(result.relinked)} image(s) relinked, {len(result.still_missing)} still missing{still}")
+
+    def detect_keypoints(self) -> None:
+        """Item > Detect keypoints: ``contactlab detect`` on the open item in a thread (detected keypoints kept)."""
+        from contactlab.workbench.jobs import run_detect
+
+        if self.item is None:
+            self._job_done("No item is open")
+            return
+        item_id = self.item.item.id
+        self.statusBar().showMessage(f"Detecting keypoints of {self.item.item.name}...")
+        self.runner.run(lambda: run_detect(Path(self.project.folder), item_id), self._detected, self._job_done)
+
+    def _detected(self, found) -> None:
+        if found.skipped:
+            self._job_done(f"{found.item}: nothing detected ({found.skipped})")
+            return
+        pair = f", pair #{found.pair_id} made" if found.pair_id is not None else ""
+        self._reopen_item(found.pair_id)
+        self._job_done(f"{found.item}: {found.detected} detected, {found.added} added, {found.kept} kept, "
+                       f"{found.missed} missed{pair} ({found.seconds:.1f} s)")
+
+    def _reopen_item(self, pair_id: int | None = None) -> None:
+        """The store changed under the open item: read it again (its image, persons, pairs) and the list."""
+        if self.item is None:
+            self._refresh_items()
+        else:
+            self.session.open_item(self.item.item.id, pair_id if pair_id is not None else self.controller.pair_key)
+
+    def _job_done(self, message: str) -> None:
+        self.statusBar().showMessage(message, 15000)
+        self.job_finished.emit(message)
 
     def show_keys(self):
         """Help > Keys: every action of the menus with its key."""

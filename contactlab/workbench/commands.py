@@ -75,6 +75,6 @@ COMMANDS: dict[str, Callable] = {
     "review_send_back": _decide("send_back"),
     "review_reject": _decide("reject"),
 }
-# The window's own actions: what they change is the window (views, dialogs, focus), not the project.
-VIEW_ACTIONS = ("import", "export", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
+# The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
+VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
                 "camera_front", "camera_back", "camera_left", "camera_right", "camera_top")

@@ -57,6 +57,27 @@ def run_export(project_folder: Path, out: Path, formats: list[str], mesh_format:
                                                progress=lambda label, total: counter(progress, label, total))]
 
 
+def run_relink(project_folder: Path, folder: Path):
+    """Point the items whose image is missing at ``folder``'s files, as ``contactlab relink`` does;
+    returns the :class:`~contactlab.io.relink.RelinkResult`."""
+    from contactlab.io.relink import relink_images
+    from contactlab.io.store import Project
+
+    with Project.open(project_folder) as project:
+        return relink_images(project, folder)
+
+
+def run_detect(project_folder: Path, item_id: int):
+    """Detect item ``item_id``'s persons and keypoints, keeping what was already detected;
+    returns the :class:`~contactlab.detect.project.ItemDetection`."""
+    from contactlab.detect.project import default_model, detect_item
+    from contactlab.io.store import Project
+
+    model = default_model()  # loaded once per process; ContactLabError without mediapipe
+    with Project.open(project_folder) as project:
+        return detect_item(project, project.item(item_id), overwrite_detected=False, model=model)
+
+
 class Runner(Protocol):
     """Runs ``work()`` and calls ``done(result)`` or ``failed(message)`` on the owner's thread."""
 

@@ -147,6 +147,13 @@ class Session:
         self.items_changed.emit()
         self.item_opened.emit(item_id)
 
+    def missing_image_text(self) -> str | None:
+        """What to say when the open item's image cannot be shown (None when it is shown)."""
+        if self.item is None or self.item.image is not None:
+            return None
+        path = self.project.image_path(self.item.item)
+        return f"image not found: {path}" if path is not None else "the item has no image"
+
     def open_pair(self, pair_id: int | None, _left: bool = False) -> None:
         if not _left:
             self.leaving.emit()

@@ -13,8 +13,8 @@ import dataclasses
 import cv2
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QImage, QMouseEvent, QPainter, QPen, QPixmap, QWheelEvent
-from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
+from PySide6.QtGui import QBrush, QColor, QFont, QImage, QMouseEvent, QPainter, QPen, QPixmap, QTextOption, QWheelEvent
+from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsTextItem, QGraphicsView, QWidget
 
 ZOOM_STEP = 1.25
 KEYPOINT_MIN_CONFIDENCE = 0.1
@@ -83,6 +83,7 @@ class ImageView(QGraphicsView):
         self._error_items: list = []
         self._boxes: list[QRectF] = []
         self._press = None
+        self.message: QGraphicsTextItem | None = None
         self.overlay_opacity = 0.45
 
     # -- content ---------------------------------------------------------------
@@ -90,6 +91,7 @@ class ImageView(QGraphicsView):
         """Show a new image (clears boxes and overlay) and fit it in the view."""
         self.scene().clear()
         self._overlay_item, self._person_items, self._boxes, self._error_items = None, [], [], []
+        self.message = None  # the text shown instead of a missing image
         if image is None:
             self._image_item = None
             return
@@ -98,6 +100,23 @@ class ImageView(QGraphicsView):
         self._image_item.setZValue(0)
         self.scene().setSceneRect(QRectF(qimage.rect()))
         self.fit_image()
+
+    def show_message(self, text: str) -> None:
+        """Say ``text`` over the empty view (no image): readable, wrapped to the view's width."""
+        self.set_image(None)
+        self.message = QGraphicsTextItem(text)
+        self.message.setDefaultTextColor(QColor("#f0c040"))
+        font = QFont()
+        font.setPointSize(13)
+        self.message.setFont(font)
+        option = QTextOption(Qt.AlignmentFlag.AlignCenter)
+        option.setWrapMode(QTextOption.WrapMode.WrapAtWordBoundaryOrAnywhere)
+        self.message.document().setDefaultTextOption(option)
+        self.message.setTextWidth(max(200, self.viewport().width() - 40))
+        self.scene().addItem(self.message)
+        self.resetTransform()
+        self.scene().setSceneRect(self.message.boundingRect())
+        self.centerOn(self.message)
 
     def fit_image(self) -> None:
         """Zoom so that the whole image is visible."""
