@@ -175,7 +175,8 @@ class Drawing:
         if missing is None:
             self.image_view.set_image(self.session.item.image)
         else:
-            self.image_view.show_message(missing)
+            item = self.session.item.item
+            self.image_view.show_message(missing, (item.width, item.height))
         self._persons_key = None
 
     def _forget_bodies(self) -> None:

@@ -101,27 +101,35 @@ class ImageView(QGraphicsView):
         self.scene().setSceneRect(QRectF(qimage.rect()))
         self.fit_image()
 
-    def show_message(self, text: str) -> None:
-        """Say ``text`` over the empty view (no image): readable, wrapped to the view's width."""
+    def show_message(self, text: str, size: tuple[int, int] | None = None) -> None:
+        """Say ``text`` over the empty view (no image). With the image's ``size`` (width, height) the
+        text sits in an empty frame of that size, so the persons' boxes are drawn where they belong."""
         self.set_image(None)
+        width, height = size if size and all(size) else (max(400, self.viewport().width() - 40), 300)
+        frame = self.scene().addRect(QRectF(0, 0, width, height), QPen(QColor("#5a5d63"), 0),
+                                     QBrush(QColor("#26282c")))
+        frame.setZValue(-1)
         self.message = QGraphicsTextItem(text)
         self.message.setDefaultTextColor(QColor("#f0c040"))
         font = QFont()
-        font.setPointSize(13)
+        font.setPixelSize(max(12, int(width / 32)))
         self.message.setFont(font)
         option = QTextOption(Qt.AlignmentFlag.AlignCenter)
         option.setWrapMode(QTextOption.WrapMode.WrapAtWordBoundaryOrAnywhere)
         self.message.document().setDefaultTextOption(option)
-        self.message.setTextWidth(max(200, self.viewport().width() - 40))
+        self.message.setTextWidth(width * 0.9)
+        self.message.setPos(width * 0.05, height * 0.04)  # above the persons, who stand in the middle
+        self.message.setZValue(2)
         self.scene().addItem(self.message)
-        self.resetTransform()
-        self.scene().setSceneRect(self.message.boundingRect())
-        self.centerOn(self.message)
+        self.scene().setSceneRect(QRectF(0, 0, width, height))
+        self.fit_image()
 
     def fit_image(self) -> None:
         """Zoom so that the whole image is visible."""
         if self._image_item is not None:
             self.fitInView(self._image_item, Qt.AspectRatioMode.KeepAspectRatio)
+        elif self.message is not None:
+            self.fitInView(self.scene().sceneRect(), Qt.AspectRatioMode.KeepAspectRatio)
 
     def set_persons(self, persons: list[PersonOverlay]) -> None:
         """Draw every person's box and skeleton; pair members get thicker boxes and a label."""
