@@ -73,3 +73,26 @@ def test_detect_keypoints_of_the_open_item(qtbot, project, tmp_path, shared_dir)
     assert done.args[0].startswith("two: 0 detected, 2 added, 0 kept, 0 missed, pair #")
     assert window.item.item.id == item_id and [p.idx for p in window.item.persons] == [p.idx for p in persons]
     assert window.controller.pair_key == pair.id
+
+
+def test_fit_hint_buttons_store_the_hint_undoably(qtbot, project, tmp_path):  # noqa: F811
+    """Flip A's facing / B in front: stored as `contactlab fit-hint` stores them, undone with Undo,
+    shown on the checkable buttons, and read by the next fit's job (fit.jobs.pair_hint)."""
+    from contactlab.fit.jobs import HINT_KEY, pair_hint
+
+    window = open_window(qtbot, project, tmp_path / "settings.ini")
+    pair_id, ann = window.controller.pair_key, window.controller.annotation
+    assert window.fit_panel.hints["flip_a"].defaultAction() is window.actions["flip_a"]
+    window.actions["flip_a"].trigger()
+    window.actions["front_b"].trigger()
+    pair = project.pair(pair_id)
+    assert pair.extra[HINT_KEY] == {"flip": [ann.person_a], "front": ann.person_b}
+    assert pair_hint(pair) == {"flip": [ann.person_a], "front": ann.person_b}  # what the fit's job reads
+    assert window.actions["flip_a"].isChecked() and window.actions["front_b"].isChecked()
+    assert not window.actions["flip_b"].isChecked() and not window.actions["front_a"].isChecked()
+    assert window.actions["undo"].text() == "&Undo fit hint: B in front"
+    window.actions["undo"].trigger()
+    assert project.pair(pair_id).extra[HINT_KEY] == {"flip": [ann.person_a], "front": None}
+    assert not window.actions["front_b"].isChecked() and window.actions["flip_a"].isChecked()
+    window.actions["flip_a"].trigger()  # off again: the hint is gone, as `contactlab fit-hint --clear` leaves it
+    assert HINT_KEY not in project.pair(pair_id).extra and not window.actions["flip_a"].isChecked()

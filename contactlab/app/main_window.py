@@ -79,6 +79,8 @@ class MainWindow(QMainWindow):
         self._build_panels()
         self._build_workbench()
         self.actions = build_actions(self, self._slots(), self.settings)
+        for name, button in self.fit_panel.hints.items():
+            button.setDefaultAction(self.actions[name])
         self._build_toolbar()
         self._build_status_bar()
         self._connect()
@@ -89,6 +91,7 @@ class MainWindow(QMainWindow):
         self.drawing.level = str(self.settings.state("level", "75"))
         self.controller.set_mode(str(self.settings.state("mode", "facet")))
         self._undo_state()
+        self._hint_state()
         self._restore_geometry()
         self._start_loading()
 
@@ -206,11 +209,13 @@ class MainWindow(QMainWindow):
         c.pending_changed.connect(self._show_mode)
         c.mode_changed.connect(self._mode_changed)
         s.history.changed.connect(self._undo_state)
+        s.history.changed.connect(self._hint_state)
         s.items_changed.connect(self._refresh_items)
         s.item_loaded.connect(lambda _item: setattr(self, "_shown_roles", None))
         s.item_loaded.connect(lambda _item: self.image_label.setText(s.missing_image_text() or ""))
         s.item_opened.connect(self._item_opened)
-        s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state()))
+        s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state(),
+                                            self._hint_state()))
         s.message.connect(lambda text, ms: self.statusBar().showMessage(text, ms))
         s.leaving.connect(self.description_panel.commit_text)
         self.reviewing.active_changed.connect(self._review_toggled)
@@ -262,6 +267,16 @@ class MainWindow(QMainWindow):
             action = self.actions[name]
             action.setEnabled(text is not None)
             action.setText(f"&{name.capitalize()} {text}" if text else f"&{name.capitalize()}")
+
+    def _hint_state(self) -> None:
+        """The fit hint's checkable actions show the open pair's stored hint (after edits, undo, redo)."""
+        hint, ann = self.controller.fit_hint(), self.controller.annotation
+        persons = {"a": ann.person_a, "b": ann.person_b} if ann is not None else {}
+        for role in ("a", "b"):
+            for name, on in ((f"flip_{role}", hint is not None and persons.get(role) in hint["flip"]),
+                             (f"front_{role}", hint is not None and hint["front"] == persons.get(role))):
+                self.actions[name].setEnabled(hint is not None)
+                self.actions[name].setChecked(bool(on))
 
     def _undo(self) -> None:
         self._run_step(self.controller.undo)

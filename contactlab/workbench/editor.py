@@ -183,6 +183,43 @@ class Editor:
             self.selected = None
         self.changed.emit()
 
+    # -- the fit hint (as ``contactlab fit-hint``: the next fit reads it) ----------------
+    def fit_hint(self) -> dict | None:
+        """The open pair's hint, ``{"flip": [person ids], "front": person id or None}`` (None: no pair)."""
+        from contactlab.fit.jobs import pair_hint
+
+        return None if self.pair_key is None else pair_hint(self.project.pair(self.pair_key))
+
+    def _role_person(self, role: str) -> int:
+        return self.annotation.person_a if role == "A" else self.annotation.person_b
+
+    def flip_facing(self, role: str) -> bool:
+        """Toggle "person ``role`` (A or B) faces the other way" in the hint; False without a pair."""
+        hint = self.fit_hint()
+        if hint is None:
+            return False
+        person = self._role_person(role)
+        flips = set(hint["flip"]) ^ {person}
+        on = person in flips
+        self._store_hint(hint | {"flip": sorted(flips)}, f"fit hint: flip {role}" + ("" if on else " off"))
+        return True
+
+    def set_front(self, role: str) -> bool:
+        """Toggle "person ``role`` is in front" in the hint (the other one is then behind)."""
+        hint = self.fit_hint()
+        if hint is None:
+            return False
+        person = self._role_person(role)
+        front = None if hint["front"] == person else person
+        self._store_hint(hint | {"front": front}, f"fit hint: {role} in front" + ("" if front is not None else " off"))
+        return True
+
+    def _store_hint(self, hint: dict, text: str) -> None:
+        from contactlab.fit.jobs import HINT_KEY
+
+        empty = not hint["flip"] and hint["front"] is None
+        self.history.record_extra(self.pair_key, HINT_KEY, None if empty else hint, text)
+
     # -- undo / redo -----------------------------------------------------------
     def undo(self) -> bool:
         """Undo the open pair's newest step (after a restart too); False when there is none."""

@@ -180,6 +180,12 @@ class History:
                 burst.append(entry)
         return burst
 
+    def record_extra(self, pair_id: int, key: str, value, text: str) -> HistoryEntry:
+        """Store one key of the pair's ``extra`` (e.g. the fit hint) as the annotator's step ``text``."""
+        entry = self.project.set_pair_extra(pair_id, key, value, APP_PREFIX + text)
+        self.changed.emit()
+        return entry
+
     def record(self, pair_id: int, change, text: str) -> HistoryEntry:
         """Store an annotation edit of the pair (one transaction) as the annotator's step ``text``."""
         entry = self.project.update_annotation(pair_id, change, APP_PREFIX + text)

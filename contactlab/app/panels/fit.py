@@ -10,7 +10,7 @@ signals for whoever waits on them (tests, benchmarks). It knows no window.
 from __future__ import annotations
 
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QCheckBox, QGroupBox, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QCheckBox, QGroupBox, QHBoxLayout, QLabel, QPushButton, QToolButton, QVBoxLayout, QWidget
 
 from contactlab.app.panels.loss_plot import LossPlot
 
@@ -27,8 +27,11 @@ class FitPanel(QGroupBox):
         self.status = QLabel("no fit running")
         self.status.setWordWrap(True)
         self.plot = LossPlot()
+        # the fit hint's buttons; the window gives each its action (actions table: flip_a, ..., front_b)
+        self.hints = {name: QToolButton() for name in ("flip_a", "flip_b", "front_a", "front_b")}
         layout = QVBoxLayout(self)
-        for widgets in ((self.live, self.refit, self.cancel), (self.keep, self.revert)):
+        hints = list(self.hints.values())
+        for widgets in ((self.live, self.refit, self.cancel), (self.keep, self.revert), hints[:2], hints[2:]):
             row = QHBoxLayout()
             for widget in widgets:
                 row.addWidget(widget)

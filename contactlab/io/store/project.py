@@ -539,14 +539,15 @@ class Project:
     def set_comment(self, pair_id: int, comment: str) -> HistoryEntry:
         return self.update_annotation(pair_id, lambda a: a.replace(comment=comment), "pair.comment")
 
-    def set_pair_extra(self, pair_id: int, key: str, value: Any) -> HistoryEntry:
-        """Set one key of the pair's ``extra`` (None removes it), e.g. the fit hint; undoable."""
+    def set_pair_extra(self, pair_id: int, key: str, value: Any, action: str = "pair.extra") -> HistoryEntry:
+        """Set one key of the pair's ``extra`` (None removes it), e.g. the fit hint; undoable
+        (``action`` names the history row: the window's own steps start with ``app: ``)."""
         def edit(state: Any) -> dict:
             state = _require(state, "pair", pair_id)
             extra = {k: v for k, v in dict(state["extra"]).items() if k != key}
             return state | {"extra": extra if value is None else extra | {key: value}}
 
-        return self._edit("pair.extra", "pair", pair_id, edit)
+        return self._edit(action, "pair", pair_id, edit)
 
     def review(self, pair_id: int, status: str, comment: str = "", reviewer: str | None = None) -> HistoryEntry:
         """Set the pair's review status and keep the review (status, comment, reviewer)."""
