@@ -442,3 +442,28 @@ def test_review_views_are_measured_once_per_fit_and_kept_on_disk(scene_project, 
     again.editor.delete_correspondence(0)  # another annotation: measured anew
     kept.refresh()
     assert "measured again" in sources[-1]
+
+
+def test_fit_hint_commands_reach_the_next_fit_and_undo(scene_project):
+    """flip_b / front_a store the hint as `contactlab fit-hint` does; the next fit's job reads it; undo, redo."""
+    from contactlab.fit.jobs import HINT_KEY, pair_job
+    from contactlab.workbench.commands import Workbench
+
+    bench = Workbench.create(scene_project)
+    bench.session.open_item(scene_project.items()[0].id)
+    pair_id, ann = bench.session.pair_key, bench.editor.annotation
+
+    def job():
+        pair = scene_project.pair(pair_id)
+        return pair_job(scene_project, scene_project.item(pair.item_id), pair)
+
+    assert job().flip_facing == () and job().depth_order == ()
+    assert bench.run("flip_b") and bench.run("front_a")
+    assert scene_project.pair(pair_id).extra[HINT_KEY] == {"flip": [ann.person_b], "front": ann.person_a}
+    assert job().flip_facing == (1,) and job().depth_order == ((0, 1),)
+    assert bench.session.history.undo_text(pair_id) == "fit hint: A in front"
+    assert bench.run("undo")
+    assert job().flip_facing == (1,) and job().depth_order == ()
+    assert bench.run("redo") and job().depth_order == ((0, 1),)
+    assert bench.run("front_a") and bench.run("flip_b")  # both off: no hint left
+    assert HINT_KEY not in scene_project.pair(pair_id).extra
