@@ -546,7 +546,10 @@ class MainWindow(QMainWindow):
             self._job_done(f"{found.item}: nothing detected ({found.skipped})")
             return
         pair = f", pair #{found.pair_id} made" if found.pair_id is not None else ""
-        self._reopen_item(found.pair_id)
+        if self.item is not None and self.item.item.name == found.item:
+            self._reopen_item(found.pair_id)
+        else:  # another item was opened meanwhile: it stays open
+            self._refresh_items()
         self._job_done(f"{found.item}: {found.detected} detected, {found.added} added, {found.kept} kept, "
                        f"{found.missed} missed{pair} ({found.seconds:.1f} s)")
 
