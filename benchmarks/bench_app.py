@@ -24,6 +24,8 @@ import textwrap
 import time
 from pathlib import Path
 
+from measure import rss_mb
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -47,14 +49,6 @@ LAUNCH_SCRIPT = textwrap.dedent("""
     print(times["loop"], times["visible"], times["shown"], flush=True)
     window.close()
 """)
-
-
-def rss_mb() -> float:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def bench_launch(folder: Path, settings: Path, runs: int = 5) -> list[tuple[float, float, float]]:

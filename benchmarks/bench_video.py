@@ -32,16 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from contactlab.video.frames import open_frames, write_video
+from measure import rss_mb
 
 RATE_TARGET = 25.0
-
-
-def rss_mb() -> float:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def synthetic_frames(count: int, width: int, height: int):

@@ -71,3 +71,11 @@ def store_location(request, tmp_path):
     if request.param == "sqlite":
         return str(tmp_path / "proj")
     return request.getfixturevalue("pg_server").create_database()
+
+
+@pytest.fixture(scope="session")
+def scene(anny):
+    """A synthetic handshake with ground truth (the live-fit tests of the window and the workbench)."""
+    from contactlab.synth.scene import generate_scene
+
+    return generate_scene(anny, "handshake", 1)

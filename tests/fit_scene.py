@@ -110,3 +110,14 @@ def perturbed_problem(scene: Scene, model, seed: int = 0, layout: str = "body25"
     start.shape = torch.full_like(start.shape, 0.5)
     return FitProblem(keypoints=scene.keypoints, camera=scene.camera, layout=layout, region_pairs=scene.region_pairs,
                       facet_pairs=scene.facet_pairs, init_params=start)
+
+
+def short_config(stage1: int = 12, stage2: int = 6):
+    """The default FitConfig with its two stages cut to ``stage1`` and ``stage2`` steps (fast tests)."""
+    from contactlab.fit.config import FitConfig
+
+    config = FitConfig()
+    first, second = config.stages
+    config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
+                     dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
+    return config

@@ -7,23 +7,16 @@ reference bodies); fits use a short schedule so each test takes seconds.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
+
+from fit_scene import short_config
 
 from tests.test_app_window import open_window
 
 pytestmark = pytest.mark.gui
 
 FIT_TIMEOUT_MS = 120_000
-
-
-@pytest.fixture(scope="module")
-def scene(anny):
-    from contactlab.synth.scene import generate_scene
-
-    return generate_scene(anny, "handshake", 1)
 
 
 @pytest.fixture
@@ -35,16 +28,6 @@ def project(tmp_path, scene):
     write_scene(project, scene)
     yield project
     project.close()
-
-
-def short_config(stage1: int = 12, stage2: int = 6):
-    from contactlab.fit.config import FitConfig
-
-    config = FitConfig()
-    first, second = config.stages
-    config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
-                     dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
-    return config
 
 
 @pytest.fixture

@@ -7,12 +7,13 @@ through its methods and events, with no window at all.
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+
+from fit_scene import short_config
 
 from contactlab.annotate.signature import Correspondence
 from contactlab.io.store import Project
@@ -120,23 +121,6 @@ def test_undo_is_per_pair(project):
     assert session.history.undo_text(session.pair_key) is None
     assert not session.editor.undo()
     assert project.annotation(project.pairs(first)[0].id).contact_class == 0
-
-
-def short_config(stage1: int = 12, stage2: int = 6):
-    from contactlab.fit.config import FitConfig
-
-    config = FitConfig()
-    first, second = config.stages
-    config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
-                     dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
-    return config
-
-
-@pytest.fixture(scope="module")
-def scene(anny):
-    from contactlab.synth.scene import generate_scene
-
-    return generate_scene(anny, "handshake", 1)
 
 
 @pytest.fixture
