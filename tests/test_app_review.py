@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.test_app_fitting import project, scene  # noqa: F401  (fixtures: one synthetic scene)
+from tests.test_app_fitting import project  # noqa: F401  (fixture: a project of the synthetic scene)
 from tests.test_app_window import open_window
 
 pytestmark = pytest.mark.gui
