@@ -82,9 +82,11 @@ def test_fit_hint_buttons_store_the_hint_undoably(qtbot, project, tmp_path):  # 
 
     window = open_window(qtbot, project, tmp_path / "settings.ini")
     pair_id, ann = window.controller.pair_key, window.controller.annotation
-    assert window.fit_panel.hints["flip_a"].defaultAction() is window.actions["flip_a"]
+    assert window.fit_panel.hints.menu().actions() == [window.actions[n] for n in ("flip_a", "flip_b", "front_a",
+                                                                                   "front_b")]
     window.actions["flip_a"].trigger()
     window.actions["front_b"].trigger()
+    assert window.fit_panel.hints.text() == "Hints (2)"
     pair = project.pair(pair_id)
     assert pair.extra[HINT_KEY] == {"flip": [ann.person_a], "front": ann.person_b}
     assert pair_hint(pair) == {"flip": [ann.person_a], "front": ann.person_b}  # what the fit's job reads

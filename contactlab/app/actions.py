@@ -16,6 +16,9 @@ from PySide6.QtWidgets import QMainWindow
 
 from contactlab.app.views import CAMERA_PRESETS
 
+# The window's dock panels: name (``show_<name>`` actions, dock object names) -> title.
+PANELS = {"items": "Items", "persons": "Persons", "correspondences": "Correspondences", "description": "Description",
+          "fit": "Fit", "review": "Review"}
 MENUS = {"item": "&Item", "edit": "&Edit", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "view": "&View",
          "help": "&Help"}
 
@@ -93,6 +96,12 @@ ACTIONS: tuple[ActionSpec, ...] = (
     *(ActionSpec(f"camera_{name}", "view", f"Camera: {name}", f"Alt+{k + 1}", f"Look from the {name} (every 3D view)",
                  icon_text=name) for k, name in enumerate(CAMERA_PRESETS)),
     ActionSpec("reset_views", "view", "Reset views", "Alt+0", "Reset every 3D view", icon_text="reset"),
+    ActionSpec("region_map", "view", "Full region &map", "Shift+R",
+               "Colour the bodies by all their regions (else a neutral body with the hovered, picked and "
+               "annotated regions drawn)", checkable=True, separator=True),
+    *(ActionSpec(f"show_{name}", "view", f"{title} panel", "", f"Show or hide the {title.lower()} panel",
+                 checkable=True, separator=k == 0) for k, (name, title) in enumerate(PANELS.items())),
+    ActionSpec("reset_layout", "view", "Reset &layout", "", "Put every panel back where it starts, all shown"),
     ActionSpec("keys", "help", "&Keys...", "F1", "Every action and its key"),
 )
 SPECS = {spec.name: spec for spec in ACTIONS}

@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QPoint, QSettings, Qt, QTimer, Signal
-from PySide6.QtGui import QCloseEvent, QImage, QPainter
+from PySide6.QtGui import QCloseEvent, QGuiApplication, QImage, QPainter
 from PySide6.QtWidgets import (
-    QCheckBox, QComboBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
+    QCheckBox, QComboBox, QDockWidget, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
     QVBoxLayout, QWidget,
 )
 
-from contactlab.app.actions import SPECS, apply_shortcut, build_actions
+from contactlab.app.actions import PANELS, SPECS, apply_shortcut, build_actions
 from contactlab.app.camera_memory import CameraMemory
 from contactlab.app.drawing import NEUTRAL_OFFSET, ROLE_COLORS, Drawing  # noqa: F401  (NEUTRAL_OFFSET: tests)
 from contactlab.app.loader import BodyLoader, cached_neutral_mesh
@@ -35,6 +35,7 @@ from contactlab.io.store import Project
 from contactlab.workbench.commands import COMMANDS, Workbench
 
 LEVELS = ("75", "37", "17", "9")
+LAYOUT_VERSION = 1  # of the saved dock layout: raise it when the docks change (an old layout is then ignored)
 
 
 def _titled(title: QLabel, widget: QWidget) -> QWidget:
@@ -68,7 +69,8 @@ class MainWindow(QMainWindow):
         self.settings = AppSettings(settings, project.folder)
         self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
-        self._shown_corrs = self._shown_roles = None  # what the panels show (redrawn only when it changes)
+        self._shown_corrs = self._shown_roles = None
+        self._layout_before_review = None  # the dock layout review mode changed (put back when it ends)  # what the panels show (redrawn only when it changes)
         self.runner = QtRunner(self)
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
@@ -79,15 +81,14 @@ class MainWindow(QMainWindow):
         self._build_panels()
         self._build_workbench()
         self.actions = build_actions(self, self._slots(), self.settings)
-        for name, button in self.fit_panel.hints.items():
-            button.setDefaultAction(self.actions[name])
+        self.fit_panel.set_hint_actions([self.actions[name] for name in ("flip_a", "flip_b", "front_a", "front_b")])
         self._build_toolbar()
         self._build_status_bar()
         self._connect()
         self.cameras = CameraMemory(self.settings, {"pick_a": self.pick_a, "pick_b": self.pick_b,
                                                     "scene": self.scene_view})
         self._cameras_to_restore = list(self.cameras.views)
-        self.review_panel.hide()
+        self.docks["review"].hide()
         self.drawing.level = str(self.settings.state("level", "75"))
         self.controller.set_mode(str(self.settings.state("mode", "facet")))
         self._undo_state()
@@ -97,7 +98,14 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ layout
     def _build_views(self) -> None:
+        """The central widget: the image area (the image view; what belongs under it goes in
+        ``image_area``'s layout) beside the 3D views (the two pick views above the scene)."""
         self.image_view = ImageView()
+        self.image_area = QWidget()
+        image_layout = QVBoxLayout(self.image_area)
+        image_layout.setContentsMargins(0, 0, 0, 0)
+        image_layout.setSpacing(2)
+        image_layout.addWidget(self.image_view, 1)
         self.pick_a, self.pick_b = PickView(), PickView()
         self.scene_view = SceneView()
         self.title_a, self.title_b = QLabel("Person A"), QLabel("Person B")
@@ -111,21 +119,38 @@ class MainWindow(QMainWindow):
         right.addWidget(_titled(QLabel("Scene (fitted)"), self.scene_view))
         right.setSizes([520, 380])
         self.splitter = QSplitter(Qt.Orientation.Horizontal)
-        self.splitter.addWidget(self.image_view)
+        self.splitter.addWidget(self.image_area)
         self.splitter.addWidget(right)
+        self.splitter.setSizes([560, 700])
+        for view in (self.image_view, self.pick_a, self.pick_b, self.scene_view):
+            view.setMinimumSize(120, 100)
+        self.setCentralWidget(self.splitter)
 
     def _build_panels(self) -> None:
+        """The side panels, each in a dock (moved, closed and shown again from the View menu): items and
+        persons left of the image, the pair's correspondences, description and fit right of the 3D views;
+        review shares the fit's place (a tab)."""
         self.items_panel, self.persons_panel = ItemsPanel(), PersonsPanel()
         self.corr_panel, self.description_panel = CorrespondencesPanel(), DescriptionPanel()
         self.fit_panel, self.review_panel = FitPanel(), ReviewPanel()
-        side = QSplitter(Qt.Orientation.Vertical)
-        for panel in (self.items_panel, self.persons_panel, self.corr_panel, self.description_panel, self.fit_panel,
-                      self.review_panel):
-            side.addWidget(panel)
-        side.setSizes([200, 110, 180, 170, 240, 360])
-        self.splitter.addWidget(side)
-        self.splitter.setSizes([560, 700, 330])
-        self.setCentralWidget(self.splitter)
+        panels = {"items": self.items_panel, "persons": self.persons_panel, "correspondences": self.corr_panel,
+                  "description": self.description_panel, "fit": self.fit_panel, "review": self.review_panel}
+        left = ("items", "persons")
+        self.docks: dict[str, QDockWidget] = {}
+        for name, title in PANELS.items():
+            dock = QDockWidget(title, self)
+            dock.setObjectName(f"{name}-dock")  # saveState/restoreState find docks by name
+            panels[name].setTitle("")  # the dock's title bar says it
+            dock.setWidget(panels[name])
+            self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea if name in left
+                               else Qt.DockWidgetArea.RightDockWidgetArea, dock)
+            self.docks[name] = dock
+        self.tabifyDockWidget(self.docks["fit"], self.docks["review"])
+        self.docks["fit"].raise_()
+        self.resizeDocks([self.docks["items"], self.docks["persons"]], [420, 220], Qt.Orientation.Vertical)
+        self.resizeDocks([self.docks["items"], self.docks["correspondences"]], [230, 330], Qt.Orientation.Horizontal)
+        self.resizeDocks([self.docks["correspondences"], self.docks["description"], self.docks["fit"]],
+                         [260, 200, 300], Qt.Orientation.Vertical)
 
     def _build_workbench(self) -> None:
         """The binders of the fit and review panels (they know a workbench model and a panel, not the window)
@@ -145,8 +170,11 @@ class MainWindow(QMainWindow):
             "undo": self._undo, "redo": self._redo, "deselect": self._escape, "shortcuts": self._edit_shortcuts,
             "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
-            "reset_views": self.reset_views, "keys": self.show_keys,
+            "reset_views": self.reset_views, "keys": self.show_keys, "reset_layout": self.reset_layout,
+            "region_map": lambda: self.drawing.set_region_map(self.actions["region_map"].isChecked()),
         })
+        for name in PANELS:
+            slots[f"show_{name}"] = lambda n=name: self.docks[n].setVisible(self.actions[f"show_{n}"].isChecked())
         for key in ("accept", "send_back", "reject"):
             slots[f"review_{key}"] = lambda k=key: self.review.decide(k)
         for name in CAMERA_PRESETS:
@@ -205,6 +233,9 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ binding
     def _connect(self) -> None:
         s, c = self.session, self.controller
+        for name, dock in self.docks.items():  # the View menu's check marks follow the docks (closed by their x)
+            dock.visibilityChanged.connect(lambda _v, n=name: self.actions[f"show_{n}"].setChecked(
+                not self.docks[n].isHidden()))
         c.changed.connect(self._annotation_changed)
         c.pending_changed.connect(self._show_mode)
         c.mode_changed.connect(self._mode_changed)
@@ -437,9 +468,17 @@ class MainWindow(QMainWindow):
         self.reviewing.set_active(on)
 
     def _review_toggled(self, on: bool) -> None:
-        self.review_panel.setVisible(on)
-        self.fit_panel.setVisible(not on)
-        self.description_panel.setVisible(not on)  # room for the metrics table
+        """Review mode: the review panel in the fit's place and no description (room for the metrics table);
+        leaving it puts the panels back as they were (and that layout is what closing saves)."""
+        if on and self._layout_before_review is None:
+            self._layout_before_review = self.saveState(LAYOUT_VERSION)
+            self.docks["review"].show()
+            self.docks["fit"].hide()
+            self.docks["description"].hide()
+        elif not on and self._layout_before_review is not None:
+            self.restoreState(self._layout_before_review, LAYOUT_VERSION)
+            self._layout_before_review = None
+            self.docks["review"].hide()
         if self.actions["review_mode"].isChecked() != on:
             self.actions["review_mode"].setChecked(on)
 
@@ -581,11 +620,27 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ output and closing
     def _restore_geometry(self) -> None:
-        geometry = self.settings.geometry()
+        """The window's size, place and dock layout as it was closed; the first time 1600x950, or the
+        screen's free area when that is smaller."""
+        self._default_layout = self.saveState(LAYOUT_VERSION)
+        geometry, layout = self.settings.geometry(), self.settings.window_state()
         if geometry is not None:
             self.restoreGeometry(geometry)
         else:
-            self.resize(1600, 950)
+            free = QGuiApplication.primaryScreen().availableGeometry() if QGuiApplication.primaryScreen() else None
+            self.resize(min(1600, free.width()) if free else 1600, min(950, free.height()) if free else 950)
+        if layout is not None and self.restoreState(layout, LAYOUT_VERSION):
+            self.docks["review"].hide()  # shown by review mode only
+
+    def reset_layout(self) -> None:
+        """View > Reset layout: every panel back in its first place, all shown (review's only in review mode)."""
+        self.restoreState(self._default_layout, LAYOUT_VERSION)
+        for name, dock in self.docks.items():
+            dock.setFloating(False)
+            dock.setVisible(name != "review")
+        self._layout_before_review = None
+        if self.reviewing.active:
+            self._review_toggled(True)
 
     def screenshot(self) -> QImage:
         """The whole window, 3D views included (grabbed from their render windows)."""
@@ -601,6 +656,7 @@ class MainWindow(QMainWindow):
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
         self.description_panel.commit_text()
         self.settings.set_geometry(self.saveGeometry())
+        self.settings.set_window_state(self._layout_before_review or self.saveState(LAYOUT_VERSION))
         self.cameras.save_all()
         self.close_views()
         super().closeEvent(event)

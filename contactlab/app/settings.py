@@ -2,7 +2,8 @@
 
 Everything the app remembers goes through :class:`AppSettings`:
 ``projects/<key>/{item,pair,level,mode,preset}`` and ``projects/<key>/camera/<view>``
-(the exact camera of each 3D view) per project folder, ``window/geometry``,
+(the exact camera of each 3D view) per project folder, ``window/geometry``, ``window/state``
+(the dock layout),
 ``shortcuts/<action>``, ``review/reviewer`` and ``recent/project``.
 """
 
@@ -56,6 +57,14 @@ class AppSettings:
 
     def set_geometry(self, geometry) -> None:
         self.qsettings.setValue("window/geometry", geometry)
+        self.qsettings.sync()
+
+    def window_state(self):
+        """The dock layout as ``QMainWindow.saveState`` wrote it, or None."""
+        return self.qsettings.value("window/state")
+
+    def set_window_state(self, state) -> None:
+        self.qsettings.setValue("window/state", state)
         self.qsettings.sync()
 
     def shortcut(self, action: str, default: str) -> str:

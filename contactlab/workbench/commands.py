@@ -81,4 +81,6 @@ COMMANDS: dict[str, Callable] = {
 }
 # The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
 VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
-                "camera_front", "camera_back", "camera_left", "camera_right", "camera_top")
+                "camera_front", "camera_back", "camera_left", "camera_right", "camera_top",
+                "region_map", "reset_layout", *(f"show_{name}" for name in ("items", "persons", "correspondences",
+                                                                             "description", "fit", "review")))

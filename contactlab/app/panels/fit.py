@@ -10,7 +10,10 @@ signals for whoever waits on them (tests, benchmarks). It knows no window.
 from __future__ import annotations
 
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QCheckBox, QGroupBox, QHBoxLayout, QLabel, QPushButton, QToolButton, QVBoxLayout, QWidget
+from PySide6.QtGui import QAction
+from PySide6.QtWidgets import (
+    QCheckBox, QGroupBox, QHBoxLayout, QLabel, QMenu, QPushButton, QToolButton, QVBoxLayout, QWidget,
+)
 
 from contactlab.app.panels.loss_plot import LossPlot
 
@@ -27,11 +30,15 @@ class FitPanel(QGroupBox):
         self.status = QLabel("no fit running")
         self.status.setWordWrap(True)
         self.plot = LossPlot()
-        # the fit hint's buttons; the window gives each its action (actions table: flip_a, ..., front_b)
-        self.hints = {name: QToolButton() for name in ("flip_a", "flip_b", "front_a", "front_b")}
+        # the fit hint (flip A's/B's facing, A/B in front) folded into one menu button: the window gives it
+        # the actions of the actions table (flip_a, ..., front_b) with set_hint_actions
+        self.hints = QToolButton()
+        self.hints.setText("Hints")
+        self.hints.setToolTip("Hints for the next fit: flip a person's facing, who is in front")
+        self.hints.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)
+        self.hints.setMenu(QMenu(self.hints))
         layout = QVBoxLayout(self)
-        hints = list(self.hints.values())
-        for widgets in ((self.live, self.refit, self.cancel), (self.keep, self.revert), hints[:2], hints[2:]):
+        for widgets in ((self.live, self.refit, self.cancel), (self.keep, self.revert, self.hints)):
             row = QHBoxLayout()
             for widget in widgets:
                 row.addWidget(widget)
@@ -39,6 +46,17 @@ class FitPanel(QGroupBox):
         layout.addWidget(self.status)
         layout.addWidget(self.plot, 1)
         self.set_buttons(running=False, candidate=False)
+
+    def set_hint_actions(self, actions: list[QAction]) -> None:
+        """The fit hint's checkable actions in the Hints menu; the button says how many are on."""
+        for action in actions:
+            self.hints.menu().addAction(action)
+            action.toggled.connect(lambda _on: self._count_hints())
+        self._count_hints()
+
+    def _count_hints(self) -> None:
+        on = sum(action.isChecked() for action in self.hints.menu().actions())
+        self.hints.setText(f"Hints ({on})" if on else "Hints")
 
     def set_buttons(self, running: bool, candidate: bool) -> None:
         self.cancel.setEnabled(running)
