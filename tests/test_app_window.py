@@ -93,7 +93,8 @@ def test_picks_on_both_views_store_a_correspondence(qtbot, window, project, anny
     assert corr.vertex_a in anny.faces[face_a] and corr.vertex_b in anny.faces[face_b]
     assert corr.region_a == window.scheme.face_region[face_a]
     assert corr.region_b == window.scheme.face_region[face_b]
-    assert window.corr_panel.list.count() == 1
+    assert window.corr_panel.table.rowCount() == 1
+    assert window.corr_panel.table.item(0, 0).text() == "1"
 
 
 def test_undo_redo_reach_the_store(qtbot, window, project, anny):
@@ -136,7 +137,8 @@ def test_delete_and_swap(qtbot, window, project, anny):
     swapped = project.annotation(pair)
     assert (swapped.person_a, swapped.person_b) == (1, 0)
     assert swapped.correspondences[0].face_a == face_b
-    window.corr_panel.list.setCurrentRow(0)
+    window.corr_panel.table.selectRow(0)
+    assert window.controller.selected == 0
     window.actions["delete"].trigger()
     assert project.annotation(pair).correspondences == ()
 
@@ -263,7 +265,7 @@ def test_ctrl_click_selects_a_correspondence_and_a_pick_edits_it(qtbot, window, 
         qtbot.mouseClick(view.plotter, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.ControlModifier,
                          view.widget_position_of_face(face_a))
     assert window.controller.selected == 0
-    assert window.corr_panel.list.currentRow() == 0
+    assert window.corr_panel.selected_row == 0
     click_face(qtbot, window.pick_a, face_b)  # the belly face of A now
     (corr,) = project.annotation(window.controller.pair_key).correspondences
     assert (corr.face_a, corr.face_b) == (face_b, face_b)

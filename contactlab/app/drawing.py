@@ -2,11 +2,14 @@
 
 :class:`Drawing` subscribes to the workbench session (and review mode) and
 redraws the image view, the two pick views and the scene view from their
-state; nothing else in the app draws. Face colours: the base colours come from the region scheme at the displayed level; the
-selected region is lightened, a pending pick is marked white, and each
+state; nothing else in the app draws. Face colours: a calm neutral body on
+which the region under the cursor, the picked (pending) region and the
+regions of the correspondences are drawn (View > Full region map colours
+every region instead); a pending pick is marked white, and each
 correspondence paints its patch (its facet's surroundings, or its whole
-region when it is known at region level only) in its own colour, the same
-on both bodies.
+region when it is known at region level only) in its own colour, the same on
+both bodies, with its number as a marker on the pick and scene views (the
+number of its row in the correspondences table).
 """
 
 from __future__ import annotations
@@ -30,8 +33,24 @@ PALETTE = np.array([
 ], dtype=np.uint8)
 
 
+NEUTRAL_BODY = np.array([182, 180, 176], dtype=np.uint8)  # the calm base: no region colours
+ANNOTATED_TINT = 0.35  # how much of its correspondence's colour an annotated region takes
+HOVER_TINT = 0.45  # how much of its own region colour the region under the cursor takes
+MARKER_LIFT_M = 0.012  # markers float this far off the surface, along the face normal
+
+
 def correspondence_color(index: int) -> tuple[int, int, int]:
     return tuple(int(c) for c in PALETTE[index % len(PALETTE)])
+
+
+def marker_text_color(color) -> tuple[int, int, int]:
+    """Black or white, whichever reads better on ``color``."""
+    r, g, b = (int(c) for c in color)
+    return (0, 0, 0) if 0.299 * r + 0.587 * g + 0.114 * b > 150 else (255, 255, 255)
+
+
+def _tint(colors: np.ndarray, color, amount: float) -> np.ndarray:
+    return (colors.astype(np.float32) * (1 - amount) + np.asarray(color, dtype=np.float32) * amount).astype(np.uint8)
 
 
 def base_face_colors(scheme, level: str) -> np.ndarray:
@@ -47,14 +66,20 @@ def coarse_face_region(scheme, level: str) -> np.ndarray:
 
 
 class BodyPainter:
-    """Colours one body of a pair: base regions, selection, pending pick, correspondences."""
+    """Colours one body of a pair: base (neutral or the region map), hovered and selected regions, pending
+    pick, correspondences; and where each correspondence's marker goes."""
 
     def __init__(self, scheme, vertices: np.ndarray, faces: np.ndarray) -> None:
         self.scheme = scheme
         self.faces = np.asarray(faces)
-        self._centers = np.asarray(vertices)[self.faces].mean(axis=1)
+        corners = np.asarray(vertices)[self.faces]
+        self._centers = corners.mean(axis=1)
+        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        self._normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         self._base: dict[str, np.ndarray] = {}
         self._patches: dict[tuple[int | None, int], np.ndarray] = {}
+        self._regions: dict[tuple[str, int], np.ndarray] = {}
+        self._marker_faces: dict[int, int] = {}
 
     def patch(self, face: int | None, region: int) -> np.ndarray:
         """Faces marked for one side of a correspondence (cached: picks repaint often)."""
@@ -67,19 +92,44 @@ class BodyPainter:
             self._patches[key] = faces
         return self._patches[key]
 
+    def region_faces(self, level: str, region: int) -> np.ndarray:
+        """The faces of the ``level`` region that holds the fine region ``region``."""
+        coarse = int(self.scheme.levels[level].fine_to_coarse[region])
+        key = (level, coarse)
+        if key not in self._regions:
+            self._regions[key] = np.flatnonzero(coarse_face_region(self.scheme, level) == coarse)
+        return self._regions[key]
+
     def base(self, level: str) -> np.ndarray:
+        """The full region map at ``level`` (muted)."""
         if level not in self._base:
             self._base[level] = base_face_colors(self.scheme, level)
         return self._base[level]
 
+    def region_map(self, level: str) -> np.ndarray:
+        """(F, 3) every face in its region's own colour at ``level`` (unmuted)."""
+        return self.scheme.region_colors(level)[coarse_face_region(self.scheme, level)]
+
     def colors(self, level: str, side: str, correspondences: tuple[Correspondence, ...],
                selected_region: int | None = None, pending: tuple[int | None, int] | None = None,
-               selected_correspondence: int | None = None) -> np.ndarray:
-        """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` is at ``level``."""
-        colors = self.base(level).copy()
-        if selected_region is not None and selected_region >= 0:
-            mask = coarse_face_region(self.scheme, level) == selected_region
-            colors[mask] = (colors[mask].astype(np.uint16) + 255) // 2
+               selected_correspondence: int | None = None, hovered_region: int | None = None,
+               full_map: bool = False) -> np.ndarray:
+        """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` and ``hovered_region`` are fine
+        regions (drawn as the ``level`` region holding them); ``full_map`` colours every region."""
+        if full_map:
+            colors = self.base(level).copy()
+        else:
+            colors = np.empty((len(self.faces), 3), dtype=np.uint8)
+            colors[:] = NEUTRAL_BODY
+            for index, corr in enumerate(correspondences):  # the annotated regions, lightly in their colour
+                faces = self.region_faces(level, corr.region_a if side == "a" else corr.region_b)
+                colors[faces] = _tint(colors[faces], PALETTE[index % len(PALETTE)], ANNOTATED_TINT)
+        for region in (hovered_region, selected_region):
+            if region is not None and region >= 0:
+                faces = self.region_faces(level, region)
+                own = self.scheme.region_colors(level)[int(self.scheme.levels[level].fine_to_coarse[region])]
+                colors[faces] = (colors[faces].astype(np.uint16) + 255) // 2 if full_map \
+                    else _tint(colors[faces], own, HOVER_TINT if region == hovered_region else 0.7)
         for index, corr in enumerate(correspondences):
             face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
             color = PALETTE[index % len(PALETTE)]
@@ -89,6 +139,33 @@ class BodyPainter:
         if pending is not None:
             colors[self.patch(*pending)] = PENDING_COLOR
         return colors
+
+    def marker_face(self, face: int | None, region: int) -> int:
+        """The face a correspondence's marker stands on: its facet, else its region's face nearest the
+        region's centre (on the surface, so that it can be seen)."""
+        if face is not None:
+            return int(face)
+        if region not in self._marker_faces:
+            faces = np.flatnonzero(self.scheme.face_region == region)
+            centre = self._centers[faces].mean(axis=0)
+            self._marker_faces[region] = int(faces[np.argmin(np.linalg.norm(self._centers[faces] - centre, axis=1))])
+        return self._marker_faces[region]
+
+    def markers(self, side: str, correspondences, vertices: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) marker positions and (N, 3) outward normals of ``side``'s marks, on ``vertices`` (posed)
+        or on the neutral body."""
+        faces = [self.marker_face(*((c.face_a, c.region_a) if side == "a" else (c.face_b, c.region_b)))
+                 for c in correspondences]
+        if not faces:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        if vertices is None:
+            centers, normals = self._centers[faces], self._normals[faces]
+        else:
+            corners = np.asarray(vertices)[self.faces[faces]]
+            centers = corners.mean(axis=1)
+            normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+            normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        return centers + normals * MARKER_LIFT_M, normals
 
     def anchor(self, face: int | None, region: int, vertices: np.ndarray) -> np.ndarray:
         """A 3D point for one side of a correspondence on posed ``vertices`` (line ends)."""
@@ -128,6 +205,8 @@ class Drawing:
         self.image_view, self.pick_a, self.pick_b, self.scene_view = image_view, pick_a, pick_b, scene_view
         self.level = "75"
         self.overlay_style = "silhouette"
+        self.full_map = False  # View > Full region map: every region coloured (else the calm neutral body)
+        self.hovered: dict[str, int | None] = {"a": None, "b": None}  # the fine region under the cursor
         self.painter: BodyPainter | None = None
         self.neutral = self.faces = None
         self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None
@@ -143,6 +222,8 @@ class Drawing:
         session.leaving.connect(self._forget_bodies)
         session.pair_opened.connect(lambda _pair: self.scene_view.reset_camera())
         session.model_loaded.connect(lambda _model: self._model_loaded())
+        for side, view in (("a", pick_a), ("b", pick_b)):
+            view.hovered.connect(lambda region, sd=side: self.set_hovered(sd, region))
         if review is not None:
             review.shown.connect(lambda _which: self.draw_review())
             review.active_changed.connect(lambda on: None if on else self.end_review())
@@ -164,6 +245,18 @@ class Drawing:
     def set_level(self, level: str) -> None:
         self.level = level
         self.draw_annotation()
+
+    def set_region_map(self, on: bool) -> None:
+        """Colour every region (on) or the calm neutral body with only the regions that matter (off)."""
+        self.full_map = bool(on)
+        self.draw_marks()
+
+    def set_hovered(self, side: str, region: int) -> None:
+        """The region under the cursor on ``side``'s pick view (-1: none): drawn on that view only."""
+        region = None if region < 0 else int(region)
+        if self.hovered[side] != region:
+            self.hovered[side] = region
+            self.draw_marks()
 
     def set_overlay_style(self, style: str) -> None:
         self.overlay_style = style
@@ -242,38 +335,56 @@ class Drawing:
             self.scene_view.set_vertices(index, vertices)
 
     def draw_marks(self) -> None:
-        """Recolour the three 3D views (selection, pending pick, correspondences)."""
+        """Recolour the three 3D views (hovered and selected regions, pending pick, correspondences) and
+        place the numbered markers; a view whose colours and markers are unchanged is not redrawn."""
         if self.painter is None:
             return
         editor = self.session.editor
         corrs = editor.annotation.correspondences if editor.annotation else ()
-        coarse = self.session.scheme.levels[self.level].fine_to_coarse
         colors = {}
         for side, view in (("a", self.pick_a), ("b", self.pick_b)):
             pending = editor.pending[side]
-            selected = None if pending is None else int(coarse[pending.region])
-            colors[side] = self.painter.colors(self.level, side, corrs, selected,
-                                               None if pending is None else (pending.face, pending.region),
-                                               editor.selected)
-            view.set_face_colors(colors[side])
+            args = (self.level, side, corrs, None if pending is None else pending.region,
+                    None if pending is None else (pending.face, pending.region), editor.selected)
+            colors[side] = self.painter.colors(*args, full_map=self.full_map)
+            hovered = self.hovered[side]
+            view.set_face_colors(colors[side] if hovered is None else
+                                 self.painter.colors(*args, hovered_region=hovered, full_map=self.full_map))
+            points, normals = self.painter.markers(side, corrs)
+            view.set_markers(points, normals, *self._marker_style(len(corrs)), self._selected_label())
         scene = self.scene_color_override or (colors["a"], colors["b"])
         self.scene_view.set_face_colors(0, scene[0])
         self.scene_view.set_face_colors(1, scene[1])
         self.draw_links(corrs)
 
+    def _selected_label(self) -> str | None:
+        selected = self.session.editor.selected
+        return None if selected is None else str(selected + 1)
+
+    @staticmethod
+    def _marker_style(count: int) -> tuple[list[str], list, list]:
+        """Labels ``1..count`` and their colours (the correspondence colours, as in the table)."""
+        colors = [correspondence_color(i) for i in range(count)]
+        return [str(i + 1) for i in range(count)], colors, [marker_text_color(c) for c in colors]
+
     def draw_links(self, corrs) -> None:
+        """The lines between the two ends of each correspondence on the scene's bodies, numbered at both ends."""
         verts = [self.scene_view.body_vertices(0), self.scene_view.body_vertices(1)]
-        key = (corrs, self._bodies_key)
+        key = (corrs, self._bodies_key, self.session.editor.selected)
         if key == self._links_key:
             return
         self._links_key = key
         if verts[0] is None or not corrs:
             self.scene_view.set_links(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+            self.scene_view.set_markers(np.zeros((0, 3)), [], [], [])
             return
         starts = np.array([self.painter.anchor(c.face_a, c.region_a, verts[0]) for c in corrs])
         ends = np.array([self.painter.anchor(c.face_b, c.region_b, verts[1]) for c in corrs])
         colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
         self.scene_view.set_links(starts, ends, colors)
+        labels, marker_colors, text_colors = self._marker_style(len(corrs))
+        self.scene_view.set_markers(np.concatenate([starts, ends]), labels * 2, marker_colors * 2, text_colors * 2,
+                                    self._selected_label())
 
     def draw_overlay(self, faces: np.ndarray | None = None) -> None:
         """Project the pair's shown meshes over the image (silhouette or wireframe), with ``faces``

@@ -90,6 +90,8 @@ class MainWindow(QMainWindow):
         self._cameras_to_restore = list(self.cameras.views)
         self.docks["review"].hide()
         self.drawing.level = str(self.settings.state("level", "75"))
+        self.drawing.full_map = str(self.settings.state("region_map", 0)) == "1"
+        self.actions["region_map"].setChecked(self.drawing.full_map)
         self.controller.set_mode(str(self.settings.state("mode", "facet")))
         self._undo_state()
         self._hint_state()
@@ -171,7 +173,7 @@ class MainWindow(QMainWindow):
             "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
             "reset_views": self.reset_views, "keys": self.show_keys, "reset_layout": self.reset_layout,
-            "region_map": lambda: self.drawing.set_region_map(self.actions["region_map"].isChecked()),
+            "region_map": lambda: self.set_region_map(self.actions["region_map"].isChecked()),
         })
         for name in PANELS:
             slots[f"show_{name}"] = lambda n=name: self.docks[n].setVisible(self.actions[f"show_{n}"].isChecked())
@@ -452,6 +454,13 @@ class MainWindow(QMainWindow):
         self.settings.set_state("level", level)
         self.drawing.set_level(level)
         self._show_mode()
+
+    def set_region_map(self, on: bool) -> None:
+        """View > Full region map: every region coloured, or the calm neutral body (saved per project)."""
+        self.settings.set_state("region_map", int(bool(on)))
+        if self.actions["region_map"].isChecked() != bool(on):
+            self.actions["region_map"].setChecked(bool(on))
+        self.drawing.set_region_map(on)
 
     def set_camera_preset(self, name: str) -> None:
         self.settings.set_state("preset", name)

@@ -1,7 +1,7 @@
 """The one owner of saved settings (QSettings): per-project state, window, shortcuts, reviewer.
 
 Everything the app remembers goes through :class:`AppSettings`:
-``projects/<key>/{item,pair,level,mode,preset}`` and ``projects/<key>/camera/<view>``
+``projects/<key>/{item,pair,level,mode,preset,region_map}`` and ``projects/<key>/camera/<view>``
 (the exact camera of each 3D view) per project folder, ``window/geometry``, ``window/state``
 (the dock layout),
 ``shortcuts/<action>``, ``review/reviewer`` and ``recent/project``.

@@ -4,7 +4,8 @@ Each view has its own small "view" menu button (a preset for this view only)
 and reset button, in ``view_buttons`` for the window to place in the view's
 title row; the window's toolbar acts on all views.
 ``camera_state``/``set_camera_state`` read and write the exact camera
-(position, focal point, view-up, view angle).
+(position, focal point, view-up, view angle). :class:`MarkerLayer` draws
+numbered markers (the correspondences' numbers) over a view.
 
 Software OpenGL is slow, so anti-aliasing and multi-sampling are off and the
 interactor renders only when asked (no auto-update timer).
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyvista as pv
+import vtk
 from pyvistaqt import QtInteractor
 from PySide6.QtCore import QPoint, QTimer
 from PySide6.QtGui import QCloseEvent
@@ -45,6 +47,78 @@ def faces_to_vtk(faces: np.ndarray) -> np.ndarray:
 
 def triangle_mesh(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
     return pv.PolyData(np.asarray(vertices, dtype=np.float32), faces_to_vtk(np.asarray(faces)))
+
+
+class MarkerLayer:
+    """Numbered markers over one view's renderer: a small label on its colour at each 3D point, drawn over
+    the bodies. With ``occlude`` a marker whose surface faces away from the camera is hidden (checked before
+    every frame, so it follows the camera). The text actors are reused: an edit changes text and places."""
+
+    FONT_SIZE = 13
+
+    def __init__(self, renderer, occlude: bool = True) -> None:
+        self.renderer = renderer
+        self._actors: list[vtk.vtkTextActor] = []
+        self._points = self._normals = np.zeros((0, 3))
+        self._key = None
+        if occlude:
+            renderer.AddObserver("StartEvent", lambda *_args: self._cull())
+
+    def set_markers(self, points: np.ndarray, normals: np.ndarray | None, labels: list[str],
+                    colors: list[tuple[int, int, int]], text_colors: list[tuple[int, int, int]],
+                    selected: str | None = None) -> bool:
+        """Show ``labels[i]`` at ``points[i]`` on ``colors[i]`` (framed white where the label is
+        ``selected``); False when nothing changed."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        key = (points.round(5).tobytes(), tuple(labels), tuple(colors), selected)
+        if key == self._key:
+            return False
+        self._key = key
+        self._points = points
+        self._normals = None if normals is None else np.asarray(normals, dtype=float).reshape(-1, 3)
+        while len(self._actors) < len(labels):
+            self._actors.append(self._new_actor())
+        for index, actor in enumerate(self._actors):
+            shown = index < len(labels)
+            actor.SetVisibility(shown)
+            if not shown:
+                continue
+            actor.SetInput(f" {labels[index]} ")
+            actor.GetPositionCoordinate().SetValue(*points[index])
+            prop = actor.GetTextProperty()
+            prop.SetBackgroundColor(*(c / 255 for c in colors[index]))
+            prop.SetColor(*(c / 255 for c in text_colors[index]))
+            prop.SetFrameColor(*((1.0, 1.0, 1.0) if labels[index] == selected else (0.1, 0.1, 0.1)))
+            prop.SetFrameWidth(3 if labels[index] == selected else 1)
+        self._cull()
+        return True
+
+    @property
+    def shown(self) -> list[str]:
+        """The labels drawn (visible from the camera)."""
+        return [a.GetInput().strip() for a in self._actors if a.GetVisibility()]
+
+    def _new_actor(self) -> vtk.vtkTextActor:
+        actor = vtk.vtkTextActor()
+        actor.GetPositionCoordinate().SetCoordinateSystemToWorld()
+        prop = actor.GetTextProperty()
+        prop.SetFontSize(self.FONT_SIZE)
+        prop.BoldOn()
+        prop.SetJustificationToLeft()  # the label's corner at the point: the mark's colour stays in sight
+        prop.SetVerticalJustificationToBottom()
+        prop.SetBackgroundOpacity(1.0)
+        prop.FrameOn()
+        self.renderer.AddViewProp(actor)
+        return actor
+
+    def _cull(self) -> None:
+        if self._normals is None or not len(self._points):
+            return
+        camera = np.array(self.renderer.GetActiveCamera().GetPosition())
+        facing = np.einsum("ij,ij->i", self._normals, camera - self._points) > 0
+        for actor, visible in zip(self._actors, facing):
+            if actor.GetVisibility() != visible:
+                actor.SetVisibility(bool(visible))
 
 
 class MeshView(QWidget):

@@ -4,8 +4,10 @@ A click (press and release within a few pixels, so camera drags do not pick)
 runs a ``vtkCellPicker`` at that screen position (about 2 ms) and emits
 ``picked(face, vertex, region)``; moving the mouse emits ``hovered(region)``
 when the region under it changes (-1 off the body). Highlights are drawn by
-rewriting the face-colour array in place: the mesh is added once. Redraws
-are coalesced (one frame per event-loop turn); the clicked view draws first.
+rewriting the face-colour array in place: the mesh is added once; the
+correspondences' numbers are markers (:class:`MarkerLayer`, hidden on the far
+side of the body). Redraws are coalesced (one frame per event-loop turn) and
+asked only when colours or markers changed; the clicked view draws first.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import vtk
 from PySide6.QtCore import QEvent, QObject, QPoint, Qt, Signal
 from PySide6.QtWidgets import QWidget
 
-from contactlab.app.views.mesh_view import MeshView, triangle_mesh
+from contactlab.app.views.mesh_view import MarkerLayer, MeshView, triangle_mesh
 
 CLICK_SLOP_PX = 4
 COLORS = "face_colors"
@@ -51,6 +53,7 @@ class PickView(MeshView):
         self._picker.PickFromListOn()
         self._press: QPoint | None = None
         self._hovered_region = -1
+        self.markers = MarkerLayer(self.plotter.renderer, occlude=True)
         self.plotter.setMouseTracking(True)
         self.plotter.installEventFilter(self)
 
@@ -76,6 +79,12 @@ class PickView(MeshView):
         self._mesh.cell_data[COLORS][:] = face_colors
         self._mesh.GetCellData().GetArray(COLORS).Modified()
         self.request_render()
+
+    def set_markers(self, points: np.ndarray, normals: np.ndarray, labels: list[str], colors, text_colors,
+                    selected: str | None = None) -> None:
+        """Numbered markers (see :class:`MarkerLayer`); redrawn only when they changed."""
+        if self.markers.set_markers(points, normals, labels, colors, text_colors, selected):
+            self.request_render()
 
     @property
     def face_colors(self) -> np.ndarray:

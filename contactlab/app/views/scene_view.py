@@ -1,7 +1,8 @@
 """Both people posed as fitted, correspondences as colours and connecting lines.
 
 Each body is added once; later poses and colours are written into the same
-arrays (points, face colours), and lines are one poly-data replaced per edit.
+arrays (points, face colours), and lines are one poly-data replaced per edit;
+the correspondences' numbers are markers at both ends of each line.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import numpy as np
 import pyvista as pv
 from PySide6.QtWidgets import QWidget
 
-from contactlab.app.views.mesh_view import MeshView, triangle_mesh
+from contactlab.app.views.mesh_view import MarkerLayer, MeshView, triangle_mesh
 
 COLORS = "face_colors"
 LINE_COLORS = "line_colors"
@@ -25,6 +26,7 @@ class SceneView(MeshView):
         self._actors: list = [None, None]
         self._lines_actor = None
         self._lines: pv.PolyData | None = None
+        self.markers = MarkerLayer(self.plotter.renderer, occlude=False)
 
     def set_bodies(self, bodies: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
         """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies)."""
@@ -87,3 +89,9 @@ class SceneView(MeshView):
     @property
     def num_links(self) -> int:
         return 0 if self._lines_actor is None or not self._lines_actor.GetVisibility() else self._lines.n_cells
+
+    def set_markers(self, points: np.ndarray, labels: list[str], colors, text_colors,
+                    selected: str | None = None) -> None:
+        """Numbered markers at ``points`` (the line ends); redrawn only when they changed."""
+        if self.markers.set_markers(points, None, labels, colors, text_colors, selected):
+            self.request_render()
