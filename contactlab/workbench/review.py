@@ -141,14 +141,57 @@ def load_views(path) -> dict[str, FitView] | None:
         return None
 
 
+REVIEW_CACHE_MAX_BYTES = 200 * 1024 * 1024  # about 700 pair states of 300 KB
+REVIEW_CACHE_MAX_AGE_S = 60 * 24 * 3600
+
+
+def prune_review_cache(folder, max_bytes: int = REVIEW_CACHE_MAX_BYTES, max_age_s: float = REVIEW_CACHE_MAX_AGE_S,
+                       now: float | None = None) -> int:
+    """Bound the kept review views in ``folder``: files unused for ``max_age_s`` go, then the least recently
+    used ones until the rest fit in ``max_bytes`` (a read marks a file used). Returns how many went."""
+    import os
+    import time
+    from pathlib import Path
+
+    now = time.time() if now is None else now
+    entries = []
+    for path in Path(folder).glob("*.npz"):
+        try:
+            info = path.stat()
+        except OSError:  # removed meanwhile (another window)
+            continue
+        entries.append((info.st_mtime, info.st_size, path))
+    entries.sort(key=lambda entry: entry[0], reverse=True)  # newest first
+    removed, total = 0, 0
+    for used, size, path in entries:
+        total += size
+        if total > max_bytes or now - used > max_age_s:
+            try:
+                os.remove(path)
+                removed += 1
+            except OSError:
+                pass
+            total -= size
+    return removed
+
+
 def kept_review_fits(project: Project, model, scheme, proxy, pair_id: int, key: str | None = None) -> dict[str, FitView]:
     """:func:`review_fits`, computed once per state of the pair (its fits, annotation, persons) and kept
-    on disk (``<cache>/review/``), so a fit is measured once however often it is reviewed."""
+    on disk (``<cache>/review/``), so a fit is measured once however often it is reviewed. The folder is
+    bounded (:func:`prune_review_cache`, after each write): least recently used views go first."""
+    import os
+
     path = _cache_file(project, key or review_key(project, pair_id, model.name))
     views = load_views(path) if path.is_file() else None
     if views is None:
         views = review_fits(project, model, scheme, proxy, pair_id)
         save_views(path, views)
+        prune_review_cache(path.parent)
+    else:
+        try:
+            os.utime(path)  # used now: kept longest
+        except OSError:
+            pass
     return views
 
 
