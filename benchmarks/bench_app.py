@@ -99,17 +99,25 @@ def timed(app, action, repeat: int = 1) -> float:
     return (time.perf_counter() - start) * 1000 / repeat
 
 
-def bench_reactions(window, app, rounds: int = 10) -> dict[str, list[float]]:
-    """Reaction times of the edits the annotator makes most, each until the views are redrawn."""
+def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """Reaction times of the edits the annotator makes most, each until the views are redrawn, and how many
+    3D views each redraws (the software-GL renders: the part of a reaction that does not depend on load)."""
     a = window.actions
     out: dict[str, list[float]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
+    renders: dict[str, list[int]] = {name: [] for name in out}
+    drawn = []
+    for view in window.drawing.views:  # count each view's frames
+        view.render = lambda v=view, render=view.render: (drawn.append(v), render())[1]
+    steps = (("class", lambda k: a[f"class_{k % 2}"]), ("mirror", lambda k: a["mirror"]), ("swap", lambda k: a["swap"]),
+             ("undo", lambda k: a["undo"]), ("redo", lambda k: a["redo"]))
     for k in range(rounds):
-        out["class"].append(timed(app, a[f"class_{k % 2}"].trigger))
-        out["mirror"].append(timed(app, a["mirror"].trigger))
-        out["swap"].append(timed(app, a["swap"].trigger))
-        out["undo"].append(timed(app, a["undo"].trigger))
-        out["redo"].append(timed(app, a["redo"].trigger))
-    return out
+        for name, action in steps:
+            drawn.clear()
+            out[name].append(timed(app, action(k).trigger))
+            renders[name].append(len(drawn))
+    for view in window.drawing.views:
+        del view.render
+    return out, {name: max(counts) for name, counts in renders.items()}
 
 
 def wait_for(app, done, timeout_s: float = 300.0) -> None:
@@ -194,9 +202,10 @@ def main() -> int:
         picks = bench_pick(window, app)
         print(f"pick to highlight: median {statistics.median(picks):.1f} ms, max {max(picks):.1f} ms "
               f"over {len(picks)} clicks (target < 50 ms)")
-        reactions = bench_reactions(window, app)
+        reactions, renders = bench_reactions(window, app)
         print("reaction until every view is redrawn (target <= 50 ms): " + ", ".join(
-            f"{name} median {statistics.median(t):.0f} ms (max {max(t):.0f})" for name, t in reactions.items())
+            f"{name} median {statistics.median(t):.0f} ms (max {max(t):.0f}, {renders[name]} 3D views redrawn)"
+            for name, t in reactions.items())
             + f"; {len(window.controller.annotation.correspondences)} correspondences, load average "
               f"{os.getloadavg()[0]:.1f}")
         if not quick:

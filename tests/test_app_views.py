@@ -63,6 +63,49 @@ def test_face_colors_update_in_place(pick_view):
     assert tuple(pick_view.face_colors[5]) == (255, 0, 0)
 
 
+def _pixel(view, face: int) -> np.ndarray:
+    view.render()
+    image = view.plotter.screenshot(return_img=True)
+    pos = view.widget_position_of_face(face)
+    ratio = view.plotter.devicePixelRatioF()
+    return image[round(pos.y() * ratio), round(pos.x() * ratio)].astype(int)
+
+
+def test_a_few_recoloured_faces_are_drawn_as_a_patch_over_the_body(pick_view, anny):
+    """Marks recolour few faces: drawn by a small patch mesh (the body's own colours, a large upload,
+    stay); many recoloured faces rewrite the body's colours. Both show the same picture."""
+    face = _front_facing_face(pick_view, anny)
+    body = pick_view._body
+    grey = _pixel(pick_view, face)
+    colors = pick_view.face_colors.copy()
+    colors[face] = (255, 0, 0)
+    pick_view.set_face_colors(colors)
+    assert body.patch.GetNumberOfCells() == 1 and tuple(body.mesh.cell_data["face_colors"][face]) == (180, 180, 180)
+    red = _pixel(pick_view, face)
+    assert red[0] > grey[0] + 30 and red[1] < grey[1] - 60  # the patch is seen in front of the body
+    colors[:] = (0, 0, 255)  # every face: the body itself is recoloured
+    pick_view.set_face_colors(colors)
+    assert body.patch.GetNumberOfCells() == 0 and tuple(body.mesh.cell_data["face_colors"][face]) == (0, 0, 255)
+    blue = _pixel(pick_view, face)
+    assert blue[2] > blue[0] + 60
+    colors[face] = (255, 0, 0)  # and a few faces again over that
+    pick_view.set_face_colors(colors)
+    assert body.patch.GetNumberOfCells() == 1
+    assert tuple(_pixel(pick_view, face)) == tuple(red)
+
+
+def test_markers_on_the_far_side_are_hidden(pick_view, anny):
+    face = _front_facing_face(pick_view, anny)
+    vertices = anny.neutral_vertices()
+    centre = vertices[anny.faces[face]].mean(axis=0)
+    pick_view.set_markers(np.array([centre, centre]), np.array([[0, 0, 1.0], [0, 0, -1.0]]), ["1", "2"],
+                          [(230, 25, 75)] * 2, [(255, 255, 255)] * 2)
+    pick_view.set_camera_preset("front")
+    assert pick_view.markers.shown == ["1"]
+    pick_view.set_camera_preset("back")
+    assert pick_view.markers.shown == ["2"]
+
+
 def test_image_view_box_click_selects_person(qtbot):
     from PySide6.QtCore import Qt
 

@@ -141,12 +141,16 @@ class BodyPainter:
         return colors
 
     def marker_face(self, face: int | None, region: int) -> int:
-        """The face a correspondence's marker stands on: its facet, else its region's face nearest the
-        region's centre (on the surface, so that it can be seen)."""
+        """The face a correspondence's marker stands on: its facet, else the region's face nearest its centre
+        among those facing the region's way (so that the marker is seen from where the region is)."""
         if face is not None:
             return int(face)
         if region not in self._marker_faces:
             faces = np.flatnonzero(self.scheme.face_region == region)
+            facing = self._normals[faces].sum(axis=0)
+            facing /= max(float(np.linalg.norm(facing)), 1e-12)
+            aligned = faces[self._normals[faces] @ facing > 0.5]
+            faces = aligned if len(aligned) else faces
             centre = self._centers[faces].mean(axis=0)
             self._marker_faces[region] = int(faces[np.argmin(np.linalg.norm(self._centers[faces] - centre, axis=1))])
         return self._marker_faces[region]
@@ -213,6 +217,7 @@ class Drawing:
         self._bodies_key: tuple | None = None
         self._links_key: tuple | None = None
         self._persons_key: tuple | None = None
+        self._scene_posed: tuple | None = None  # the posed (A, B) arrays the scene shows
         self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
@@ -315,6 +320,7 @@ class Drawing:
 
     def draw_bodies(self, frame: bool = False) -> None:
         """The session's shown bodies changed (a fit step, a candidate, a review, the stored fit)."""
+        self._scene_posed = None  # drawn anew, even from the same arrays
         self._draw_scene_bodies()
         if frame:
             self.scene_view.reset_camera()
@@ -327,6 +333,12 @@ class Drawing:
         if self.painter is None:
             return
         posed = self.session.pair_vertices()
+        shown = self._scene_posed
+        if posed is not None and shown is not None and posed[0] is shown[1] and posed[1] is shown[0]:
+            self._scene_posed = posed  # A and B swapped (an edit, its undo or redo): the scene relabels its bodies
+            self.scene_view.swap_bodies()
+            return
+        self._scene_posed = posed
         if posed is None:
             posed = (self.neutral - NEUTRAL_OFFSET, self.neutral + NEUTRAL_OFFSET)
         else:

@@ -49,6 +49,77 @@ def triangle_mesh(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
     return pv.PolyData(np.asarray(vertices, dtype=np.float32), faces_to_vtk(np.asarray(faces)))
 
 
+COLORS = "face_colors"
+REPAINT_SHARE = 0.3  # more changed faces than this share: the body's own colours are rewritten instead
+
+
+class ColoredBody:
+    """One body mesh coloured per face, recoloured cheaply.
+
+    Rewriting the body's colour array makes VTK upload the whole mesh again
+    (about 20 ms a view in software GL), so a recolouring that touches few
+    faces (marks, a hovered region) is drawn as a small *patch* mesh over the
+    body instead: the faces whose colour differs from the body's, sharing the
+    body's points (it moves with a re-fit) and drawn in front of it
+    (polygon offset). Many changed faces (another level's region map, a heat
+    map) rewrite the body's colours and empty the patch.
+    """
+
+    def __init__(self, plotter, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray, **mesh_args) -> None:
+        self.faces = np.asarray(faces, dtype=np.int64)
+        self.mesh = triangle_mesh(vertices, self.faces)
+        self.mesh.cell_data[COLORS] = np.asarray(colors, dtype=np.uint8)
+        self.colors = np.array(self.mesh.cell_data[COLORS])  # what is shown: the body's colours or the patch's
+        self.actor = plotter.add_mesh(self.mesh, scalars=COLORS, rgb=True, show_scalar_bar=False,
+                                      reset_camera=False, **mesh_args)
+        self.patch = vtk.vtkPolyData()
+        self.patch.SetPoints(self.mesh.GetPoints())  # shared: a re-fit moves the patch too
+        self._set_patch(np.zeros(0, dtype=np.int64))
+        mapper = vtk.vtkPolyDataMapper()
+        mapper.SetInputData(self.patch)
+        mapper.SetScalarModeToUseCellData()
+        mapper.SetColorModeToDirectScalars()
+        mapper.SetResolveCoincidentTopologyToPolygonOffset()
+        mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0, -4.0)
+        self.patch_actor = vtk.vtkActor()
+        self.patch_actor.SetMapper(mapper)
+        self.patch_actor.SetProperty(self.actor.GetProperty())  # the body's lighting and opacity
+        self.patch_actor.PickableOff()
+        plotter.add_actor(self.patch_actor, reset_camera=False)
+
+    def _set_patch(self, faces: np.ndarray) -> None:
+        """The patch: ``faces`` of the body in their shown colours."""
+        from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+
+        cells = vtk.vtkCellArray()
+        cells.SetData(numpy_to_vtkIdTypeArray(np.arange(0, 3 * len(faces) + 1, 3, dtype=np.int64), deep=True),
+                      numpy_to_vtkIdTypeArray(np.ascontiguousarray(self.faces[faces].ravel()), deep=True))
+        colors = numpy_to_vtk(np.ascontiguousarray(self.colors[faces]).reshape(-1, 3), deep=True,
+                              array_type=vtk.VTK_UNSIGNED_CHAR)
+        colors.SetName(COLORS)
+        self.patch.SetPolys(cells)
+        self.patch.GetCellData().SetScalars(colors)
+        self.patch.Modified()
+
+    def set_colors(self, colors: np.ndarray) -> bool:
+        """Show ``colors`` (F, 3) uint8; False when they are what is shown already."""
+        colors = np.asarray(colors, dtype=np.uint8)
+        if np.array_equal(self.colors, colors):
+            return False
+        self.colors[:] = colors
+        own = self.mesh.cell_data[COLORS]
+        changed = np.flatnonzero((own != colors).any(axis=1))
+        if len(changed) > REPAINT_SHARE * len(self.faces):
+            own[:] = colors
+            self.mesh.GetCellData().GetArray(COLORS).Modified()
+            changed = changed[:0]
+        self._set_patch(changed)
+        return True
+
+    def set_opacity(self, opacity: float) -> None:
+        self.actor.GetProperty().SetOpacity(float(opacity))  # the patch shares the property
+
+
 class MarkerLayer:
     """Numbered markers over one view's renderer: a small label on its colour at each 3D point, drawn over
     the bodies. With ``occlude`` a marker whose surface faces away from the camera is hidden (checked before
@@ -70,7 +141,7 @@ class MarkerLayer:
         """Show ``labels[i]`` at ``points[i]`` on ``colors[i]`` (framed white where the label is
         ``selected``); False when nothing changed."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
-        key = (points.round(5).tobytes(), tuple(labels), tuple(colors), selected)
+        key = (sorted(zip(map(tuple, points.round(5).tolist()), labels, colors)), selected)  # any order: a swap
         if key == self._key:
             return False
         self._key = key

@@ -19,10 +19,9 @@ import vtk
 from PySide6.QtCore import QEvent, QObject, QPoint, Qt, Signal
 from PySide6.QtWidgets import QWidget
 
-from contactlab.app.views.mesh_view import MarkerLayer, MeshView, triangle_mesh
+from contactlab.app.views.mesh_view import ColoredBody, MarkerLayer, MeshView
 
 CLICK_SLOP_PX = 4
-COLORS = "face_colors"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +44,7 @@ class PickView(MeshView):
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        self._mesh = None
+        self._mesh = self._body = None
         self._faces = np.zeros((0, 3), dtype=np.int64)
         self._face_region = np.zeros(0, dtype=np.int64)
         self._picker = vtk.vtkCellPicker()
@@ -64,21 +63,16 @@ class PickView(MeshView):
         self.plotter.clear_actors()
         self._faces = np.asarray(faces, dtype=np.int64)
         self._face_region = np.asarray(face_region, dtype=np.int64)
-        self._mesh = triangle_mesh(vertices, self._faces)
-        self._mesh.cell_data[COLORS] = np.asarray(face_colors, dtype=np.uint8)
-        actor = self.plotter.add_mesh(self._mesh, scalars=COLORS, rgb=True, show_scalar_bar=False,
-                                      lighting=True, reset_camera=False)
+        self._body = ColoredBody(self.plotter, vertices, self._faces, face_colors, lighting=True)
+        self._mesh = self._body.mesh
         self._picker.InitializePickList()
-        self._picker.AddPickList(actor)
+        self._picker.AddPickList(self._body.actor)
         self.set_camera_preset(self.preset)
 
     def set_face_colors(self, face_colors: np.ndarray) -> None:
-        """Recolour every face (``(F, 3)`` uint8), in place, and redraw."""
-        if self._mesh is None or np.array_equal(self._mesh.cell_data[COLORS], face_colors):
-            return
-        self._mesh.cell_data[COLORS][:] = face_colors
-        self._mesh.GetCellData().GetArray(COLORS).Modified()
-        self.request_render()
+        """Recolour every face (``(F, 3)`` uint8) and redraw (only when they changed)."""
+        if self._body is not None and self._body.set_colors(face_colors):
+            self.request_render()
 
     def set_markers(self, points: np.ndarray, normals: np.ndarray, labels: list[str], colors, text_colors,
                     selected: str | None = None) -> None:
@@ -88,7 +82,8 @@ class PickView(MeshView):
 
     @property
     def face_colors(self) -> np.ndarray:
-        return np.asarray(self._mesh.cell_data[COLORS]) if self._mesh is not None else np.zeros((0, 3), np.uint8)
+        """The colours shown, (F, 3) uint8 (one array, kept)."""
+        return self._body.colors if self._body is not None else np.zeros((0, 3), np.uint8)
 
     def face_center(self, face: int) -> np.ndarray:
         return np.asarray(self._mesh.points)[self._faces[face]].mean(axis=0)
