@@ -48,8 +48,17 @@ from contactlab.io.store import Project
 url, name, seconds, think, pairs = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 pairs = [int(p) for p in pairs.split(",")]
 rng = random.Random(name)
-latencies, ids = [], []
+latencies, ids, waits = [], [], []
 with Project.open(url, actor=name) as project:
+    begin = project._db._begin
+
+    def timed_begin(write, *entity):  # how long an edit waits for the write lock
+        start = time.perf_counter()
+        begin(write, *entity)
+        if write:
+            waits.append(time.perf_counter() - start)
+
+    project._db._begin = timed_begin
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         pair_id = rng.choice(pairs)
@@ -58,7 +67,7 @@ with Project.open(url, actor=name) as project:
         latencies.append(time.perf_counter() - start)
         ids.append(entry.id)
         time.sleep(think)
-print(json.dumps({"name": name, "ids": ids, "latencies": latencies}))
+print(json.dumps({"name": name, "ids": ids, "latencies": latencies, "waits": waits}))
 """
 
 
@@ -83,6 +92,7 @@ def concurrent_edits(server: LocalServer, annotators: int, seconds: float, think
     assert all(p.returncode == 0 for p in procs)
     reported = {r["name"]: set(r["ids"]) for r in results}
     latencies = [x for r in results for x in r["latencies"]]
+    waits = [x for r in results for x in r["waits"]]
     with Project.open(url) as project:
         logged: dict[str, set[int]] = {}
         for entry in project.history(entity="pair"):
@@ -93,7 +103,8 @@ def concurrent_edits(server: LocalServer, annotators: int, seconds: float, think
     lost = sum(len(ids - logged.get(name, set())) for name, ids in reported.items())
     return {"edits": total, "lost": lost, "stored": stored, "edits_per_s": total / seconds,
             "p50_ms": percentile(latencies, 0.5) * 1000, "p95_ms": percentile(latencies, 0.95) * 1000,
-            "max_ms": max(latencies) * 1000}
+            "max_ms": max(latencies) * 1000, "wait_p50_ms": percentile(waits, 0.5) * 1000,
+            "wait_p95_ms": percentile(waits, 0.95) * 1000}
 
 
 def flickr_sized(server: LocalServer, tmp: Path, images: int, pairs: int) -> tuple[str, dict]:
@@ -151,6 +162,7 @@ def main() -> None:
     parser.add_argument("--images", type=int, default=10000)
     parser.add_argument("--pairs", type=int, default=15000)
     parser.add_argument("--doubles", type=int, default=2000)
+    parser.add_argument("--only-edits", action="store_true", help="measure the concurrent edits only (1.)")
     args = parser.parse_args()
 
     def verdict(key: str, value: float) -> str:
@@ -162,7 +174,11 @@ def main() -> None:
               f"({edits['edits_per_s']:.0f}/s), lost {edits['lost']}, correspondences stored {edits['stored']} "
               f"({'all' if edits['stored'] == edits['edits'] else 'MISMATCH'})")
         print(f"edit latency p50 {edits['p50_ms']:.1f} ms, p95 {edits['p95_ms']:.1f} ms "
-              f"{verdict('p95_ms', edits['p95_ms'])}, max {edits['max_ms']:.1f} ms")
+              f"{verdict('p95_ms', edits['p95_ms'])}, max {edits['max_ms']:.1f} ms; of which waiting for the write lock: "
+              f"p50 {edits['wait_p50_ms']:.1f} ms, p95 {edits['wait_p95_ms']:.1f} ms")
+        if args.only_edits:
+            print(f"machine load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+            return
         url, figures = flickr_sized(server, Path(tmp), args.images, args.pairs)
         counts = figures["counts"]
         print(f"import {counts['items']} images, {counts['pairs']} pairs, {counts['correspondences']} "

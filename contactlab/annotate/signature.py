@@ -145,7 +145,9 @@ class Correspondence:
                 )
 
     def to_dict(self) -> dict[str, int | None]:
-        return dataclasses.asdict(self)
+        # Field by field: dataclasses.asdict deep-copies recursively, and every stored edit calls this per correspondence.
+        return {"region_a": self.region_a, "region_b": self.region_b, "face_a": self.face_a, "face_b": self.face_b,
+                "vertex_a": self.vertex_a, "vertex_b": self.vertex_b}
 
     @classmethod
     def trusted(cls, region_a: int, region_b: int, face_a: int | None, face_b: int | None,
@@ -256,7 +258,7 @@ class PairAnnotation:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (the store's history keeps these)."""
-        out = dataclasses.asdict(self)
+        out = {field.name: getattr(self, field.name) for field in dataclasses.fields(self)}
         out["correspondences"] = [c.to_dict() for c in self.correspondences]
         return out
 

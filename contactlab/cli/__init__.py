@@ -13,7 +13,7 @@ import importlib
 import sys
 
 from contactlab import __version__
-from contactlab.cli.common import EDITING_COMMANDS
+from contactlab.cli.common import EDITING_COMMANDS, add_user_option
 from contactlab.errors import ContactLabError
 
 # Modules of this package that add commands, in the order `--help` lists them.
@@ -33,9 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(f"contactlab.cli.{name}").register(subparsers)
     for name in EDITING_COMMANDS:
         if name in subparsers.choices:
-            subparsers.choices[name].add_argument(
-                "--user", metavar="NAME", help="annotator the edits are attributed to (default: CONTACTLAB_USER, "
-                "else the login name)")
+            add_user_option(subparsers.choices[name])
     return parser
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from contactlab.cli.common import PROJECT_HELP, open_project
+from contactlab.cli.common import PROJECT_HELP, add_user_option, open_project
 from contactlab.errors import ContactLabError
 
 
@@ -30,6 +30,8 @@ def _register_video(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("project", metavar="PROJECT", help=PROJECT_HELP)
     info.add_argument("item", metavar="ITEM", help="item name")
     info.set_defaults(func=run_video_info)
+    for action in (add, info):
+        add_user_option(action)
 
 
 def _register_span(subparsers: argparse._SubParsersAction) -> None:
@@ -67,6 +69,8 @@ def _register_span(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--warm-steps", type=int, default=None, help="cap each stage of the warm-started frames "
                      "at this many steps (default: the full schedule)")
     fit.set_defaults(func=run_span_fit)
+    for action in sub.choices.values():
+        add_user_option(action)
 
 
 def _pair_arguments(parser: argparse.ArgumentParser) -> None:

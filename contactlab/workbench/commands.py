@@ -16,6 +16,7 @@ from contactlab.workbench.jobs import InlineRunner, Runner
 from contactlab.workbench.live import LiveFitting
 from contactlab.workbench.review import Review
 from contactlab.workbench.session import Session, Suggestions
+from contactlab.workbench.team import Adjudication
 
 
 @dataclasses.dataclass
@@ -26,13 +27,15 @@ class Workbench:
     live: LiveFitting
     review: Review
     suggestions: Suggestions
+    adjudication: Adjudication | None = None
 
     @classmethod
     def create(cls, project, runner: Runner | None = None, reviewer: str = "unknown", notify=None,
                config=None) -> "Workbench":
         session = Session(project)
+        runner = runner or InlineRunner()
         return cls(session, LiveFitting(session, notify=notify, config=config),
-                   Review(session, runner or InlineRunner(), reviewer), Suggestions(session))
+                   Review(session, runner, reviewer), Suggestions(session), Adjudication(session, runner))
 
     @property
     def editor(self):

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from contactlab.annotate.signature import CONTACT_CLASSES, Correspondence, PairAnnotation
-from contactlab.io.store import HistoryEntry, Project
+from contactlab.io.store import HistoryEntry, Project, team
 from contactlab.workbench.events import Event
 from contactlab.workbench.history import History
 
@@ -79,7 +79,7 @@ class Editor:
     def open_pair(self, pair_key: int | None) -> None:
         """Make ``pair_key`` the pair being edited (None: no pair)."""
         self.pair_key = pair_key
-        self.annotation = None if pair_key is None else self.project.annotation(pair_key)
+        self.annotation = None if pair_key is None else team.annotation_for(self.project, pair_key)
         self.pending = {"a": None, "b": None}
         self.selected = None
         self.candidate = None
@@ -89,7 +89,7 @@ class Editor:
     def reload(self) -> None:
         """Read the open pair again (the store changed under it, e.g. an undo)."""
         if self.pair_key is not None:
-            self.annotation = self.project.annotation(self.pair_key)
+            self.annotation = team.annotation_for(self.project, self.pair_key)
             if self.selected is not None and self.selected >= len(self.annotation.correspondences):
                 self.selected = None
             self.changed.emit()

@@ -7,7 +7,8 @@ The store logs every edit with its state before and after
 it is asked, the way :meth:`~contactlab.io.store.Project.undo_stack` does, but
 only over the annotator's own steps: the app's annotation edits (action
 ``app: ...``) and the fits it kept (``fit.add`` of an accepted own fit of the
-pair). Imports, command-line fits and reviews are never undone from the window.
+pair). A second annotator of a double-annotated pair edits and undoes their
+own version of it (:mod:`contactlab.io.store.team`). Imports, command-line fits and reviews are never undone from the window.
 
 A few steps live only in memory (dropping a proposed fit): :meth:`History.push_session_step`
 records one; it can be undone while nothing was stored for the pair since.
@@ -18,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-from contactlab.io.store import HistoryEntry, Project
+from contactlab.io.store import HistoryEntry, Project, team
 from contactlab.workbench.events import Event
 
 APP_PREFIX = "app: "
@@ -69,14 +70,17 @@ class History:
         return [e for e in self._fit_entries if self._fit_pairs.get(e.entity_id) == pair_id]
 
     def _pair_history(self, pair_id: int) -> list[HistoryEntry]:
-        """The pair's own rows (ids only grow, so only rows newer than those read are fetched)."""
-        entries = self._pair_entries.setdefault(pair_id, [])
-        entries += self.project.history(pair_id, after_id=entries[-1].id if entries else 0)
+        """The rows of what the annotator edits of the pair: the pair, or their own version of it when they are
+        its second annotator (:func:`contactlab.io.store.team.edited_entity`). Ids only grow, so only rows newer
+        than those read are fetched."""
+        entity, entity_id = team.edited_entity(self.project, pair_id)
+        entries = self._pair_entries.setdefault((entity, entity_id), [])
+        entries += self.project.history(entity=entity, entity_id=entity_id, after_id=entries[-1].id if entries else 0)
         return entries
 
     @staticmethod
     def _undoable(entry: HistoryEntry) -> bool:
-        if entry.entity == "pair":
+        if entry.entity in ("pair", "version"):
             return entry.action.startswith(APP_PREFIX)
         after = entry.after if isinstance(entry.after, dict) else {}
         return entry.action == "fit.add" and after.get("kind") == "fit" and bool(after.get("accepted"))
@@ -188,6 +192,6 @@ class History:
 
     def record(self, pair_id: int, change, text: str) -> HistoryEntry:
         """Store an annotation edit of the pair (one transaction) as the annotator's step ``text``."""
-        entry = self.project.update_annotation(pair_id, change, APP_PREFIX + text)
+        entry = team.update_for(self.project, pair_id, change, action=APP_PREFIX + text)
         self.changed.emit()
         return entry

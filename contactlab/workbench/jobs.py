@@ -1,7 +1,8 @@
 """Long jobs without Qt: import, export, and running work off the caller's thread.
 
 :func:`run_import` and :func:`run_export` are what ``contactlab import`` and
-``contactlab export`` run, on their own connection to the project, reporting
+``contactlab export`` run, on their own connection to the project (its folder
+or server URL, :attr:`~contactlab.io.store.Project.location`), reporting
 ``progress(label, done, total)`` (total 0: unknown). A :class:`Runner` runs a
 function somewhere and calls back on the owner's thread: :class:`InlineRunner`
 at once, :class:`ThreadRunner` in a thread with the callbacks delivered by
@@ -17,6 +18,8 @@ from typing import Any, Callable, Protocol
 from contactlab.errors import ContactLabError
 
 Progress = Callable[[str, int, int], None]
+# Where a job opens the project: its folder, or its postgresql:// URL (``Project.location``; a Path would fold the //).
+Location = str | Path
 
 
 def counter(progress: Progress, label: str, total: int) -> Callable[[int], None]:
@@ -31,13 +34,13 @@ def counter(progress: Progress, label: str, total: int) -> Callable[[int], None]
     return advance
 
 
-def run_import(project_folder: Path, source: Path, fmt: str, images: Path | None, copy: bool,
+def run_import(project: Location, source: Path, fmt: str, images: Path | None, copy: bool,
                progress: Progress) -> tuple[dict, list[str]]:
     """Import ``source`` as ``contactlab import`` does; returns (stats, missing images)."""
     from contactlab.io.importer import copy_images, read_source, still_missing
     from contactlab.io.store import Project
 
-    with Project.open(project_folder) as project:
+    with Project.open(project) as project:
         progress(f"reading {Path(source).name}", 0, 0)
         batch = read_source(project, source, fmt, images)
         if copy:
@@ -47,34 +50,34 @@ def run_import(project_folder: Path, source: Path, fmt: str, images: Path | None
     return dict(stats), missing
 
 
-def run_export(project_folder: Path, out: Path, formats: list[str], mesh_format: str, progress: Progress) -> list[str]:
+def run_export(project: Location, out: Path, formats: list[str], mesh_format: str, progress: Progress) -> list[str]:
     """Export as ``contactlab export`` does; returns the paths written."""
     from contactlab.io.export import export_project
     from contactlab.io.store import Project
 
-    with Project.open(project_folder) as project:
+    with Project.open(project) as project:
         return [str(p) for p in export_project(project, out, formats, mesh_format=mesh_format,
                                                progress=lambda label, total: counter(progress, label, total))]
 
 
-def run_relink(project_folder: Path, folder: Path):
+def run_relink(project: Location, folder: Path):
     """Point the items whose image is missing at ``folder``'s files, as ``contactlab relink`` does;
     returns the :class:`~contactlab.io.relink.RelinkResult`."""
     from contactlab.io.relink import relink_images
     from contactlab.io.store import Project
 
-    with Project.open(project_folder) as project:
+    with Project.open(project) as project:
         return relink_images(project, folder)
 
 
-def run_detect(project_folder: Path, item_id: int):
+def run_detect(project: Location, item_id: int):
     """Detect item ``item_id``'s persons and keypoints, keeping what was already detected;
     returns the :class:`~contactlab.detect.project.ItemDetection`."""
     from contactlab.detect.project import default_model, detect_item
     from contactlab.io.store import Project
 
     model = default_model()  # loaded once per process; ContactLabError without mediapipe
-    with Project.open(project_folder) as project:
+    with Project.open(project) as project:
         return detect_item(project, project.item(item_id), overwrite_detected=False, model=model)
 
 

@@ -13,6 +13,16 @@ Events: ``item_loaded(item_id)`` (read, its pair not open yet), ``item_opened(it
 (statuses or the list), ``bodies_changed(frame)`` (what the scene should show),
 ``message(text, ms)`` (a status line), ``leaving()`` (before another pair or
 item opens: the window commits typed text).
+
+Teams (:mod:`contactlab.io.store.team`): the session edits as :attr:`Session.user`
+(``--user``, Settings; :meth:`Session.set_user`), lists the user's assigned
+items unless asked for all (:attr:`Session.item_scope`), and
+:meth:`Session.poll_changes` reads the edits others made since the last call
+(a :class:`~contactlab.io.store.watch.ChangeWatcher`) and redraws what they
+touched: the open pair (``editor.changed``), the open item's persons and
+pairs (``item_refreshed(item_id)``), the list (``items_changed``);
+``changed_elsewhere(item_ids, pair_ids)`` says what changed,
+``user_changed(name)`` who edits now.
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ import dataclasses
 import numpy as np
 
 from contactlab.annotate.signature import PairAnnotation
-from contactlab.io.store import Fit, Item, Pair, Person, Project
+from contactlab.io.store import Fit, Item, Pair, Person, Project, team
 from contactlab.workbench.editor import Editor, PickedPoint
 from contactlab.workbench.events import Event
 from contactlab.workbench.history import History
@@ -44,6 +54,9 @@ class ItemData:
         """The stored pair made of these two persons, in either order."""
         wanted = {person_a, person_b}
         return next((p for p in self.pairs if {p.annotation.person_a, p.annotation.person_b} == wanted), None)
+
+
+ITEM_SCOPES = ("my items", "all items")
 
 
 def load_image(path) -> np.ndarray | None:
@@ -109,6 +122,9 @@ class Session:
         self.item_opened, self.pair_opened, self.items_changed = Event(), Event(), Event()
         self.bodies_changed, self.message, self.leaving = Event(), Event(), Event()
         self.model_loaded, self.item_loaded = Event(), Event()
+        self.item_scope = "my items"
+        self.watcher = None  # a ChangeWatcher, made by the first poll_changes()
+        self.changed_elsewhere, self.item_refreshed, self.user_changed = Event(), Event(), Event()
 
     # -- model -------------------------------------------------------------------
     def set_scheme(self, scheme) -> None:
@@ -129,8 +145,21 @@ class Session:
         return self.editor.pair_key
 
     def listed_items(self) -> list[Item]:
-        """The project's items passing the status filter, in order."""
-        return [i for i in self.project.items() if self.item_filter in ("all", i.status)]
+        """The items of :attr:`item_scope` passing the status filter, in order."""
+        return [i for i in self.scoped_items() if self.item_filter in ("all", i.status)]
+
+    def scoped_items(self) -> list[Item]:
+        """``my items``: those assigned to the user (:func:`~contactlab.io.store.team.my_items`); every item for
+        ``all items``, in review mode, and for someone with nothing assigned (a reviewer, the lead)."""
+        if self.item_scope == "all items" or self.queue is not None or not team.has_assignments(self.project, self.user):
+            return self.project.items()
+        return team.my_items(self.project, self.user)
+
+    def set_item_scope(self, scope: str) -> None:
+        if scope not in ITEM_SCOPES:
+            raise ValueError(f"unknown item scope {scope!r}")
+        self.item_scope = scope
+        self.items_changed.emit()
 
     def set_item_filter(self, status: str) -> None:
         self.item_filter = status
@@ -210,6 +239,74 @@ class Session:
         pair_id = pair.id if pair is not None else self.project.add_pair(self.item.item.id,
                                                                           PairAnnotation(person_a, person_b))
         self.open_item(self.item.item.id, pair_id)
+
+    # -- who edits, and what others edit ----------------------------------------------
+    @property
+    def user(self) -> str:
+        """The annotator every edit of the session is attributed to."""
+        return self.project.actor
+
+    def set_user(self, name: str) -> None:
+        """Edit as ``name`` from now on (the open pair is read again: a second annotator edits their own version)."""
+        from contactlab.errors import ContactLabError
+
+        name = name.strip()
+        if not name:
+            raise ContactLabError("an annotator name cannot be empty", field="annotator")
+        if name == self.project.actor:
+            return
+        self.leaving.emit()
+        self.project.actor = name
+        if self.pair_key is not None:
+            self.editor.open_pair(self.pair_key)
+        self.history.changed.emit()
+        self.items_changed.emit()
+        self.user_changed.emit(name)
+
+    def poll_changes(self) -> tuple[set[int], set[int]]:
+        """Read the edits others made since the last call and redraw what they touched; (item ids, pair ids)."""
+        from contactlab.io.store.watch import ChangeWatcher, touched
+
+        if self.watcher is None:
+            self.watcher = ChangeWatcher(self.project)
+        entries = self.watcher.news()
+        if not entries:
+            return set(), set()
+        items, pairs = touched(self.project, entries)
+        fits = any(e.entity == "fit" for e in entries)
+        if self.item is not None and self.item.item.id in items:
+            self._refresh_item(pairs, fits)
+        elif self.pair_key in pairs:
+            self._refresh_pair(fits)
+        if items:
+            self.items_changed.emit()
+        self.changed_elsewhere.emit(items, pairs)
+        return items, pairs
+
+    def _refresh_item(self, pairs: set[int], fits: bool) -> None:
+        """The open item changed elsewhere: its record, persons and pairs again, and the open pair if touched."""
+        item_id = self.item.item.id
+        try:
+            self.item.item = self.project.item(item_id)
+        except Exception:  # noqa: BLE001 - the item was removed: show the first listed one
+            self.item = None
+            items = self.listed_items() or self.project.items()
+            if items:
+                self.open_item(items[0].id)
+            return
+        self.item.persons, self.item.pairs = self.project.persons(item_id), self.project.pairs(item_id)
+        if self.pair_key is not None and self.pair_key not in {p.id for p in self.item.pairs}:
+            self.open_item(item_id)  # the open pair was deleted
+            return
+        if self.pair_key in pairs:
+            self._refresh_pair(fits)
+        self.item_refreshed.emit(item_id)
+
+    def _refresh_pair(self, fits: bool) -> None:
+        self.editor.reload()
+        self.history.changed.emit()
+        if fits and self.shown is None:  # a fit stored elsewhere: pose the pair's shown fit again (not while
+            self.show_stored()           # a fit runs or is proposed here)
 
     # -- bodies ----------------------------------------------------------------------
     def _load_bodies(self, pair_id: int | None = -1) -> None:

@@ -166,15 +166,19 @@ class Database:
 
     # ---- transactions
 
-    def _begin(self, write: bool) -> None:
+    def _begin(self, write: bool, entity: tuple[str, int] | None = None) -> None:
+        """Begin; a write takes the project's write lock (``entity``: a server back end may lock only that one)."""
         self.connection.execute("BEGIN IMMEDIATE" if write else "BEGIN")
 
     def cursor(self) -> Any:
         return self.connection.cursor()
 
     @contextlib.contextmanager
-    def transaction(self, write: bool) -> Iterator[Any]:
-        """One transaction (writes take the project's write lock first, so writers queue instead of failing)."""
+    def transaction(self, write: bool, entity: tuple[str, int] | None = None) -> Iterator[Any]:
+        """One transaction (writes take the project's write lock first, so writers queue instead of failing).
+
+        ``entity`` (kind, id): the transaction reads and writes only that entity (and logs it), so a back
+        end may let edits of other entities run meanwhile (see :mod:`.postgres`)."""
         with self._lock:
             if self._depth:
                 self._depth += 1
@@ -187,7 +191,7 @@ class Database:
                 raise ContactLabError("the project is read-only (open it where you may write to change it)",
                                       file=self.path)
             with self.errors():
-                self._begin(write)
+                self._begin(write, entity)
             self._depth = 1
             try:
                 with self.errors():
@@ -248,6 +252,9 @@ class Database:
     def columns(self, table: str) -> list[str]:
         """The columns of ``table`` in their order."""
         return [row[1] for row in self.run(f"PRAGMA table_info({table})")]
+
+    def before_log(self, cur: Any) -> None:
+        """Called before a history row is written (a back end keeps history ids in commit order here)."""
 
     def notify(self, cur: Any, history_id: int) -> None:
         """Tell other sessions that history row ``history_id`` was written (SQLite: they poll)."""

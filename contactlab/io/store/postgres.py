@@ -20,12 +20,19 @@ SQLite back end is, so that every store module runs unchanged SQL:
   trigger when inserted as NULL, as SQLite does), and two helper functions
   (``contactlab_fill_id``, ``json_patch``) are created with the first step;
 - the schema version lives in the table ``contactlab_schema``;
-- a write transaction takes one transaction-level advisory lock first, so
-  writers queue exactly like SQLite's ``BEGIN IMMEDIATE`` and a
+- a write transaction takes the project's transaction-level advisory lock
+  first, so writers queue exactly like SQLite's ``BEGIN IMMEDIATE`` and a
   read-modify-write edit never loses a concurrent one; a read transaction
   is ``REPEATABLE READ READ ONLY`` (one consistent snapshot);
-- every history row is announced with ``NOTIFY contactlab, '<id>'`` on
-  commit (:class:`Listener` waits for them).
+- an edit of one entity (``transaction(write, entity=(kind, id))``: one
+  pair, version, item, person or fit, as ``Project._edit`` does) takes that
+  lock *shared* and a lock of its entity, so edits of different pairs run
+  side by side while any other writer still runs alone; it takes the
+  history lock just before writing its history row and holds it to its
+  commit, so history ids are committed in order (a watcher reading
+  ``id > last`` misses none);
+- every history row is announced with ``NOTIFY contactlab, '<id>'``, sent
+  with the commit (:class:`Listener` waits for them).
 """
 
 from __future__ import annotations
@@ -41,8 +48,12 @@ from contactlab.io.store.connection import Database, Rows
 URL_SCHEMES = ("postgresql://", "postgres://")
 NOTIFY_CHANNEL = "contactlab"
 CONNECT_TIMEOUT_S = 10
-# pg_advisory_xact_lock key of a project's write lock ("CLab").
+# pg_advisory_xact_lock key of a project's write lock ("CLab"), of its history lock, and the base of the
+# keys of its entities' locks (the kind's number above bit 40, the id below).
 WRITE_LOCK_KEY = 0x434C6162
+HISTORY_LOCK_KEY = 0x434C6163
+ENTITY_LOCK_BASE = 0x434C << 48
+ENTITY_KINDS = ("item", "person", "pair", "fit", "version")
 ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits", "pair_versions")
 PROJECT_TABLES = ("pair_versions", "assignments", "correspondences", "reviews", "fits", "pairs", "persons", "items",
                   "history", "meta", "contactlab_schema")
@@ -218,20 +229,31 @@ class PostgresDatabase(Database):
         self.connection = connect(self.url)
         return action()
 
-    def _begin(self, write: bool) -> None:
-        def begin() -> None:
-            if write:
-                self.connection.execute("BEGIN ISOLATION LEVEL READ COMMITTED")
-                self.connection.execute("SELECT pg_advisory_xact_lock(%s)", (WRITE_LOCK_KEY,))
-            else:
-                self.connection.execute("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+    def _begin(self, write: bool, entity: tuple[str, int] | None = None) -> None:
+        # Keys are integers made here, so the statements can be sent in one round trip (no parameters).
+        self._notifies: list[int] = []
+        self._history_locked = not (write and entity is not None and entity[0] in ENTITY_KINDS)
+        if not write:
+            statement = "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY"
+        elif self._history_locked:
+            statement = f"BEGIN ISOLATION LEVEL READ COMMITTED; SELECT pg_advisory_xact_lock({WRITE_LOCK_KEY})"
+        else:
+            key = ENTITY_LOCK_BASE + (ENTITY_KINDS.index(entity[0]) << 40) + int(entity[1])
+            statement = (f"BEGIN ISOLATION LEVEL READ COMMITTED; "
+                         f"SELECT pg_advisory_xact_lock_shared({WRITE_LOCK_KEY}), pg_advisory_xact_lock({key})")
+        self._reconnected(lambda: self.connection.execute(statement))
 
-        self._reconnected(begin)
+    def before_log(self, cur: Any) -> None:
+        if not self._history_locked:
+            cur.execute(f"SELECT pg_advisory_xact_lock({HISTORY_LOCK_KEY})")
+            self._history_locked = True
 
     def _end(self, commit: bool) -> None:
         psycopg = _psycopg()
+        notifies, self._notifies = getattr(self, "_notifies", []), []
+        announce = "".join(f"SELECT pg_notify('{NOTIFY_CHANNEL}', '{int(i)}'); " for i in notifies)
         try:
-            self.connection.execute("COMMIT" if commit else "ROLLBACK")
+            self.connection.execute(announce + "COMMIT" if commit else "ROLLBACK")
         except psycopg.OperationalError as exc:
             if commit:
                 raise ContactLabError(f"lost the connection to the PostgreSQL server; the last edit was not saved "
@@ -283,7 +305,7 @@ class PostgresDatabase(Database):
             " AND table_name = ? ORDER BY ordinal_position", (table,))]
 
     def notify(self, cur: Any, history_id: int) -> None:
-        cur.execute("SELECT pg_notify(?, ?)", (NOTIFY_CHANNEL, str(history_id)))
+        self._notifies.append(int(history_id))  # sent with the COMMIT (one round trip)
 
     def reset_ids(self, cur: Any) -> None:
         for table in ID_TABLES:

@@ -214,6 +214,7 @@ class Project:
 
     def _log(self, cur: Any, action: str, entity: str, entity_id: int | None,
              before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
+        self._db.before_log(cur)
         entry = history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
         self._db.notify(cur, entry.id)
         self._own_history.add(entry.id)
@@ -223,7 +224,7 @@ class Project:
               change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
         """Read an entity's state, change it, write it and log it, in one transaction."""
         reader, writer = history.STATES[entity]
-        with self._tx(write=True) as cur:
+        with self._db.transaction(True, None if entity_id is None else (entity, entity_id)) as cur:
             before = None if entity_id is None else reader(cur, entity_id)
             after = change(before)
             entity_id = writer(cur, entity_id, after)

@@ -125,6 +125,13 @@ def my_items(project: Project, annotator: str | None = None) -> list[Item]:
     return [item for item in project.items() if item.id in mine]
 
 
+def has_assignments(project: Project, annotator: str | None = None) -> bool:
+    """True when items are assigned (to ``annotator``, when named)."""
+    if annotator is None:
+        return bool(project._run("SELECT 1 FROM assignments LIMIT 1"))
+    return bool(project._run("SELECT 1 FROM assignments WHERE annotator = ? LIMIT 1", (annotator,)))
+
+
 def _role(project: Project, pair_id: int, annotator: str) -> str | None:
     row = project._run("SELECT a.role FROM assignments a JOIN pairs p ON p.item_id = a.item_id"
                        " WHERE p.id = ? AND a.annotator = ?", (pair_id, annotator)).fetchone()
@@ -167,6 +174,14 @@ def update_for(project: Project, pair_id: int, change: Callable[[PairAnnotation]
     return project._edit(action.replace("pair.", "version.", 1), "version", version_id, edit)
 
 
+def edited_entity(project: Project, pair_id: int, annotator: str | None = None) -> tuple[str, int]:
+    """What ``annotator``'s edits of the pair change: ``("version", id)`` for a second annotator, else ``("pair", pair_id)``
+    (the history rows an editor's undo reads)."""
+    annotator = annotator or project.actor
+    version_id = _version_id(project, pair_id, annotator) if _role(project, pair_id, annotator) == "second" else None
+    return ("pair", pair_id) if version_id is None else ("version", version_id)
+
+
 def undo_stack_for(project: Project, pair_id: int, annotator: str | None = None):
     """(done, undone) edits of what ``annotator`` works on (their version, or the pair): see :meth:`Project.undo_stack`."""
     from contactlab.io.store import history
@@ -178,14 +193,16 @@ def undo_stack_for(project: Project, pair_id: int, annotator: str | None = None)
     return history.undo_stack(project.history(entity="version", entity_id=version_id))
 
 
-def double_annotated(project: Project) -> list[DoubleAnnotation]:
-    """Every pair with a second annotator's version, with both annotations, in item order."""
+def double_annotated(project: Project, pair_id: int | None = None) -> list[DoubleAnnotation]:
+    """Every pair with a second annotator's version (or only pair ``pair_id``), with both annotations, in item order."""
     roles = assignments(project)
     primaries = {item_id: next((a for a, r in names.items() if r == "primary"), "") for item_id, names in roles.items()}
-    pairs = {pair.id: pair for pair in _versioned_pairs(project)}
+    pairs = {pair.id: pair for pair in _versioned_pairs(project, pair_id)}
     result = []
+    where, args = ("WHERE v.pair_id = ?", (pair_id,)) if pair_id is not None else ("", ())
     for version_id, pair_id, annotator, annotation in project._run(
-            "SELECT v.id, v.pair_id, v.annotator, v.annotation FROM pair_versions v ORDER BY v.pair_id, v.id"):
+            f"SELECT v.id, v.pair_id, v.annotator, v.annotation FROM pair_versions v {where} ORDER BY v.pair_id, v.id",
+            args):
         pair = pairs.get(pair_id)
         if pair is None:
             continue
@@ -194,13 +211,14 @@ def double_annotated(project: Project) -> list[DoubleAnnotation]:
     return result
 
 
-def _versioned_pairs(project: Project) -> list[Pair]:
-    """The pairs that have a version, without their ``extra`` (kept blocks are not compared, and slow to parse)."""
+def _versioned_pairs(project: Project, pair_id: int | None = None) -> list[Pair]:
+    """The pairs that have a version (or pair ``pair_id``), without their ``extra`` (kept blocks are not compared,
+    and slow to parse)."""
     from contactlab.annotate.signature import Correspondence
     from contactlab.io.store.rows import PAIR_COLUMNS, pair_record
 
     columns = PAIR_COLUMNS.replace("extra", "'{}'")
-    where = "IN (SELECT pair_id FROM pair_versions)"
+    where = "IN (SELECT pair_id FROM pair_versions)" if pair_id is None else f"= {int(pair_id)}"
     with project._tx(write=False) as cur:
         rows = cur.execute(f"SELECT {columns} FROM pairs WHERE id {where} ORDER BY item_id, ord, id").fetchall()
         corrs: dict[int, list[Correspondence]] = {}
@@ -225,7 +243,7 @@ def adjudicate(project: Project, pair_id: int, decision: str, comment: str = "")
     ``send-back`` returns both to their annotators (review status needs_changes). Each step is a logged edit."""
     if decision not in DECISIONS:
         raise ContactLabError(f"{decision!r} is not one of {', '.join(DECISIONS)}", field="--decision")
-    found = [d for d in double_annotated(project) if d.pair.id == pair_id]
+    found = double_annotated(project, pair_id)
     if not found:
         raise ContactLabError(f"pair {pair_id} is not double-annotated", field="--pair")
     double = found[0]

@@ -6,8 +6,9 @@ this :class:`~contactlab.io.store.Project` object, and
 :meth:`ChangeWatcher.wait` blocks until there may be some (PostgreSQL:
 ``LISTEN`` for the store's ``NOTIFY``; SQLite: a short sleep, then a poll).
 :func:`touched` says which items and pairs those rows changed. No Qt: the
-window calls ``poll()`` from a timer (or ``wait()`` in a thread) and
-redraws the items and pairs it shows.
+window's session calls :meth:`ChangeWatcher.news` from a timer
+(:meth:`contactlab.workbench.session.Session.poll_changes`) and redraws the
+items and pairs it shows.
 """
 
 from __future__ import annotations
@@ -25,13 +26,13 @@ class ChangeWatcher:
 
     def __init__(self, project: Project) -> None:
         self.project = project
-        latest = project._run("SELECT MAX(id) FROM history").fetchone()
-        self.last_id = int(latest[0] or 0) if latest else 0
         self._listener = None
-        if project.is_server:
+        if project.is_server:  # listening before reading the newest id: no edit falls between the two
             from contactlab.io.store.postgres import Listener
 
             self._listener = Listener(project._db.url)
+        latest = project._run("SELECT MAX(id) FROM history").fetchone()
+        self.last_id = int(latest[0] or 0) if latest else 0
 
     def poll(self) -> list[HistoryEntry]:
         """History rows written since the last poll, except this project object's own edits."""
@@ -39,6 +40,13 @@ class ChangeWatcher:
         if entries:
             self.last_id = entries[-1].id
         return [e for e in entries if e.id not in self.project._own_history]
+
+    def news(self) -> list[HistoryEntry]:
+        """:meth:`poll` without blocking, cheap enough for a timer: on PostgreSQL the history is read only
+        when a notification came since the last call (SQLite: always)."""
+        if self._listener is not None and not self._listener.wait(0):
+            return []
+        return self.poll()
 
     def wait(self, timeout: float = POLL_INTERVAL_S) -> list[HistoryEntry]:
         """Block up to ``timeout`` seconds for edits by others, then :meth:`poll`."""
