@@ -74,15 +74,16 @@ class BodyPainter:
 
     def colors(self, level: str, side: str, correspondences: tuple[Correspondence, ...],
                selected_region: int | None = None, pending: tuple[int | None, int] | None = None,
-               selected_correspondence: int | None = None) -> np.ndarray:
-        """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` is at ``level``."""
+               selected_correspondence: int | None = None, palette: np.ndarray | None = None) -> np.ndarray:
+        """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` is at ``level``; ``palette`` (N, 3):
+        one colour per correspondence instead of :data:`PALETTE` (e.g. by who made it)."""
         colors = self.base(level).copy()
         if selected_region is not None and selected_region >= 0:
             mask = coarse_face_region(self.scheme, level) == selected_region
             colors[mask] = (colors[mask].astype(np.uint16) + 255) // 2
         for index, corr in enumerate(correspondences):
             face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
-            color = PALETTE[index % len(PALETTE)]
+            color = PALETTE[index % len(PALETTE)] if palette is None else palette[index]
             if selected_correspondence == index:
                 color = np.minimum(color.astype(np.uint16) + 90, 255).astype(np.uint8)
             colors[self.patch(face, region)] = color
@@ -131,6 +132,7 @@ class Drawing:
         self.painter: BodyPainter | None = None
         self.neutral = self.faces = None
         self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None
+        self.compared: tuple[tuple[Correspondence, ...], np.ndarray] | None = None  # marks drawn instead, own colours
         self._bodies_key: tuple | None = None
         self._links_key: tuple | None = None
         self._persons_key: tuple | None = None
@@ -247,6 +249,9 @@ class Drawing:
             return
         editor = self.session.editor
         corrs = editor.annotation.correspondences if editor.annotation else ()
+        palette = None
+        if self.compared is not None:
+            corrs, palette = self.compared
         coarse = self.session.scheme.levels[self.level].fine_to_coarse
         colors = {}
         for side, view in (("a", self.pick_a), ("b", self.pick_b)):
@@ -254,7 +259,7 @@ class Drawing:
             selected = None if pending is None else int(coarse[pending.region])
             colors[side] = self.painter.colors(self.level, side, corrs, selected,
                                                None if pending is None else (pending.face, pending.region),
-                                               editor.selected)
+                                               editor.selected if palette is None else None, palette)
             view.set_face_colors(colors[side])
         scene = self.scene_color_override or (colors["a"], colors["b"])
         self.scene_view.set_face_colors(0, scene[0])
@@ -273,6 +278,8 @@ class Drawing:
         starts = np.array([self.painter.anchor(c.face_a, c.region_a, verts[0]) for c in corrs])
         ends = np.array([self.painter.anchor(c.face_b, c.region_b, verts[1]) for c in corrs])
         colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
+        if self.compared is not None and self.compared[0] == corrs:
+            colors = self.compared[1]
         self.scene_view.set_links(starts, ends, colors)
 
     def draw_overlay(self, faces: np.ndarray | None = None) -> None:
@@ -318,6 +325,18 @@ class Drawing:
         self.scene_color_override = None
         self.image_view.set_error_lines(np.zeros((0, 4)))
         self.draw_marks()
+
+    # -- two annotators compared -----------------------------------------------------
+    def show_compared(self, correspondences, colors) -> None:
+        """Draw ``correspondences`` (e.g. both annotators' of a double-annotated pair) in ``colors`` (N, 3),
+        instead of the open annotation's, until :meth:`end_compared`."""
+        self.compared = (tuple(correspondences), np.asarray(colors, dtype=np.uint8).reshape(-1, 3))
+        self.draw_marks()
+
+    def end_compared(self) -> None:
+        if self.compared is not None:
+            self.compared = None
+            self.draw_marks()
 
     # -- picking helpers -----------------------------------------------------------------
     def correspondence_at(self, side: str, face: int) -> int | None:

@@ -31,9 +31,9 @@ def _choose_folder(settings) -> Path | str | None:
 
 
 def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False,
-                open_project=None) -> int:
+                open_project=None, user: str | None = None) -> int:
     """Run the window on ``folder`` (or a project URL) until it closes (or the screenshot is saved);
-    ``open_project(location)`` opens or creates the project (default: a folder's)."""
+    ``open_project(location)`` opens or creates the project (default: a folder's); ``user``: ``--user``."""
     from contactlab.io.store import Project
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -47,7 +47,7 @@ def open_window(folder: Path | str | None, screenshot: str | None, *, review: bo
     settings.set_recent_project(folder)
     from contactlab.app.main_window import MainWindow
 
-    window = MainWindow(project, settings.qsettings, quiet=bool(screenshot), review=review)
+    window = MainWindow(project, settings.qsettings, quiet=bool(screenshot), review=review, user=user)
     window.show()
     result = {"code": 0}
     if screenshot:

@@ -35,6 +35,7 @@ from contactlab.io.store import Project
 from contactlab.workbench.commands import COMMANDS, Workbench
 
 LEVELS = ("75", "37", "17", "9")
+WATCH_INTERVAL_MS = 500  # how often the window asks the store for edits by others
 
 
 def _titled(title: QLabel, widget: QWidget) -> QWidget:
@@ -61,7 +62,7 @@ class MainWindow(QMainWindow):
     job_finished = Signal(str)  # a background job of the Item menu is done: what the status bar says
 
     def __init__(self, project: Project, settings: QSettings | None = None, *, quiet: bool = False,
-                 review: bool = False) -> None:
+                 review: bool = False, user: str | None = None) -> None:
         super().__init__()
         self.project = project
         self.quiet = quiet  # no modal dialogs (screenshots, tests)
@@ -74,7 +75,9 @@ class MainWindow(QMainWindow):
                                       notify=GuiCall(lambda: self.live.poll(), self))
         self.session, self.live, self.reviewing = self.bench.session, self.bench.live, self.bench.review
         self.suggestions, self.controller = self.bench.suggestions, self.bench.editor
-        self.setWindowTitle(f"ContactLab - {project.folder}")
+        self.session.set_user(self.settings.annotator(user))  # --user, else CONTACTLAB_USER, else Settings, else login
+        self.reviewing.reviewer = self.settings.reviewer(self.session.user)
+        self.setWindowTitle(f"ContactLab - {project.location}")
         self._build_views()
         self._build_panels()
         self._build_workbench()
@@ -93,6 +96,7 @@ class MainWindow(QMainWindow):
         self._undo_state()
         self._hint_state()
         self._restore_geometry()
+        self._watch_others()
         self._start_loading()
 
     # ------------------------------------------------------------------ layout
@@ -131,7 +135,8 @@ class MainWindow(QMainWindow):
         """The binders of the fit and review panels (they know a workbench model and a panel, not the window)
         and the drawing."""
         self.fitting = FitCoordinator(self.live, self.fit_panel, self)
-        self.review = ReviewCoordinator(self.reviewing, self.review_panel, self)
+        self.review = ReviewCoordinator(self.reviewing, self.review_panel, self, self.bench.adjudication)
+        self.review.adjudicate_requested.connect(self.open_adjudication)
         self.drawing = Drawing(self.session, self.image_view, self.pick_a, self.pick_b, self.scene_view,
                                self.reviewing)
 
@@ -147,6 +152,7 @@ class MainWindow(QMainWindow):
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
             "reset_views": self.reset_views, "keys": self.show_keys,
         })
+        slots.update({"annotator_name": self.edit_annotator_name, "adjudicate": self.open_adjudication})
         for key in ("accept", "send_back", "reject"):
             slots[f"review_{key}"] = lambda k=key: self.review.decide(k)
         for name in CAMERA_PRESETS:
@@ -196,7 +202,9 @@ class MainWindow(QMainWindow):
         self.progress = QProgressBar()
         self.progress.setRange(0, 0)
         self.progress.setMaximumWidth(160)
+        self.user_label = QLabel()
         bar = self.statusBar()
+        bar.addPermanentWidget(self.user_label)
         bar.addPermanentWidget(self.image_label)
         bar.addPermanentWidget(self.hover_label)
         bar.addPermanentWidget(self.mode_label)
@@ -227,6 +235,9 @@ class MainWindow(QMainWindow):
         self.image_view.person_clicked.connect(s.choose_person)
         self.items_panel.item_chosen.connect(s.open_item)
         self.items_panel.filter.currentTextChanged.connect(s.set_item_filter)
+        self.items_panel.scope.currentTextChanged.connect(s.set_item_scope)
+        s.item_refreshed.connect(self._item_refreshed)
+        s.user_changed.connect(self._user_changed)
         self.persons_panel.pair_chosen.connect(s.open_pair)
         self.persons_panel.swap_requested.connect(c.swap)
         self.corr_panel.selected.connect(lambda row: c.select(None if row < 0 else row))
@@ -415,7 +426,8 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ view state
     def _refresh_items(self) -> None:
-        self.items_panel.set_items(self.session.listed_items(), None if self.item is None else self.item.item.id)
+        self.items_panel.set_items(self.session.listed_items(), None if self.item is None else self.item.item.id,
+                                   self.session.item_scope)
 
     def set_level(self, level: str) -> None:
         self.settings.set_state("level", level)
@@ -489,7 +501,7 @@ class MainWindow(QMainWindow):
         """The import dialog (non-modal): ``contactlab import`` in a thread; the item list refreshes after."""
         from contactlab.app.dialogs.import_dialog import ImportDialog
 
-        self.import_dialog = ImportDialog(Path(self.project.folder), self)
+        self.import_dialog = ImportDialog(self.project.location, self)
         self.import_dialog.finished_import.connect(lambda _stats, _missing: self._imported())
         self.import_dialog.show()
         return self.import_dialog
@@ -505,7 +517,7 @@ class MainWindow(QMainWindow):
         """The export dialog (non-modal); the same files as ``contactlab export``."""
         from contactlab.app.dialogs.export_dialog import ExportDialog
 
-        self.export_dialog = ExportDialog(Path(self.project.folder), self)
+        self.export_dialog = ExportDialog(self.project.location, self)
         self.export_dialog.show()
         return self.export_dialog
 
@@ -521,7 +533,7 @@ class MainWindow(QMainWindow):
         if not folder:
             return
         self.statusBar().showMessage(f"Relinking images from {folder}...")
-        self.runner.run(lambda: run_relink(Path(self.project.folder), Path(folder)), self._relinked,
+        self.runner.run(lambda: run_relink(self.project.location, Path(folder)), self._relinked,
                         self._job_done)
 
     def _relinked(self, result) -> None:
@@ -539,7 +551,7 @@ class MainWindow(QMainWindow):
             return
         item_id = self.item.item.id
         self.statusBar().showMessage(f"Detecting keypoints of {self.item.item.name}...")
-        self.runner.run(lambda: run_detect(Path(self.project.folder), item_id), self._detected, self._job_done)
+        self.runner.run(lambda: run_detect(self.project.location, item_id), self._detected, self._job_done)
 
     def _detected(self, found) -> None:
         if found.skipped:
@@ -563,6 +575,59 @@ class MainWindow(QMainWindow):
     def _job_done(self, message: str) -> None:
         self.statusBar().showMessage(message, 15000)
         self.job_finished.emit(message)
+
+    # ------------------------------------------------------------------ the team (issue 14)
+    def _watch_others(self) -> None:
+        """Poll the store for edits others make (the session redraws what they touch)."""
+        self._user_changed(self.session.user)
+        self.session.poll_changes()  # starts watching from now
+        self.watch_timer = QTimer(self)
+        self.watch_timer.timeout.connect(self._poll_changes)
+        self.watch_timer.start(WATCH_INTERVAL_MS)
+
+    def _poll_changes(self) -> None:
+        from contactlab.errors import ContactLabError
+
+        try:
+            self.session.poll_changes()
+        except ContactLabError as exc:  # e.g. the server went away: say so, try again at the next tick
+            self.statusBar().showMessage(str(exc), WATCH_INTERVAL_MS * 4)
+
+    def _item_refreshed(self, _item_id: int) -> None:
+        """Others changed the open item (persons, pairs): redraw its boxes and the persons panel."""
+        self._shown_roles = None
+        if self.drawing.painter is not None:
+            self.drawing.draw_persons()
+        self._annotation_changed()
+
+    def _user_changed(self, name: str) -> None:
+        self.user_label.setText(f"  annotator: {name}  ")
+        self.reviewing.reviewer = self.settings.reviewer(name)
+
+    def edit_annotator_name(self, name: str | None = None) -> None:
+        """Edit > Annotator name...: who the edits are attributed to (saved for the next windows too)."""
+        from contactlab.app.dialogs.settings import AnnotatorDialog
+
+        if name is None:
+            dialog = AnnotatorDialog(self.session.user, self)
+            if not dialog.exec():
+                return
+            name = dialog.name()
+        self.description_panel.commit_text()
+        self.settings.set_annotator(name)
+        self.session.set_user(name)
+        self.statusBar().showMessage(f"Edits are attributed to {name}", 5000)
+
+    def open_adjudication(self):
+        """Review > Adjudicate...: both annotators' work on the open pair side by side and overlaid."""
+        from contactlab.app.dialogs.adjudication import AdjudicationDialog
+
+        if getattr(self, "adjudication_dialog", None) is None:
+            self.adjudication_dialog = AdjudicationDialog(self.bench.adjudication, self.drawing, self._region_names,
+                                                          self)
+        self.adjudication_dialog.show()
+        self.adjudication_dialog.raise_()
+        return self.adjudication_dialog
 
     def show_keys(self):
         """Help > Keys: every action of the menus with its key."""
@@ -608,6 +673,10 @@ class MainWindow(QMainWindow):
     def close_views(self) -> None:
         """Stop the loader, fit and review threads and release the three renderers (idempotent)."""
         self.live.shutdown()
+        if getattr(self, "watch_timer", None) is not None:
+            self.watch_timer.stop()
+        if self.session.watcher is not None:
+            self.session.watcher.close()
         self.reviewing.generation += 1  # drop what a running metrics job brings
         self.runner.wait()
         if self._loader_thread.isRunning():

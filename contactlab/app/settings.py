@@ -3,13 +3,14 @@
 Everything the app remembers goes through :class:`AppSettings`:
 ``projects/<key>/{item,pair,level,mode,preset}`` and ``projects/<key>/camera/<view>``
 (the exact camera of each 3D view) per project folder, ``window/geometry``,
-``shortcuts/<action>``, ``review/reviewer`` and ``recent/project``.
+``shortcuts/<action>``, ``review/reviewer``, ``team/annotator`` (Edit > Annotator name...)
+and ``recent/project``.
 """
 
 from __future__ import annotations
 
-import getpass
 import hashlib
+import os
 from pathlib import Path
 
 from PySide6.QtCore import QSettings
@@ -71,14 +72,26 @@ class AppSettings:
     def sync(self) -> None:
         self.qsettings.sync()
 
-    def reviewer(self) -> str:
+    def reviewer(self, annotator: str | None = None) -> str:
+        """The reviewer's saved name, else ``annotator`` (the window's user), else :meth:`annotator`."""
         name = self.qsettings.value("review/reviewer", "")
         if name:
             return str(name)
-        try:
-            return getpass.getuser()
-        except (KeyError, OSError):
-            return "unknown"
+        return annotator or self.annotator()
+
+    def annotator(self, given: str | None = None) -> str:
+        """Who the window's edits are attributed to: ``given`` (``--user``), else ``CONTACTLAB_USER``, else the name
+        saved by Edit > Annotator name..., else the login name."""
+        from contactlab.io.store.project import default_actor
+
+        if given:
+            return given
+        saved = self.qsettings.value("team/annotator", "")
+        return str(saved) if saved and not os.environ.get("CONTACTLAB_USER") else default_actor()
+
+    def set_annotator(self, name: str) -> None:
+        self.qsettings.setValue("team/annotator", name)
+        self.qsettings.sync()
 
     def recent_project(self) -> Path | str | None:
         """The last project opened: a folder that still exists, or a server URL."""

@@ -1,6 +1,7 @@
 """``contactlab open [PROJECT]`` and ``contactlab demo``: the annotation window.
 
-``open --review`` starts in review mode (the items waiting for review, their
+``open --user NAME`` edits as NAME (else CONTACTLAB_USER, else the name of
+Edit > Annotator name..., else the login name). ``open --review`` starts in review mode (the items waiting for review, their
 metrics, heat map and reprojection errors, Accept / Send back / Reject).
 ``open --screenshot OUT.png`` opens the window, waits until the first item is
 fully drawn, saves a picture of the whole window and quits (README picture,
@@ -60,12 +61,14 @@ def run_open(args: argparse.Namespace) -> int:
     from contactlab.cli.common import project_location
 
     return open_window(None if args.project is None else project_location(args.project), args.screenshot,
-                       review=args.review)
+                       review=args.review, user=getattr(args, "user", None))
 
 
-def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False) -> int:
+def open_window(folder: Path | str | None, screenshot: str | None, *, review: bool = False,
+                user: str | None = None) -> int:
     """Run the window on ``folder`` (or a project URL) until it closes (see :func:`contactlab.app.launch.open_window`)."""
     from contactlab.app.launch import open_window as launch
     from contactlab.cli.common import open_project
 
-    return launch(folder, screenshot, review=review, open_project=lambda location: open_project(location, create=True))
+    return launch(folder, screenshot, review=review, open_project=lambda location: open_project(location, create=True),
+                  user=user)

@@ -83,5 +83,6 @@ COMMANDS: dict[str, Callable] = {
     "review_reject": _decide("reject"),
 }
 # The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
-VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
+VIEW_ACTIONS = ("annotator_name", "adjudicate")  # the team's dialogs (issue 14)
+VIEW_ACTIONS += ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
                 "camera_front", "camera_back", "camera_left", "camera_right", "camera_top")

@@ -22,6 +22,13 @@ Progress = Callable[[str, int, int], None]
 Location = str | Path
 
 
+def local_folder(project: Location) -> Path:
+    """The folder files of the project go to by default (an export): its own, or the current one for a server project."""
+    from contactlab.io.store.postgres import is_url
+
+    return Path.cwd() if is_url(str(project)) else Path(project)
+
+
 def counter(progress: Progress, label: str, total: int) -> Callable[[int], None]:
     """A tqdm-like ``advance(n=1)`` callback for the io layer that reports ``progress``."""
     done = [0]

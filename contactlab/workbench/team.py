@@ -27,7 +27,7 @@ from contactlab.workbench.events import Event
 DECISIONS = {"first": "Accept {first}", "second": "Accept {second}", "merge": "Merge both",
              "send-back": "Send both back"}
 # Colours of the marks by who made them: the first (primary) annotator, the second, both.
-WHO_COLORS = {"first": (235, 60, 200), "second": (40, 200, 90), "both": (250, 215, 30)}
+WHO_COLORS = {"first": (225, 50, 190), "second": (30, 175, 80), "both": (215, 155, 0)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +58,10 @@ def agreement_lines(figures: dict | None, names: tuple[str, str] = ("first", "se
     shown = [CONTACT_CLASSES.get(c, "unset") for c in classes]
     same = "agree" if classes[0] == classes[1] else "differ"
     lines = [f"class: {names[0]} {shown[0]}, {names[1]} {shown[1]} ({same})"]
-    for level, scores in figures["regions"].items():
-        lines.append(f"regions {level}: F1 {scores['f1']:.2f}  IoU {scores['iou']:.2f}  kappa {scores['kappa']:.2f}")
+    regions = figures["regions"]
+    lines.append(f"regions {'/'.join(regions)}:")
+    for key, label in (("f1", "F1"), ("iou", "IoU"), ("kappa", "kappa")):
+        lines.append(f"  {label} " + " / ".join(f"{scores[key]:.2f}" for scores in regions.values()))
     facets = figures.get("facets")
     if facets is not None:
         lines.append(f"facets: {facets['matched']} matched of {facets['first']} / {facets['second']} "

@@ -19,7 +19,7 @@ from PySide6.QtWidgets import (
 from contactlab.app.threads import Job
 from contactlab.io.formats.meshes import MESH_FORMATS
 from contactlab.io.formats.registry import export_formats
-from contactlab.workbench.jobs import run_export
+from contactlab.workbench.jobs import local_folder, run_export
 
 LISTED_FILES = 30
 
@@ -30,9 +30,9 @@ class ExportJob(Job):
 
     written = Signal(list)
 
-    def __init__(self, project_folder: Path, out: Path, formats: list[str], mesh_format: str,
+    def __init__(self, project: str | Path, out: Path, formats: list[str], mesh_format: str,
                  parent: QWidget | None = None) -> None:
-        super().__init__(lambda progress: run_export(project_folder, out, formats, mesh_format, progress), parent)
+        super().__init__(lambda progress: run_export(project, out, formats, mesh_format, progress), parent)
         self.done.connect(self.written.emit)
 
 
@@ -53,10 +53,10 @@ class ExportDialog(QDialog):
 
     finished_export = Signal(list)
 
-    def __init__(self, project_folder: Path, parent: QWidget | None = None, default_out: Path | None = None) -> None:
+    def __init__(self, project: str | Path, parent: QWidget | None = None, default_out: Path | None = None) -> None:
         super().__init__(parent)
         self.setWindowTitle("Export project")
-        self.project_folder = Path(project_folder)
+        self.project = project  # the project's folder or postgresql:// URL (Project.location)
         self.job: ExportJob | None = None
         self.checks = {name: QCheckBox(name) for name in export_formats()}
         grid = QGridLayout()
@@ -64,7 +64,7 @@ class ExportDialog(QDialog):
             grid.addWidget(box, k // 3, k % 3)
         self.mesh_format = QComboBox()
         self.mesh_format.addItems(MESH_FORMATS)
-        self.out = QLineEdit(str(default_out or self.project_folder / "export"))
+        self.out = QLineEdit(str(default_out or local_folder(project) / "export"))
         browse = QPushButton("Browse...")
         browse.setAutoDefault(False)  # Enter exports
         browse.clicked.connect(self._browse)
@@ -113,7 +113,7 @@ class ExportDialog(QDialog):
             return False
         self.export_button.setEnabled(False)
         self.summary.setPlainText("exporting...")
-        self.job = ExportJob(self.project_folder, out, formats, self.mesh_format.currentText(), self)
+        self.job = ExportJob(self.project, out, formats, self.mesh_format.currentText(), self)
         self.job.progress.connect(self._progress)
         self.job.written.connect(lambda paths: self._written(out, paths, formats))
         self.job.failed.connect(self._failed)

@@ -30,9 +30,9 @@ class ImportJob(Job):
 
     imported = Signal(dict, list)
 
-    def __init__(self, project_folder: Path, source: Path, fmt: str, images: Path | None, copy: bool,
+    def __init__(self, project: str | Path, source: Path, fmt: str, images: Path | None, copy: bool,
                  parent: QWidget | None = None) -> None:
-        super().__init__(lambda progress: run_import(project_folder, source, fmt, images, copy, progress), parent)
+        super().__init__(lambda progress: run_import(project, source, fmt, images, copy, progress), parent)
         self.done.connect(lambda result: self.imported.emit(*result))
 
 
@@ -53,10 +53,10 @@ class ImportDialog(QDialog):
 
     finished_import = Signal(dict, list)
 
-    def __init__(self, project_folder: Path, parent: QWidget | None = None) -> None:
+    def __init__(self, project: str | Path, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.setWindowTitle("Import into the project")
-        self.project_folder = Path(project_folder)
+        self.project = project  # the project's folder or postgresql:// URL (Project.location)
         self.job: ImportJob | None = None
         self.format = QComboBox()
         self.format.addItems(list(import_formats()))
@@ -127,7 +127,7 @@ class ImportDialog(QDialog):
         source = Path(text).expanduser()
         self.import_button.setEnabled(False)
         self.summary.setPlainText("importing...")
-        self.job = ImportJob(self.project_folder, source, fmt, Path(images).expanduser() if images else None,
+        self.job = ImportJob(self.project, source, fmt, Path(images).expanduser() if images else None,
                              self.copy_images.isChecked(), self)
         self.job.progress.connect(self._progress)
         self.job.imported.connect(lambda stats, missing: self._imported(source, fmt, stats, missing))

@@ -1,4 +1,4 @@
-"""The items panel: the project's items with their status, and the status filter."""
+"""The items panel: the project's items with their status, which items (mine or all), and the status filter."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.io.store import ITEM_STATUSES
+from contactlab.workbench.session import ITEM_SCOPES
 
 
 class ItemsPanel(QGroupBox):
@@ -17,11 +18,15 @@ class ItemsPanel(QGroupBox):
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__("Items", parent)
+        self.scope = QComboBox()
+        self.scope.addItems(list(ITEM_SCOPES))
+        self.scope.setToolTip("The items assigned to you (contactlab assign), or every item of the project")
         self.filter = QComboBox()
         self.filter.addItems(["all", *ITEM_STATUSES])
         self.list = QListWidget()
         layout = QVBoxLayout(self)
         row = QHBoxLayout()
+        row.addWidget(self.scope, 1)
         row.addWidget(QLabel("Status"))
         row.addWidget(self.filter, 1)
         layout.addLayout(row)
@@ -35,8 +40,13 @@ class ItemsPanel(QGroupBox):
         """The items the list shows (those passing the status filter), in order."""
         return list(self._items)
 
-    def set_items(self, items: list, current_id: int | None) -> None:
-        """Show ``items`` (store Items, already filtered by the session), selecting ``current_id``."""
+    def set_items(self, items: list, current_id: int | None, scope: str | None = None) -> None:
+        """Show ``items`` (store Items, already filtered by the session), selecting ``current_id``; ``scope``:
+        what the scope box says (``my items`` or ``all items``)."""
+        if scope is not None and scope != self.scope.currentText():
+            self.scope.blockSignals(True)
+            self.scope.setCurrentText(scope)
+            self.scope.blockSignals(False)
         self._items = list(items)
         self.list.blockSignals(True)
         self.list.clear()

@@ -2,9 +2,11 @@
 
 :class:`ReviewPanel` shows the metrics of the fit before and after, the
 before/after switch, heat map and error toggles, and the Accept / Send back /
-Reject buttons with a comment. :class:`ReviewCoordinator` binds it to a
+Reject buttons with a comment, and for a double-annotated pair the two
+annotators' agreement with an Adjudicate... button. :class:`ReviewCoordinator` binds it to a
 :class:`~contactlab.workbench.review.Review` (which computes the views, keeps
-them per fit, stores the decisions and walks to the next item) and relays
+them per fit, stores the decisions and walks to the next item) and to the
+:class:`~contactlab.workbench.team.Adjudication` of the open pair, and relays
 ``ready`` and ``shown`` as Qt signals. It knows no window.
 """
 
@@ -19,6 +21,7 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.workbench.review import DECISION_LABELS, metric_rows
+from contactlab.workbench.team import agreement_lines
 
 
 class ReviewPanel(QGroupBox):
@@ -50,6 +53,16 @@ class ReviewPanel(QGroupBox):
         self.history.setWordWrap(True)
         self.counts = QLabel("")
         self.counts.setWordWrap(True)
+        self.team = QGroupBox("Two annotators")
+        self.agreement = QLabel("")
+        self.agreement.setWordWrap(True)
+        self.adjudicate = QPushButton("Adjudicate...")
+        self.adjudicate.setToolTip("Both annotators' correspondences side by side and overlaid; accept one, "
+                                   "merge them, or send both back")
+        team_layout = QVBoxLayout(self.team)
+        team_layout.addWidget(self.agreement)
+        team_layout.addWidget(self.adjudicate)
+        self.team.hide()
         layout = QVBoxLayout(self)
         row = QHBoxLayout()
         row.addWidget(QLabel("Show"))
@@ -69,6 +82,19 @@ class ReviewPanel(QGroupBox):
         layout.addLayout(buttons)
         layout.addWidget(self.history)
         layout.addWidget(self.counts)
+        layout.addWidget(self.team)
+
+    def set_double(self, double) -> None:
+        """Show the team box for a double-annotated pair (a ``DoubleAnnotation``), hide it for None."""
+        self.team.setVisible(double is not None)
+        if double is not None:
+            self.team.setTitle(f"Two annotators: {double.first} and {double.second}")
+            self.agreement.setText("agreement: computing...")
+        self._names = (double.first, double.second) if double is not None else ("first", "second")
+
+    def set_agreement(self, figures: dict | None) -> None:
+        if figures is not None:
+            self.agreement.setText("\n".join(agreement_lines(figures, getattr(self, "_names", ("first", "second")))))
 
     def set_metrics(self, before: dict | None, after: dict | None) -> None:
         rows_after = dict(metric_rows(after or {}))
@@ -96,9 +122,15 @@ class ReviewCoordinator(QObject):
     shown = Signal(str)
     ready = Signal()
 
-    def __init__(self, review, panel: ReviewPanel, parent: QObject | None = None) -> None:
+    adjudicate_requested = Signal()
+
+    def __init__(self, review, panel: ReviewPanel, parent: QObject | None = None, adjudication=None) -> None:
         super().__init__(parent)
-        self.review, self.panel = review, panel
+        self.review, self.panel, self.adjudication = review, panel, adjudication
+        if adjudication is not None:
+            adjudication.changed.connect(panel.set_double)
+            adjudication.agreement.connect(panel.set_agreement)
+            panel.adjudicate.clicked.connect(self.adjudicate_requested.emit)
         panel.shown.currentTextChanged.connect(lambda which: review.set_view(which=which))
         panel.heat.toggled.connect(lambda on: review.set_view(heat=on))
         panel.errors.toggled.connect(lambda on: review.set_view(errors=on))
