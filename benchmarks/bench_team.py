@@ -174,8 +174,9 @@ def main() -> None:
               f"({edits['edits_per_s']:.0f}/s), lost {edits['lost']}, correspondences stored {edits['stored']} "
               f"({'all' if edits['stored'] == edits['edits'] else 'MISMATCH'})")
         print(f"edit latency p50 {edits['p50_ms']:.1f} ms, p95 {edits['p95_ms']:.1f} ms "
-              f"{verdict('p95_ms', edits['p95_ms'])}, max {edits['max_ms']:.1f} ms; of which waiting for the write lock: "
-              f"p50 {edits['wait_p50_ms']:.1f} ms, p95 {edits['wait_p95_ms']:.1f} ms")
+              f"{verdict('p95_ms', edits['p95_ms'])}, max {edits['max_ms']:.1f} ms")
+        print(f"  of which waiting to begin (the write lock, or an entity's lock): p50 {edits['wait_p50_ms']:.1f} ms, "
+              f"p95 {edits['wait_p95_ms']:.1f} ms")
         if args.only_edits:
             print(f"machine load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
             return

@@ -232,3 +232,26 @@ def test_a_watcher_sees_edits_by_others(store_location):
         items, changed = touched(mine, seen)
         assert changed == {pairs[1]} and items == {mine.pair(pairs[1]).item_id}
         watcher.close()
+
+
+def test_a_watcher_sees_a_history_row_that_commits_after_a_newer_one(pg_server):
+    """Edits of different pairs commit side by side on PostgreSQL: a lower history id may appear later."""
+    from contactlab.io.store.postgres import connect
+    from contactlab.io.store.watch import ChangeWatcher
+
+    url = pg_server.create_database()
+    with Project.create(url, actor="ann") as mine:
+        pairs = _fill(mine, items=3)
+        watcher = ChangeWatcher(mine)
+        slow = connect(url)  # a transaction that wrote its history row and has not committed yet
+        slow.execute("BEGIN")
+        slow.execute("INSERT INTO history (time, actor, action, entity, entity_id, before, after, ref)"
+                     " VALUES (0, 'ben', 'pair.update', 'pair', %s, 'null', 'null', NULL)", (pairs[0],))
+        with Project.open(url, actor="cat") as theirs:
+            theirs.set_comment(pairs[1], "quick")
+        assert [e.actor for e in watcher.poll()] == ["cat"]
+        slow.execute("COMMIT")
+        assert [(e.actor, e.entity_id) for e in watcher.poll()] == [("ben", pairs[0])]
+        assert watcher.poll() == []
+        slow.close()
+        watcher.close()

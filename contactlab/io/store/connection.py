@@ -253,9 +253,6 @@ class Database:
         """The columns of ``table`` in their order."""
         return [row[1] for row in self.run(f"PRAGMA table_info({table})")]
 
-    def before_log(self, cur: Any) -> None:
-        """Called before a history row is written (a back end keeps history ids in commit order here)."""
-
     def notify(self, cur: Any, history_id: int) -> None:
         """Tell other sessions that history row ``history_id`` was written (SQLite: they poll)."""
 

@@ -27,10 +27,9 @@ SQLite back end is, so that every store module runs unchanged SQL:
 - an edit of one entity (``transaction(write, entity=(kind, id))``: one
   pair, version, item, person or fit, as ``Project._edit`` does) takes that
   lock *shared* and a lock of its entity, so edits of different pairs run
-  side by side while any other writer still runs alone; it takes the
-  history lock just before writing its history row and holds it to its
-  commit, so history ids are committed in order (a watcher reading
-  ``id > last`` misses none);
+  side by side while any other writer still runs alone (so history ids
+  of such edits may commit out of order: :mod:`.watch` looks for a skipped
+  id again);
 - every history row is announced with ``NOTIFY contactlab, '<id>'``, sent
   with the commit (:class:`Listener` waits for them).
 """
@@ -48,10 +47,9 @@ from contactlab.io.store.connection import Database, Rows
 URL_SCHEMES = ("postgresql://", "postgres://")
 NOTIFY_CHANNEL = "contactlab"
 CONNECT_TIMEOUT_S = 10
-# pg_advisory_xact_lock key of a project's write lock ("CLab"), of its history lock, and the base of the
-# keys of its entities' locks (the kind's number above bit 40, the id below).
+# pg_advisory_xact_lock key of a project's write lock ("CLab"), and the base of the keys of its entities'
+# locks (the kind's number above bit 40, the id below).
 WRITE_LOCK_KEY = 0x434C6162
-HISTORY_LOCK_KEY = 0x434C6163
 ENTITY_LOCK_BASE = 0x434C << 48
 ENTITY_KINDS = ("item", "person", "pair", "fit", "version")
 ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits", "pair_versions")
@@ -232,21 +230,15 @@ class PostgresDatabase(Database):
     def _begin(self, write: bool, entity: tuple[str, int] | None = None) -> None:
         # Keys are integers made here, so the statements can be sent in one round trip (no parameters).
         self._notifies: list[int] = []
-        self._history_locked = not (write and entity is not None and entity[0] in ENTITY_KINDS)
         if not write:
             statement = "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY"
-        elif self._history_locked:
+        elif entity is None or entity[0] not in ENTITY_KINDS:
             statement = f"BEGIN ISOLATION LEVEL READ COMMITTED; SELECT pg_advisory_xact_lock({WRITE_LOCK_KEY})"
         else:
             key = ENTITY_LOCK_BASE + (ENTITY_KINDS.index(entity[0]) << 40) + int(entity[1])
             statement = (f"BEGIN ISOLATION LEVEL READ COMMITTED; "
                          f"SELECT pg_advisory_xact_lock_shared({WRITE_LOCK_KEY}), pg_advisory_xact_lock({key})")
         self._reconnected(lambda: self.connection.execute(statement))
-
-    def before_log(self, cur: Any) -> None:
-        if not self._history_locked:
-            cur.execute(f"SELECT pg_advisory_xact_lock({HISTORY_LOCK_KEY})")
-            self._history_locked = True
 
     def _end(self, commit: bool) -> None:
         psycopg = _psycopg()

@@ -214,7 +214,6 @@ class Project:
 
     def _log(self, cur: Any, action: str, entity: str, entity_id: int | None,
              before: Any, after: Any, ref: int | None = None) -> HistoryEntry:
-        self._db.before_log(cur)
         entry = history.log(cur, self.actor, action, entity, entity_id, before, after, ref)
         self._db.notify(cur, entry.id)
         self._own_history.add(entry.id)

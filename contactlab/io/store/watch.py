@@ -5,7 +5,10 @@
 this :class:`~contactlab.io.store.Project` object, and
 :meth:`ChangeWatcher.wait` blocks until there may be some (PostgreSQL:
 ``LISTEN`` for the store's ``NOTIFY``; SQLite: a short sleep, then a poll).
-:func:`touched` says which items and pairs those rows changed. No Qt: the
+:func:`touched` says which items and pairs those rows changed. History ids
+are not always committed in order (PostgreSQL runs edits of different pairs
+side by side), so an id skipped below the newest seen is looked for again
+for :data:`GAP_WAIT_S`. No Qt: the
 window's session calls :meth:`ChangeWatcher.news` from a timer
 (:meth:`contactlab.workbench.session.Session.poll_changes`) and redraws the
 items and pairs it shows.
@@ -15,10 +18,15 @@ from __future__ import annotations
 
 import time
 
+from contactlab.io.store import history
 from contactlab.io.store.project import Project
 from contactlab.io.store.records import HistoryEntry
 
 POLL_INTERVAL_S = 0.5
+# On PostgreSQL, edits of different entities commit side by side, so a history id can become visible after a
+# higher one: an id missing below the newest seen is looked for again for this long (then it was rolled back).
+GAP_WAIT_S = 30.0
+MAX_GAPS = 10_000
 
 
 class ChangeWatcher:
@@ -26,6 +34,7 @@ class ChangeWatcher:
 
     def __init__(self, project: Project) -> None:
         self.project = project
+        self._gaps: dict[int, float] = {}  # history id not seen yet below last_id -> when it was first missed
         self._listener = None
         if project.is_server:  # listening before reading the newest id: no edit falls between the two
             from contactlab.io.store.postgres import Listener
@@ -35,11 +44,30 @@ class ChangeWatcher:
         self.last_id = int(latest[0] or 0) if latest else 0
 
     def poll(self) -> list[HistoryEntry]:
-        """History rows written since the last poll, except this project object's own edits."""
-        entries = self.project.history(after_id=self.last_id)
-        if entries:
-            self.last_id = entries[-1].id
-        return [e for e in entries if e.id not in self.project._own_history]
+        """History rows written since the last poll (late commits of lower ids too), except this project
+        object's own edits."""
+        now = time.monotonic()
+        entries = self._late() + self.project.history(after_id=self.last_id)
+        newest = max((e.id for e in entries), default=self.last_id)
+        if newest > self.last_id:
+            seen = {e.id for e in entries}
+            missing = [i for i in range(self.last_id + 1, newest) if i not in seen][-MAX_GAPS:]
+            self._gaps.update((i, now) for i in missing)
+            self.last_id = newest
+        self._gaps = {i: t for i, t in self._gaps.items() if now - t < GAP_WAIT_S}
+        return sorted((e for e in entries if e.id not in self.project._own_history), key=lambda e: e.id)
+
+    def _late(self) -> list[HistoryEntry]:
+        """The rows of ids skipped earlier that have committed since."""
+        if not self._gaps:
+            return []
+        ids = sorted(self._gaps)
+        rows = self.project._run(f"SELECT {history.HISTORY_COLUMNS} FROM history WHERE id IN "
+                                 f"({','.join('?' * len(ids))}) ORDER BY id", ids)
+        found = [history.history_entry(row) for row in rows]
+        for entry in found:
+            self._gaps.pop(entry.id, None)
+        return found
 
     def news(self) -> list[HistoryEntry]:
         """:meth:`poll` without blocking, cheap enough for a timer: on PostgreSQL the history is read only
