@@ -285,10 +285,12 @@ class Session:
 
     def _refresh_item(self, pairs: set[int], fits: bool) -> None:
         """The open item changed elsewhere: its record, persons and pairs again, and the open pair if touched."""
+        from contactlab.errors import ContactLabError
+
         item_id = self.item.item.id
         try:
             self.item.item = self.project.item(item_id)
-        except Exception:  # noqa: BLE001 - the item was removed: show the first listed one
+        except ContactLabError:  # the item was removed: show the first listed one
             self.item = None
             items = self.listed_items() or self.project.items()
             if items:
