@@ -113,9 +113,10 @@ class BodyPainter:
     def colors(self, level: str, side: str, correspondences: tuple[Correspondence, ...],
                selected_region: int | None = None, pending: tuple[int | None, int] | None = None,
                selected_correspondence: int | None = None, hovered_region: int | None = None,
-               full_map: bool = False) -> np.ndarray:
+               full_map: bool = False, palette: np.ndarray | None = None) -> np.ndarray:
         """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` and ``hovered_region`` are fine
-        regions (drawn as the ``level`` region holding them); ``full_map`` colours every region."""
+        regions (drawn as the ``level`` region holding them); ``full_map`` colours every region;
+        ``palette`` (N, 3): one colour per correspondence instead of :data:`PALETTE` (e.g. by who made it)."""
         if full_map:
             colors = self.base(level).copy()
         else:
@@ -123,7 +124,8 @@ class BodyPainter:
             colors[:] = NEUTRAL_BODY
             for index, corr in enumerate(correspondences):  # the annotated regions, lightly in their colour
                 faces = self.region_faces(level, corr.region_a if side == "a" else corr.region_b)
-                colors[faces] = _tint(colors[faces], PALETTE[index % len(PALETTE)], ANNOTATED_TINT)
+                colors[faces] = _tint(colors[faces], PALETTE[index % len(PALETTE)] if palette is None else palette[index],
+                                      ANNOTATED_TINT)
         for region in (hovered_region, selected_region):
             if region is not None and region >= 0:
                 faces = self.region_faces(level, region)
@@ -132,7 +134,7 @@ class BodyPainter:
                     else _tint(colors[faces], own, HOVER_TINT if region == hovered_region else 0.7)
         for index, corr in enumerate(correspondences):
             face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
-            color = PALETTE[index % len(PALETTE)]
+            color = PALETTE[index % len(PALETTE)] if palette is None else palette[index]
             if selected_correspondence == index:
                 color = np.minimum(color.astype(np.uint16) + 90, 255).astype(np.uint8)
             colors[self.patch(face, region)] = color
@@ -214,6 +216,7 @@ class Drawing:
         self.painter: BodyPainter | None = None
         self.neutral = self.faces = None
         self.scene_color_override: tuple[np.ndarray, np.ndarray] | None = None
+        self.compared: tuple[tuple[Correspondence, ...], np.ndarray] | None = None  # marks drawn instead, own colours
         self._bodies_key: tuple | None = None
         self._links_key: tuple | None = None
         self._persons_key: tuple | None = None
@@ -353,15 +356,19 @@ class Drawing:
             return
         editor = self.session.editor
         corrs = editor.annotation.correspondences if editor.annotation else ()
+        palette = None
+        if self.compared is not None:  # the adjudication view: both annotators' marks, coloured by who
+            corrs, palette = self.compared
         colors = {}
         for side, view in (("a", self.pick_a), ("b", self.pick_b)):
             pending = editor.pending[side]
             args = (self.level, side, corrs, None if pending is None else pending.region,
-                    None if pending is None else (pending.face, pending.region), editor.selected)
-            colors[side] = self.painter.colors(*args, full_map=self.full_map)
+                    None if pending is None else (pending.face, pending.region),
+                    editor.selected if palette is None else None)
+            colors[side] = self.painter.colors(*args, full_map=self.full_map, palette=palette)
             hovered = self.hovered[side]
-            view.set_face_colors(colors[side] if hovered is None else
-                                 self.painter.colors(*args, hovered_region=hovered, full_map=self.full_map))
+            view.set_face_colors(colors[side] if hovered is None else self.painter.colors(
+                *args, hovered_region=hovered, full_map=self.full_map, palette=palette))
             points, normals = self.painter.markers(side, corrs)
             view.set_markers(points, normals, *self._marker_style(len(corrs)), self._selected_label())
         scene = self.scene_color_override or (colors["a"], colors["b"])
@@ -393,6 +400,8 @@ class Drawing:
         starts = np.array([self.painter.anchor(c.face_a, c.region_a, verts[0]) for c in corrs])
         ends = np.array([self.painter.anchor(c.face_b, c.region_b, verts[1]) for c in corrs])
         colors = np.array([correspondence_color(i) for i in range(len(corrs))], dtype=np.uint8)
+        if self.compared is not None and self.compared[0] == corrs:
+            colors = self.compared[1]
         self.scene_view.set_links(starts, ends, colors)
         labels, marker_colors, text_colors = self._marker_style(len(corrs))
         self.scene_view.set_markers(np.concatenate([starts, ends]), labels * 2, marker_colors * 2, text_colors * 2,
@@ -441,6 +450,18 @@ class Drawing:
         self.scene_color_override = None
         self.image_view.set_error_lines(np.zeros((0, 4)))
         self.draw_marks()
+
+    # -- two annotators compared -----------------------------------------------------
+    def show_compared(self, correspondences, colors) -> None:
+        """Draw ``correspondences`` (e.g. both annotators' of a double-annotated pair) in ``colors`` (N, 3),
+        instead of the open annotation's, until :meth:`end_compared`."""
+        self.compared = (tuple(correspondences), np.asarray(colors, dtype=np.uint8).reshape(-1, 3))
+        self.draw_marks()
+
+    def end_compared(self) -> None:
+        if self.compared is not None:
+            self.compared = None
+            self.draw_marks()
 
     # -- picking helpers -----------------------------------------------------------------
     def correspondence_at(self, side: str, face: int) -> int | None:

@@ -16,6 +16,7 @@ from contactlab.workbench.jobs import InlineRunner, Runner
 from contactlab.workbench.live import LiveFitting
 from contactlab.workbench.review import Review
 from contactlab.workbench.session import Session, Suggestions
+from contactlab.workbench.team import Adjudication
 
 
 @dataclasses.dataclass
@@ -26,13 +27,15 @@ class Workbench:
     live: LiveFitting
     review: Review
     suggestions: Suggestions
+    adjudication: Adjudication | None = None
 
     @classmethod
     def create(cls, project, runner: Runner | None = None, reviewer: str = "unknown", notify=None,
                config=None) -> "Workbench":
         session = Session(project)
+        runner = runner or InlineRunner()
         return cls(session, LiveFitting(session, notify=notify, config=config),
-                   Review(session, runner or InlineRunner(), reviewer), Suggestions(session))
+                   Review(session, runner, reviewer), Suggestions(session), Adjudication(session, runner))
 
     @property
     def editor(self):
@@ -80,7 +83,8 @@ COMMANDS: dict[str, Callable] = {
     "review_reject": _decide("reject"),
 }
 # The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
-VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
-                "camera_front", "camera_back", "camera_left", "camera_right", "camera_top",
+VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment",
+                "reset_views", "keys", "camera_front", "camera_back", "camera_left", "camera_right", "camera_top",
                 "region_map", "reset_layout", *(f"show_{name}" for name in ("items", "persons", "correspondences",
-                                                                             "description", "fit", "review")))
+                                                                             "description", "fit", "review")),
+                "annotator_name", "adjudicate")

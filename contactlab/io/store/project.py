@@ -223,7 +223,7 @@ class Project:
               change: Callable[[Any], Any], ref: int | None = None) -> HistoryEntry:
         """Read an entity's state, change it, write it and log it, in one transaction."""
         reader, writer = history.STATES[entity]
-        with self._tx(write=True) as cur:
+        with self._db.transaction(True, None if entity_id is None else (entity, entity_id)) as cur:
             before = None if entity_id is None else reader(cur, entity_id)
             after = change(before)
             entity_id = writer(cur, entity_id, after)
