@@ -111,6 +111,11 @@ class Fitter:
             return self._best[1]
         return self._current_params().detach()
 
+    @property
+    def final_criterion(self) -> float:
+        """The criterion of the best iterate of the last stage (inf before it has one)."""
+        return self._best[0] if self._best is not None else np.inf
+
     def cancel(self) -> None:
         """Stop the running fit before its next step (thread-safe)."""
         self._cancel.set()
@@ -206,10 +211,7 @@ class Fitter:
 
     def _regions(self) -> Sequence[np.ndarray]:
         if self._region_vertices is None:
-            from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
-
-            scheme = load_region_scheme(self.model.name)
-            self._region_vertices = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
+            self._region_vertices = model_regions(self.model)
         return self._region_vertices
 
     def _region_vertices_or_none(self) -> Sequence[np.ndarray] | None:
@@ -443,6 +445,14 @@ class Fitter:
         return self._event(vertices, self._last_losses, params)
 
 
+def model_regions(model) -> list[np.ndarray]:
+    """The vertex ids of each contact region of ``model``'s region scheme."""
+    from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
+
+    scheme = load_region_scheme(model.name)
+    return [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
+
+
 def _box_size(keypoints: torch.Tensor) -> torch.Tensor:
     """Larger side of the box of a person's confident keypoints (at least 32 px)."""
     visible = keypoints[keypoints[:, 2] > 0, :2]
@@ -459,34 +469,119 @@ def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
     return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)
 
 
-def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int = 10,
+def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int | None = None,
                         region_vertices=None, callback: ProgressCallback | None = None) -> FitResult:
-    """Fit ``problem``, first trying the plausible starts where the keypoints leave depth order or facing open.
+    """Fit ``problem``, trying the plausible starts where the keypoints leave depth order or facing open.
 
-    Without a warm start or the annotator's hints, every pair of persons is
-    tried with either in front, and each person of :func:`ambiguous_facing`
-    turned round; each start runs ``trial_steps`` steps and the one whose
-    criterion (the final weights: keypoints, contact, penetration...) is
-    lowest goes on to the full fit.
+    The persons fall into groups linked by correspondences (:func:`person_groups`);
+    groups share no term, so each is fitted on its own, with its own starts
+    and its own best iterate (one group's minimum never decides another's).
+    Without a warm start or the annotator's hints, every pair of persons of a
+    group is tried with either in front, and each person of
+    :func:`ambiguous_facing` turned round (identical starts once). Every start
+    runs to the end and the one with the lowest final criterion (the final
+    weights: keypoints, contact, penetration, priors) is kept: a short trial
+    did not predict which minimum a start reaches (docs/fitting.md). With
+    ``trial_steps`` the starts run that many steps and only the best goes on
+    (cheaper, the former behaviour). ``callback`` gets the progress of a
+    problem with one group only.
     """
     started = time.monotonic()
-    starts = plausible_starts(model, problem)
-    if len(starts) == 1:
-        return Fitter(model, problem, config, region_vertices=region_vertices).run(callback)
-    best = None
-    for flip, order in starts:
+    if region_vertices is None and len(problem.region_pairs):
+        region_vertices = model_regions(model)
+    groups = person_groups(problem)
+    if len(groups) == 1:
+        result = _fit_group(model, problem, config, trial_steps, region_vertices, callback)
+    else:
+        parts = [(group, _fit_group(model, group_problem(problem, group), config, trial_steps, region_vertices, None))
+                 for group in groups]
+        result = _merged(model, problem, parts, region_vertices)
+    result.seconds = time.monotonic() - started  # every start and group included
+    return result
+
+
+def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices, callback) -> FitResult:
+    """The best of the plausible starts of one group of persons (see :func:`fit_from_best_start`)."""
+    fitters = []
+    for flip, order in plausible_starts(model, problem):
         fitter = Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order), config,
                         region_vertices=region_vertices)
         region_vertices = fitter._region_vertices
-        for _ in range(trial_steps):
-            if fitter.step() is None:
-                break
-        score = fitter.history[-1]["criterion"] if fitter.history else np.inf
-        if best is None or score < best[0]:
-            best = (score, fitter)
-    result = best[1].run(callback)
-    result.seconds = time.monotonic() - started  # the trials of the other starts included
-    return result
+        if not any(_same_start(fitter, other) for other in fitters):
+            fitters.append(fitter)
+    if len(fitters) == 1:
+        return fitters[0].run(callback)
+    if trial_steps:
+        for fitter in fitters:
+            for _ in range(trial_steps):
+                if fitter.step() is None:
+                    break
+        fitters = [min(fitters, key=lambda f: f.history[-1]["criterion"] if f.history else np.inf)]
+    results = [(fitter.run(callback if len(fitters) == 1 else None), fitter) for fitter in fitters]
+    return min(results, key=lambda r: r[1].final_criterion)[0]
+
+
+def _same_start(a: "Fitter", b: "Fitter") -> bool:
+    return all(torch.equal(getattr(a._template, name), getattr(b._template, name)) for name in FIELDS)
+
+
+def person_groups(problem: FitProblem) -> list[list[int]]:
+    """Persons linked (directly or through others) by correspondences, each group sorted.
+
+    A person without correspondences joins the first group: every group
+    needs two bodies, and such a person shares no term with anyone.
+    """
+    group = list(range(problem.num_people))
+
+    def root(p: int) -> int:
+        while group[p] != p:
+            p = group[p]
+        return p
+
+    for a, b in problem.person_pairs():
+        group[root(a)] = root(b)
+    members: dict[int, list[int]] = {}
+    for p in range(problem.num_people):
+        members.setdefault(root(p), []).append(p)
+    groups = sorted(members.values())
+    lone = [g for g in groups if len(g) == 1]
+    groups = [g for g in groups if len(g) > 1] or [[]]
+    groups[0] = sorted(groups[0] + [p for g in lone for p in g])
+    return groups
+
+
+def group_problem(problem: FitProblem, persons: list[int]) -> FitProblem:
+    """The sub-problem of ``persons`` (indices into ``problem``): their keypoints, correspondences, hints, start."""
+    index = {p: n for n, p in enumerate(persons)}
+
+    def rows(pairs, people):
+        people = np.asarray(people if people is not None else [(0, 1)] * len(pairs), dtype=np.int64).reshape(-1, 2)
+        keep = [n for n, (a, b) in enumerate(people) if int(a) in index and int(b) in index]
+        return (np.asarray(pairs, dtype=np.int64).reshape(-1, 2)[keep],
+                np.asarray([(index[int(a)], index[int(b)]) for a, b in people[keep]], dtype=np.int64).reshape(-1, 2))
+
+    region_pairs, region_people = rows(problem.region_pairs, problem.region_people)
+    facet_pairs, facet_people = rows(problem.facet_pairs, problem.facet_people)
+    init = None if problem.init_params is None else problem.init_params.select(persons)
+    return dataclasses.replace(
+        problem, keypoints=[problem.keypoints[p] for p in persons], layout=[problem.layouts[p] for p in persons],
+        region_pairs=region_pairs, region_people=region_people, facet_pairs=facet_pairs, facet_people=facet_people,
+        init_params=init, flip_facing=tuple(index[p] for p in problem.flip_facing if p in index),
+        depth_order=tuple((index[a], index[b]) for a, b in problem.depth_order if a in index and b in index))
+
+
+def _merged(model, problem: FitProblem, parts: list[tuple[list[int], FitResult]], region_vertices) -> FitResult:
+    """One result of the whole problem from its groups' results."""
+    from contactlab.fit.metrics import fit_summary
+
+    owner = {p: (n, k) for n, (group, _) in enumerate(parts) for k, p in enumerate(group)}
+    params = BodyParams.cat([parts[n][1].params.select([k]) for n, k in (owner[p] for p in range(problem.num_people))])
+    with torch.no_grad():
+        vertices = model.forward(params).vertices
+    regions = region_vertices if len(problem.region_pairs) else None
+    reasons = [r.reason for _, r in parts]
+    return FitResult(params, [h for _, r in parts for h in r.history], fit_summary(model, vertices, problem, regions),
+                     max(r.iterations for _, r in parts), next((x for x in reasons if x != "converged"), "converged"), 0.0)
 
 
 def plausible_starts(model, problem: FitProblem) -> list[tuple[tuple[int, ...], tuple[tuple[int, int], ...]]]:
