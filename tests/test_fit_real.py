@@ -57,8 +57,8 @@ def test_real_image_meets_loose_floors(sample_project, anny):
             for p, pid in enumerate((ann.person_a, ann.person_b)):
                 box = persons[pid].box
                 reprojection.append(fit.metrics["reprojection_px"][p] / (box[3] - box[1]))
-    assert (np.asarray(distances) < 0.05).mean() >= 0.6, distances
-    assert max(deepest) < 0.03, deepest
+    assert (np.asarray(distances) < 0.05).mean() >= 0.85, distances
+    assert max(deepest) < 0.02, deepest
     assert np.mean(reprojection) < 0.06, reprojection
 
 
