@@ -1,17 +1,21 @@
 """Benchmark of live re-fitting in the window (needs a display: run under xvfb-run).
 
 On a copy of the demo project (or one synthetic hug scene when there is no
-demo), with Live on, a correspondence is made by two real clicks on the pick
+demo) whose item was first fitted as ``contactlab fit`` fits it (``--cold``:
+not), with Live on, a correspondence is made by two real clicks on the pick
 views; the fit that the second click starts is followed to its end. Prints:
 the scene view's mesh update rate during the fit (updates drawn per second,
 rendered frames of the scene view per second, and the fitter's steps per
-second, which bound the updates), the time from the click
-to the first visible update (the scene view's first rendered frame of the
-new fit), the longest stall of the event loop during the fit (a window that
-freezes shows it here) and the fit's length. ``--screenshot OUT.png`` saves
-the window in the middle of the fit; ``--busy`` keeps another core busy with
-a second process meanwhile; ``--thread`` fits in a thread of the window's
-process instead of the worker process (to compare).
+second, which bound the updates: every update is a real iterate), the time
+from the click to the first visible update (the fit's start, the stored fit)
+and to the first optimizer step drawn, the CPU time per update of the
+window's process and per step of the fit, the longest stall of the event
+loop during the fit (a window that freezes shows it here) and the fit's
+length. ``--screenshot OUT.png`` saves the window in the middle of the fit;
+``--busy`` keeps another core busy with a second process meanwhile;
+``--thread`` fits in a thread of the window's process instead of the worker
+process (to compare). The event loop waits for events between them (no busy
+polling), as the app's does.
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_live.py [--busy] [--thread]
 """
@@ -49,6 +53,20 @@ def project_copy(folder: Path):
     return project
 
 
+def fit_item(project, index: int) -> None:
+    """Fit the item as ``contactlab fit`` does (one thread) and store its fits: Live then starts from them."""
+    import torch
+
+    from contactlab.body import load_body_model
+    from contactlab.cli.fit import store_result
+    from contactlab.fit.jobs import image_job, run_job
+
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    store_result(project, run_job(image_job(project, project.items()[index]), load_body_model(project.body_model)))
+    print(f"stored fit of the item: {time.perf_counter() - started:.1f} s (contactlab fit's job, one thread)")
+
+
 class Probe:
     """Counts scene renders and fit updates and the event loop's longest gap."""
 
@@ -58,6 +76,8 @@ class Probe:
         self.window = window
         self.renders: list[float] = []
         self.updates: list[float] = []
+        self.iterations: list[int] = []  # the fit's iteration of each update (0: its start)
+        self.cpu: list[float] = []  # the window process's CPU time at each update
         self.ticks: list[float] = []
         view = window.scene_view
         original = view.render
@@ -67,10 +87,15 @@ class Probe:
             self.renders.append(time.perf_counter())
 
         view.render = counted_render
-        window.fitting.updated.connect(lambda _i: self.updates.append(time.perf_counter()))
+        window.fitting.updated.connect(self._updated)
         self.timer = QTimer(interval=TICK_MS)
         self.timer.timeout.connect(lambda: self.ticks.append(time.perf_counter()))
         self.timer.start()
+
+    def _updated(self, iteration: int) -> None:
+        self.updates.append(time.perf_counter())
+        self.iterations.append(iteration)
+        self.cpu.append(time.process_time())
 
 
 def click_correspondence(qtbot_like, window) -> float:
@@ -97,6 +122,7 @@ def main() -> int:
     parser.add_argument("--item", type=int, default=0, help="index of the item to fit (default 0)")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--thread", action="store_true", help="fit in a thread of the window's process (as before)")
+    parser.add_argument("--cold", action="store_true", help="no stored fit first: Live starts from the keypoints")
     args = parser.parse_args()
     busy = None
     if args.busy:
@@ -113,7 +139,7 @@ def main() -> int:
 
 def run(args) -> int:
 
-    from PySide6.QtCore import QSettings
+    from PySide6.QtCore import QEventLoop, QSettings
     from PySide6.QtWidgets import QApplication
 
     from contactlab.app.main_window import MainWindow
@@ -121,6 +147,8 @@ def run(args) -> int:
     app = QApplication.instance() or QApplication([])
     with tempfile.TemporaryDirectory() as tmp:
         project = project_copy(Path(tmp) / "project")
+        if not args.cold:
+            fit_item(project, args.item)
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.Format.IniFormat)
         if args.thread:
             import contactlab.workbench.live as live
@@ -133,11 +161,13 @@ def run(args) -> int:
         window.show()
         while not shown:
             app.processEvents()
+            time.sleep(0.005)
         window.live.warm()  # what switching Live on does: the fit process loads its body model, once
         ready = getattr(window.fitting.live_fit.worker, "ready", None)
         if ready is not None:
             while not ready.is_set():
                 app.processEvents()
+                time.sleep(0.005)
         window.open_item(project.items()[args.item].id)
         window.set_camera_preset("front")
         app.processEvents()
@@ -151,7 +181,7 @@ def run(args) -> int:
         start = time.perf_counter()
         saved = False
         while not finished and time.perf_counter() - start < 600:
-            app.processEvents()
+            app.processEvents(QEventLoop.ProcessEventsFlag.WaitForMoreEvents)  # the probe's timer wakes it
             if args.screenshot and not saved and len(probe.updates) >= 25:
                 window.screenshot().save(args.screenshot, "PNG")
                 saved = True
@@ -169,6 +199,9 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
         print("no fit update arrived")
         return
     first_render = next((t for t in renders if t >= updates[0]), float("nan"))
+    steps = [t for t, i in zip(probe.updates, probe.iterations) if t >= clicked and i > 0]
+    first_step_render = next((t for t in renders if steps and t >= steps[0]), float("nan"))
+    cpu = [c for t, c in zip(probe.updates, probe.cpu) if t >= clicked]
     span = updates[-1] - updates[0]
     ticks = [t for t in probe.ticks if updates[0] <= t <= updates[-1]]
     gaps = [b - a for a, b in zip(ticks, ticks[1:])]
@@ -181,8 +214,15 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
               f" updates are capped at {window_rate_cap():.0f} per s)")
     rendered = [t for t in renders if updates[0] <= t <= updates[-1]]
     print(f"scene view frames rendered: {len(rendered) / max(span, 1e-9):.1f} per s")
-    print(f"click to first fit update drawn: {1000 * (updates[0] - clicked):.0f} ms (update slot ran),"
+    start = "its start (the stored fit)" if probe.iterations[len(probe.updates) - len(updates)] == 0 else "a step"
+    print(f"click to first fit update drawn, {start}: {1000 * (updates[0] - clicked):.0f} ms (update slot ran),"
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")
+    if steps:
+        print(f"click to the first optimizer step drawn: {1000 * (first_step_render - clicked):.0f} ms")
+    window_cpu = (cpu[-1] - cpu[0]) / max(len(cpu) - 1, 1)
+    fit_cpu = candidate.metrics.get("cpu_seconds") if candidate is not None else None
+    print(f"CPU: window process {1000 * window_cpu:.0f} ms per update"
+          + (f", fit {1000 * fit_cpu / max(candidate.iterations, 1):.0f} ms per step" if fit_cpu else ""))
     print(f"longest event-loop stall between the first and last update: {1000 * max(gaps, default=0):.0f} ms"
           f" (timer every {TICK_MS} ms)")
     import os

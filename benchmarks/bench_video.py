@@ -11,8 +11,10 @@ in a temporary folder:
   holds at most 32 frames).
 - fit: a synthetic handshake sequence (``contactlab.synth.video``) of
   ``--fit-frames`` frames fitted over its contact span with
-  ``contactlab.fit.temporal.fit_span`` (default schedule, one thread):
-  seconds per frame (target <= 0.5), PCC at 5 cm over the span's frames
+  ``contactlab.fit.temporal.fit_span`` (one thread; the first frame cold,
+  the others warm-started with ``fit.temporal.WARM_STEPS`` steps or
+  ``--warm-steps``): wall and CPU seconds per warm-started frame (target
+  <= 0.5 on one core), PCC at 5 cm over the span's frames
   (target >= 95 %), joint acceleration against the ground truth's (target
   <= 2x).
 
@@ -117,7 +119,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     from contactlab.body import load_body_model
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
-    from contactlab.fit.temporal import fit_span, joint_acceleration
+    from contactlab.fit.temporal import WARM_STEPS, fit_span, joint_acceleration
     from contactlab.synth.scene import generate_scene
     from contactlab.synth.video import generate_video_scene
 
@@ -133,9 +135,17 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     problems = [FitProblem(keypoints=list(video.keypoints[k]), camera=video.scene.camera, layout="body25",
                            region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
                            entry=f"frame {k}") for k in frames]
-    began = time.perf_counter()
-    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness)
-    seconds = (time.perf_counter() - began) / len(results)
+    marks: list[tuple[float, float]] = []  # (wall, CPU) after each frame
+
+    def frame_done(_frame, _result) -> None:
+        marks.append((time.perf_counter(), time.process_time()))
+
+    began = (time.perf_counter(), time.process_time())
+    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, progress=frame_done)
+    seconds = (marks[-1][0] - began[0]) / len(results)
+    warm = len(results) - 1
+    warm_wall = (marks[-1][0] - marks[0][0]) / max(warm, 1)
+    warm_cpu = (marks[-1][1] - marks[0][1]) / max(warm, 1)
     vertex_region = np.asarray(scheme.vertex_region)
     regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
     hits = []
@@ -149,9 +159,13 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     fitted = joint_acceleration(model, [r.params for r in results])
     truth = joint_acceleration(model, [video.params_at(k) for k in frames])
     ratio = fitted / truth if truth > 0 else float("inf")
+    steps = [r.iterations for r in results]
     print(f"fit: all {count} frames of a handshake (contact span {start}..{end}), "
-          f"warm-started frames capped at {warm_steps or 'the full'} steps per stage, smoothness {smoothness:g}")
-    print(f"  {seconds:.2f} s per frame (target <= 0.5: {'ok' if seconds <= 0.5 else 'ABOVE'})")
+          f"warm-started frames: {'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
+          f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}")
+    print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
+          f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
+          f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
     print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the contact frames "
           "(target >= 95)")
     print(f"  joint acceleration {fitted * 1000:.2f} mm/frame^2, ground truth {truth * 1000:.2f} "
@@ -165,7 +179,7 @@ def main() -> None:
     parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
     parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted sequence (0: skip)")
     parser.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term")
-    parser.add_argument("--warm-steps", type=int, default=None, help="steps per stage of warm-started frames")
+    parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
     args = parser.parse_args()
     import cv2
 

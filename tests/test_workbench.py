@@ -198,6 +198,50 @@ def test_live_restarts_on_edits_and_drops_stale_results(scene_project, anny):
     fitting.shutdown()
 
 
+def test_live_fit_fits_the_whole_image_as_the_command_line_does(scene_project, anny):
+    """A person in two pairs of the image gets one body; the kept fits are the ones `contactlab fit` stores."""
+    import torch
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.annotate.signature import PairAnnotation
+    from contactlab.fit.jobs import image_job, run_job
+    from contactlab.workbench.live import LiveFitting
+
+    item = scene_project.items()[0]
+    a, b = scene_project.persons(item.id)[:2]
+    keypoints = np.asarray(a.keypoints, dtype=float)
+    keypoints[:, 0] -= 120  # a third person beside A
+    c = scene_project.add_person(item.id, keypoints=keypoints.tolist(), layout=a.layout)
+    second = scene_project.add_pair(item.id, PairAnnotation(b.idx, c.idx))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the fit worker and `contactlab fit --workers 1`
+    try:
+        expected = {f["pair_id"]: f["params"] for f in run_job(image_job(scene_project, item), anny,
+                                                               short_config())["fits"]}
+    finally:
+        torch.set_num_threads(threads)
+    session = Session(scene_project)
+    session.set_model(anny, load_region_scheme("anny"))
+    fitting = LiveFitting(session, config=short_config())
+    fitting.model_ready(anny)
+    session.open_item(item.id)
+    first = session.pair_key
+    assert first != second and fitting.refit()
+    finished = []
+    fitting.finished.connect(finished.append)
+    assert fitting.live_fit.wait(lambda: bool(finished))
+    candidate = finished[0]
+    assert [f["pair_id"] for f in candidate.other_fits] == [second]
+    for pid, params in candidate.params_by_person().items():
+        for field in ("transl", "body_pose", "global_orient", "shape"):
+            np.testing.assert_allclose(params[field], expected[first][pid][field], atol=1e-5)
+    assert fitting.keep()
+    stored = {pair: scene_project.current_fit(pair).params for pair in (first, second)}
+    assert stored[first][str(b.idx)] == stored[second][str(b.idx)]  # one body for B in both pairs
+    np.testing.assert_allclose(stored[second][str(c.idx)]["transl"], expected[second][c.idx]["transl"], atol=1e-5)
+    fitting.shutdown()
+
+
 def test_suggestions_accept_and_dismiss(scene_project, anny):
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.workbench.session import Suggestions

@@ -11,6 +11,8 @@ on both bodies.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from contactlab.annotate.signature import Correspondence
@@ -22,6 +24,7 @@ PERSON_COLORS = [(255, 120, 60), (70, 170, 255), (120, 220, 90), (230, 90, 220),
 ROLE_COLORS = {"A": (255, 120, 60), "B": (70, 170, 255)}
 CAMERA_TO_VIEW = np.diag([1.0, -1.0, -1.0])  # OpenCV camera frame (y down) -> view frame (y up)
 NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
+RUNNING_OVERLAY_INTERVAL_S = 0.25  # a running fit redraws the scene at every step, the image overlay at most this often
 PENDING_COLOR = np.array([255, 255, 255], dtype=np.uint8)
 # Distinct, saturated colours for correspondences 1, 2, 3, ... (cycled).
 PALETTE = np.array([
@@ -135,6 +138,7 @@ class Drawing:
         self._links_key: tuple | None = None
         self._persons_key: tuple | None = None
         self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
+        self._running_overlay_at = -np.inf  # when a running fit's step last redrew the overlay
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
         editor.pending_changed.connect(self.draw_marks)
@@ -228,7 +232,10 @@ class Drawing:
         self._links_key = None
         ann = self.session.editor.annotation
         self.draw_links(ann.correspondences if ann else ())
-        self.draw_overlay(self.session.overlay_faces)
+        faces, now = self.session.overlay_faces, time.monotonic()
+        if faces is None or now - self._running_overlay_at >= RUNNING_OVERLAY_INTERVAL_S:  # faces: a fit's step
+            self._running_overlay_at = now if faces is not None else -np.inf
+            self.draw_overlay(faces)
 
     def _draw_scene_bodies(self) -> None:
         if self.painter is None:

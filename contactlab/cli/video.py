@@ -64,8 +64,8 @@ def _register_span(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("frame", metavar="FRAME", type=int, help="a frame of the span to fit")
     fit.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term "
                      "(default: contactlab.fit.temporal.DEFAULT_SMOOTHNESS; 0 turns it off)")
-    fit.add_argument("--warm-steps", type=int, default=None, help="cap each stage of the warm-started frames "
-                     "at this many steps (default: the full schedule)")
+    fit.add_argument("--warm-steps", type=int, default=None, help="steps of each warm-started frame "
+                     "(default: fit.temporal.WARM_STEPS; 0: the full schedule)")
     fit.set_defaults(func=run_span_fit)
 
 

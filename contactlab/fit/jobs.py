@@ -185,12 +185,14 @@ def image_job(project, item, skipped: list[str] | None = None) -> ImageJob | Non
                     tuple(sorted(flips)), tuple(order))
 
 
-def run_job(job, model=None) -> dict[str, Any]:
+def run_job(job, model=None, config=None, callback=None) -> dict[str, Any]:
     """Fit one job (an :class:`ImageJob`, or a :class:`PairJob`) in any process.
 
     Returns plain data: ``{"entry", "seconds", "fits": [{"pair_id", "params":
     {person id: dict}, "metrics"}, ...]}``, one fit per pair; a person in two
-    pairs of the image has the same body in both.
+    pairs of the image has the same body in both. ``config`` and ``callback``
+    go to the fit (the app's live fit draws each step and stops by raising
+    from ``callback``).
     """
     from contactlab.body import load_body_model
     from contactlab.fit.fitter import fit_from_best_start
@@ -198,7 +200,7 @@ def run_job(job, model=None) -> dict[str, Any]:
     model = model or load_body_model("anny")
     if isinstance(job, PairJob):
         job = _as_image_job(job)
-    result = fit_from_best_start(model, job_problem(job, model))
+    result = fit_from_best_start(model, job_problem(job, model), config, callback=callback)
     with torch.no_grad():
         vertices = model.forward(result.params).vertices
     fits = []

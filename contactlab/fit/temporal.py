@@ -9,6 +9,12 @@ velocity from the two frames before (by no motion from one frame before),
 so the bodies move without jitter. :func:`span_problems` builds the frames'
 problems of a video item's pair (per-frame keypoints, the span's
 signature per frame, the item's camera).
+
+A warm-started frame starts next to its answer, so it gets a short schedule
+(:func:`warm_config`): the last stage only (the shape stays the first
+frame's), at most :data:`WARM_STEPS` steps, stopped earlier once the loss
+is flat over a short window; no search over starts (the first frame's
+fit already chose depth order and facing).
 """
 
 from __future__ import annotations
@@ -23,8 +29,12 @@ from contactlab.fit.config import FitConfig
 from contactlab.fit.fitter import FitResult, Fitter
 from contactlab.fit.problem import FitProblem
 
-DEFAULT_SMOOTHNESS = 30.0  # bench_video, 12-frame handshake: 0 -> 7.2x GT acceleration, 30 -> 1.1x, 1000 -> no contact
+# bench_video, 12-frame handshake, warm frames of 8 steps: 10 -> PCC@5 100 %, 1.3x GT acceleration; 30 -> 83 %,
+# 0.9x; 100 holds the bodies still (PCC 0 %). (Full schedule on every frame: 0 -> 7.2x, 30 -> 1.1x.)
+DEFAULT_SMOOTHNESS = 10.0
 SUBSET_VERTICES = 500  # vertices per person the temporal term follows
+WARM_STEPS = 8  # steps of a warm-started frame (bench_video: see docs/video.md)
+WARM_WINDOW = 4  # losses the converged stop of a warm-started frame looks at
 
 
 def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Callable:
@@ -38,11 +48,14 @@ def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Calla
     return term
 
 
-def warm_config(config: FitConfig | None, max_steps: int) -> FitConfig:
-    """``config`` with every stage cut to ``max_steps`` steps: a frame warm-started next to its answer."""
+def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS) -> FitConfig:
+    """The schedule of a warm-started frame: ``config``'s last stage only (shape fixed), at most
+    ``max_steps`` steps, a converged stop over :data:`WARM_WINDOW` losses, no penetration ramp."""
     config = config or FitConfig()
-    stages = [dataclasses.replace(s, max_steps=max_steps, min_steps=min(s.min_steps, max_steps)) for s in config.stages]
-    return dataclasses.replace(config, stages=stages, penetration_ramp=0)
+    last = config.stages[-1]
+    stage = dataclasses.replace(last, params=tuple(p for p in last.params if p != "shape"), max_steps=max_steps,
+                                min_steps=min(last.min_steps, WARM_WINDOW, max_steps))
+    return dataclasses.replace(config, stages=[stage], penetration_ramp=0, window=min(config.window, WARM_WINDOW))
 
 
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
@@ -50,8 +63,10 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
-    ``warm_steps`` caps each stage of the warm-started frames (the first frame keeps ``config``)."""
-    later = warm_config(config, warm_steps) if warm_steps else config
+    ``warm_steps`` caps the warm-started frames' schedule (:func:`warm_config`; None: :data:`WARM_STEPS`;
+    0: they keep ``config``, as the first frame does)."""
+    warm_steps = WARM_STEPS if warm_steps is None else warm_steps
+    later = warm_config(config, warm_steps) if warm_steps > 0 else config
     with torch.no_grad():
         count = model.forward(model.neutral_params(1)).vertices.shape[1]
     subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))

@@ -253,12 +253,17 @@ class Editor:
         self.candidate = None
 
     def keep_fit(self) -> bool:
-        """Store the candidate fit (one undoable step); refuses one made for older correspondences."""
+        """Store the candidate fit (one undoable step); refuses one made for older correspondences. The
+        image's other pairs fitted with it are stored too (one body per person; each pair undoes its own)."""
         c = self.candidate
         if c is None or self.annotation is None or tuple(c.correspondences) != self.annotation.correspondences:
             return False
-        fit_id = self.project.add_fit(c.pair_key, c.params_by_person(), json_safe(c.metrics), kind="fit",
-                                      accepted=True)
+        with self.project.edits():
+            fit_id = self.project.add_fit(c.pair_key, c.params_by_person(), json_safe(c.metrics), kind="fit",
+                                          accepted=True)
+            for other in c.other_fits:
+                self.project.add_fit(other["pair_id"], other["params"], json_safe(other["metrics"]), kind="fit",
+                                     accepted=True)
         entry = next(e for e in self.project.history(entity="fit", entity_id=fit_id) if e.action == "fit.add")
         self._kept[entry.id] = c
         self.candidate = None

@@ -72,6 +72,7 @@ class ProcessFitWorker(Mailbox):
         self._send_lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, name="contactlab-fit-reader", daemon=True)
         self.ready = threading.Event()  # set once the process has loaded its body model
+        self._submitted = -1  # the newest generation sent: a process that dies fails it
 
     def start(self) -> None:
         """Nothing yet: the process starts with the first request or :meth:`warm` (most sessions never fit)."""
@@ -96,6 +97,7 @@ class ProcessFitWorker(Mailbox):
                                   "the fit process has stopped")
 
     def submit(self, request: FitRequest) -> None:
+        self._submitted = request.generation
         self._send("submit", request, self.config)
 
     def cancel(self, generation: int) -> None:
@@ -116,6 +118,10 @@ class ProcessFitWorker(Mailbox):
             try:
                 kind, value = self._connection.recv()
             except (EOFError, OSError):
+                self._process.join(2.0)
+                if self._process.exitcode not in (0, None):  # died, not stopped: the running fit never ends
+                    self.post_outcome("failed", self._submitted, f"the fit process stopped (exit code "
+                                      f"{self._process.exitcode})")
                 return
             if kind == "ready":
                 self.ready.set()

@@ -1,25 +1,31 @@
-"""Live re-fitting without Qt: a worker process steps the fitter; the rules of what lands.
+"""Live re-fitting without Qt: a worker process runs the fit; the rules of what lands.
 
-:class:`FitWorker` is a thread that steps a :class:`~contactlab.fit.fitter.Fitter`
-(one torch thread); :class:`~contactlab.workbench.fit_process.ProcessFitWorker`
+:class:`FitWorker` is a thread that fits requests one after another (one
+torch thread); :class:`~contactlab.workbench.fit_process.ProcessFitWorker`
 runs one in its own process (``spawn``), so the fit never competes with the
-window for the GIL, and is what the app uses. Every request carries a *generation*; a newer request
-restarts the running fit (warm-started from its current parameters when it is
-the same pair) and any output of an older generation is dropped, so a stale
-result never lands. Progress is coalesced in a one-slot mailbox: the reader
-always gets the newest step and is never flooded; the worker posts at most
-:data:`MAX_RATE_HZ` times a second. The worker calls ``notify()`` (from its
-own thread) when something arrived; the owner then calls :meth:`LiveFit.poll`
-on its own thread (the window through a queued Qt signal, a test in a loop),
-which emits the events there.
+window for the GIL, and is what the app uses. A request is fitted exactly as
+``contactlab fit`` fits it: the open pair's whole image
+(:func:`~contactlab.fit.jobs.image_job`, every pair of the image together,
+one body per person) through :func:`~contactlab.fit.jobs.run_job`, started
+from the pairs' current fits, so a kept live fit is the fit the command line
+would have stored. The worker posts the fit's start at once (a warm start:
+the stored fit) and then its steps, each a real iterate of the fit's
+optimizer. Every request carries a *generation*; a newer request stops the
+running fit at its next step and starts over, and any output of an older
+generation is dropped, so a stale result never lands. Progress is coalesced
+in a one-slot mailbox: the reader always gets the newest step and is never
+flooded; the worker posts at most :data:`MAX_RATE_HZ` times a second. The
+worker calls ``notify()`` (from its own thread) when something arrived; the
+owner then calls :meth:`LiveFit.poll` on its own thread (the window through a
+queued Qt signal, a test in a loop), which emits the events there.
 
-:class:`LiveFitting` holds the rules around it: Refit builds the same problem
-as ``contactlab fit`` (:func:`~contactlab.fit.jobs.job_problem`), a refit asked
-before the model has loaded starts once it has, Live restarts the fit on
-every change of the open pair's correspondences, a fit of a pair no longer
-open is cancelled, the finished fit is offered to the editor (keep / revert),
-each pair keeps its own loss curve, and ``status`` always says what the scene
-shows.
+:class:`LiveFitting` holds the rules around it: Refit fits the open pair's
+image as ``contactlab fit`` does, a refit asked before the model has loaded
+starts once it has, Live restarts the fit on every change of the open pair's
+correspondences, a fit of a pair no longer open is cancelled, the finished
+fit is offered to the editor (keep stores the fit of every pair of the
+image / revert), each pair keeps its own loss curve, and ``status`` always
+says what the scene shows.
 """
 
 from __future__ import annotations
@@ -48,6 +54,8 @@ class FitRequest:
     person_ids: tuple[int, int]
     problem: object  # contactlab.fit.problem.FitProblem
     correspondences: tuple = ()
+    job: object = None  # contactlab.fit.jobs.ImageJob: the whole image, fitted as `contactlab fit` fits it
+    shown: tuple[int, int] = (0, 1)  # indices of the open pair's persons among the fit's persons
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,9 +83,14 @@ class FitCandidate:
     reason: str
     iterations: int
     correspondences: tuple
+    other_fits: tuple = ()  # the image's other pairs fitted with it: ({"pair_id", "params", "metrics"}, ...)
 
     def params_by_person(self) -> dict[int, dict]:
         return {pid: self.params.select(p).to_dict() for p, pid in enumerate(self.person_ids)}
+
+
+class _Interrupted(Exception):
+    """Raised from a fit's step callback: a newer request, a cancel or stop takes over."""
 
 
 class Mailbox:
@@ -161,17 +174,13 @@ class FitWorker(Mailbox):
         import torch
 
         torch.set_num_threads(1)  # two threads are slower on a shared 2-core machine
-        fitter, fitted_pair = None, None
         while True:
             request = self._next_request()
             if request is None:
                 return
             try:
-                fitter = self._fitter_for(request, fitter if fitted_pair == request.pair_key else None)
-                interrupted = self._run_fit(fitter, request)
-                fitted_pair = request.pair_key if interrupted else None  # only an interrupted fit goes on warm
+                self._run_fit(request)
             except Exception as exc:  # reported in the fit panel; the worker keeps serving
-                fitter, fitted_pair = None, None
                 self.post_outcome("failed", request.generation, str(exc))
 
     def _next_request(self) -> FitRequest | None:
@@ -191,37 +200,52 @@ class FitWorker(Mailbox):
         with self._wake:
             return self._cancelled_generation >= generation
 
-    def _fitter_for(self, request: FitRequest, running):
-        """A fitter on ``request``: the running one restarted (warm) for the same pair, else a new one."""
-        from contactlab.fit.fitter import Fitter
+    def _run_fit(self, request: FitRequest) -> None:
+        """Fit ``request`` as ``contactlab fit`` does (:func:`~contactlab.fit.jobs.run_job` for an image,
+        the same best-start fit for a bare problem), posting its start and then its steps; a newer
+        request or a cancel stops it at its next step."""
+        from contactlab.fit.fitter import fit_from_best_start
+        from contactlab.fit.jobs import run_job
 
-        if running is not None:
-            running.restart(dataclasses.replace(request.problem, init_params=None))  # warm start from where it is
-            return running
         self.prepare()
-        return Fitter(self.model, request.problem, self.config, region_vertices=self._region_vertices, proxy=self._proxy)
+        cpu_start, last_post = time.thread_time(), [-np.inf]
 
-    def _run_fit(self, fitter, request: FitRequest) -> bool:
-        """Step ``fitter`` to the end; True when a newer request interrupted it."""
-        last_post = -np.inf
-        while True:
-            if self._pending():
-                return True  # a newer request (or stop) takes over; this one's result is stale
-            if self._is_cancelled(request.generation):
-                self.post_outcome("cancelled", request.generation)
-                return False
-            event = fitter.step()
-            if event is None:
-                break
+        def on_step(event) -> None:
+            if self._pending() or self._is_cancelled(request.generation):
+                raise _Interrupted
             now = time.monotonic()
-            if now - last_post >= self.min_interval or event.done:
+            if now - last_post[0] >= self.min_interval or event.done:
                 self.post_progress(FitProgress(request.generation, event.iteration, event.stage, dict(event.losses),
-                                       event.vertices, now))
-                last_post = now
-            if event.done:
-                break
-        self.post_outcome("finished", request.generation, self._candidate(fitter, request))
-        return False
+                                               event.vertices[list(request.shown)], now))
+                last_post[0] = now
+
+        self._post_start(request)
+        try:
+            if request.job is not None:
+                candidate = self._job_candidate(request, run_job(request.job, self.model, self.config, on_step))
+            else:
+                result = fit_from_best_start(self.model, request.problem, self.config,
+                                             region_vertices=self._region_vertices, callback=on_step)
+                candidate = self._candidate(request, result.params, dict(result.metrics, seconds=result.seconds,
+                                            final_losses=result.history[-1] if result.history else {}),
+                                            result.reason, result.iterations)
+        except _Interrupted:
+            if self._is_cancelled(request.generation) and not self._pending():
+                self.post_outcome("cancelled", request.generation)
+            return  # else a newer request (or stop) takes over; this one's result is stale
+        candidate.metrics["cpu_seconds"] = time.thread_time() - cpu_start  # the fit's own CPU time (bench_live)
+        self.post_outcome("finished", request.generation, candidate)
+
+    def _post_start(self, request: FitRequest) -> None:
+        """A warm-started fit's first iterate (its start: the stored fit), drawn at once."""
+        init = getattr(request.problem, "init_params", None)
+        if init is None:
+            return  # a cold start first tries the plausible starts; its steps come with the chosen one
+        from contactlab.body.posing import posed_vertices
+
+        vertices = posed_vertices(self.model, init).cpu().numpy()[list(request.shown)]
+        self.post_progress(FitProgress(request.generation, 0, "start", {}, vertices.astype(np.float32),
+                                       time.monotonic()))
 
     def prepare(self) -> None:
         """Load what every fit needs (region vertices, proxy mesh) once, before the first request."""
@@ -233,19 +257,29 @@ class FitWorker(Mailbox):
             self._region_vertices = [np.asarray(scheme.region_vertices(r)) for r in range(NUM_REGIONS)]
             self._proxy = load_proxy(self.model)
 
-    def _candidate(self, fitter, request: FitRequest) -> FitCandidate:
+    def _job_candidate(self, request: FitRequest, result: dict) -> FitCandidate:
+        """The open pair's fit of an image job's result (``run_job``'s plain data), the others alongside."""
+        from contactlab.body.params import BodyParams
+
+        fits = {fit["pair_id"]: fit for fit in result["fits"]}
+        own = fits.pop(request.pair_key)
+        params = BodyParams.cat([BodyParams.from_dict(own["params"][pid], expect=self.model.spec)
+                                 for pid in request.person_ids])
+        metrics = own["metrics"]
+        return self._candidate(request, params, metrics, metrics["reason"], metrics["iterations"],
+                               tuple(fits.values()))
+
+    def _candidate(self, request: FitRequest, params, metrics: dict, reason: str, iterations: int,
+                   other_fits: tuple = ()) -> FitCandidate:
         from contactlab.body.posing import posed_vertices
         from contactlab.fit.metrics import interpenetration_summary, penetration_depths
 
-        result = fitter.result()
-        vertices = posed_vertices(self.model, result.params).cpu().numpy()
+        vertices = posed_vertices(self.model, params).cpu().numpy()
         depths = penetration_depths(vertices, self.model.faces, self._proxy)
-        metrics = dict(result.metrics, interpenetration=interpenetration_summary(depths),
-                       iterations=result.iterations, reason=result.reason, seconds=result.seconds,
-                       final_losses=result.history[-1] if result.history else {})
-        return FitCandidate(request.generation, request.pair_key, request.person_ids, result.params, metrics,
-                            vertices.astype(np.float32), result.reason, result.iterations,
-                            request.correspondences)
+        metrics = dict(metrics, interpenetration=interpenetration_summary(depths), iterations=iterations,
+                       reason=reason)
+        return FitCandidate(request.generation, request.pair_key, request.person_ids, params, metrics,
+                            vertices.astype(np.float32), reason, iterations, request.correspondences, other_fits)
 
 
 class LiveFit:
@@ -271,12 +305,15 @@ class LiveFit:
             self.worker = FitWorker(model, config, notify=notify)
         self.worker.start()
 
-    def start(self, pair_key: int, person_ids: tuple[int, int], problem, correspondences: tuple = ()) -> int:
-        """(Re)start the fit; returns its generation. Anything older is dropped from now on."""
+    def start(self, pair_key: int, person_ids: tuple[int, int], problem, correspondences: tuple = (), job=None,
+              shown: tuple[int, int] = (0, 1)) -> int:
+        """(Re)start the fit (of ``job``, an image job, when given; else of ``problem``); returns its
+        generation. Anything older is dropped from now on."""
         self.generation += 1
         self.running = True
         self.started_at = time.monotonic()
-        self.worker.submit(FitRequest(self.generation, pair_key, tuple(person_ids), problem, tuple(correspondences)))
+        self.worker.submit(FitRequest(self.generation, pair_key, tuple(person_ids), problem, tuple(correspondences),
+                                      job, tuple(shown)))
         return self.generation
 
     def cancel(self) -> None:
@@ -421,7 +458,7 @@ class LiveFitting:
             self._show("the body model is loading: the fit starts when it has loaded")
             return False
         try:
-            problem = self._problem(pair_key)
+            problem, job, shown = self._problem(pair_key)
         except ContactLabError as exc:
             self._show(f"cannot fit: {exc}")
             return False
@@ -430,7 +467,8 @@ class LiveFitting:
         self.curves[pair_key] = []
         self.losses.emit(pair_key)
         self._running_pair = pair_key
-        generation = self.live_fit.start(pair_key, (ann.person_a, ann.person_b), problem, ann.correspondences)
+        generation = self.live_fit.start(pair_key, (ann.person_a, ann.person_b), problem, ann.correspondences, job,
+                                         shown)
         self._show("fitting...")
         self.buttons.emit(True, False)
         self.started.emit(generation)
@@ -456,11 +494,18 @@ class LiveFitting:
 
     # -- reactions -------------------------------------------------------------------
     def _problem(self, pair_key: int):
-        from contactlab.fit.jobs import job_problem, pair_job
+        """(problem, image job, the open pair's persons' indices in it): the pair's whole image, as
+        ``contactlab fit`` fits it."""
+        from contactlab.fit.jobs import image_job, job_problem
 
         project = self.session.project
         pair = project.pair(pair_key)
-        return job_problem(pair_job(project, project.item(pair.item_id), pair), self.session.model)
+        skipped: list[str] = []
+        job = image_job(project, project.item(pair.item_id), skipped)
+        if job is None or pair_key not in job.pair_ids:
+            raise ContactLabError(skipped[0] if skipped else "the pair has nothing to fit")
+        shown = tuple(job.person_ids.index(p) for p in (pair.annotation.person_a, pair.annotation.person_b))
+        return job_problem(job, self.session.model), job, shown
 
     def _annotation_changed(self) -> None:
         s = self.session

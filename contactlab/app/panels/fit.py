@@ -9,10 +9,14 @@ signals for whoever waits on them (tests, benchmarks). It knows no window.
 
 from __future__ import annotations
 
-from PySide6.QtCore import QObject, Signal
+import time
+
+from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtWidgets import QCheckBox, QGroupBox, QHBoxLayout, QLabel, QPushButton, QToolButton, QVBoxLayout, QWidget
 
 from contactlab.app.panels.loss_plot import LossPlot
+
+PLOT_INTERVAL_S = 0.2  # a running fit's loss curve is redrawn at most this often (the scene at every step)
 
 
 class FitPanel(QGroupBox):
@@ -65,15 +69,26 @@ class FitCoordinator(QObject):
         fitting.live_changed.connect(lambda on: panel.live.setChecked(on) if panel.live.isChecked() != on else None)
         fitting.status.connect(panel.status.setText)
         fitting.buttons.connect(lambda running, candidate: panel.set_buttons(running, candidate))
+        self._plotted_at = 0.0
+        self._plot_timer = QTimer(self, singleShot=True, interval=int(1000 * PLOT_INTERVAL_S))
+        self._plot_timer.timeout.connect(lambda: self._losses(self.fitting.session.pair_key, now=True))
         fitting.losses.connect(self._losses)
         fitting.updated.connect(self.updated.emit)
         fitting.finished.connect(self.finished.emit)
         fitting.cancelled.connect(self.cancelled.emit)
 
-    def _losses(self, pair_id) -> None:
-        """The plot shows the open pair's curve only."""
-        if pair_id == self.fitting.session.pair_key:
-            self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
+    def _losses(self, pair_id, now: bool = False) -> None:
+        """The plot shows the open pair's curve only; while a fit runs, at most every ``PLOT_INTERVAL_S``
+        (the last points follow by a timer)."""
+        if pair_id != self.fitting.session.pair_key:
+            return
+        if not now and self.fitting.running and time.monotonic() - self._plotted_at < PLOT_INTERVAL_S:
+            if not self._plot_timer.isActive():
+                self._plot_timer.start()
+            return
+        self._plot_timer.stop()
+        self._plotted_at = time.monotonic()
+        self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
 
     # -- the workbench's, for callers that hold the coordinator ------------------------
     @property
