@@ -13,8 +13,8 @@ signature per frame, the item's camera).
 A warm-started frame starts next to its answer, so it gets a short schedule
 (:func:`warm_config`): the last stage only (the shape stays the first
 frame's), at most :data:`WARM_STEPS` steps, stopped earlier once the loss
-is flat over a short window; no search over starts (the first frame's
-fit already chose depth order and facing).
+is flat over a short window; no search over starts (the previous frame
+fixes depth order and facing).
 """
 
 from __future__ import annotations
