@@ -127,6 +127,17 @@ def test_anny_gradients_reach_every_field(anny):
         assert value.grad is not None and value.grad.abs().sum() > 0, name
 
 
+def test_anny_rest_model_kept_for_a_fixed_shape_only(anny):
+    params = anny.neutral_params(2)
+    first = anny.forward(params).vertices
+    other = anny.forward(params.replace(shape=torch.full_like(params.shape, 0.8))).vertices
+    assert not torch.allclose(first, other)  # a new shape: the kept rest model is not reused
+    assert torch.equal(anny.forward(params).vertices, first)  # back to the first shape: the same vertices
+    shape = params.shape.clone().requires_grad_(True)
+    anny.forward(params.replace(shape=shape)).vertices.sum().backward()
+    assert shape.grad is not None and shape.grad.abs().sum() > 0  # a shape being fitted keeps its gradient
+
+
 def test_anny_global_orient_rotates_about_origin(anny):
     params = anny.neutral_params()
     rest = anny.forward(params).vertices[0]

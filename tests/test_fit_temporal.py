@@ -49,7 +49,10 @@ def test_each_frame_starts_from_the_previous_result_and_adds_the_temporal_term(a
 
 def test_warm_steps_cap_the_later_frames_only(anny, sequence):
     results = fit_span(anny, problems(sequence, range(2)), short_config(), warm_steps=4)
-    assert results[0].iterations == 24 and results[1].iterations <= 8
+    assert results[0].iterations == 24 and results[1].iterations <= 4
+    assert torch.equal(results[1].params.shape, results[0].params.shape)  # a warm frame keeps the shape
+    full = fit_span(anny, problems(sequence, range(2)), short_config(), warm_steps=0)
+    assert full[1].iterations == 24  # 0: the full schedule
 
 
 def test_a_strong_smoothness_keeps_the_bodies_still(anny, sequence):

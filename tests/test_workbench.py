@@ -242,6 +242,30 @@ def test_live_fit_fits_the_whole_image_as_the_command_line_does(scene_project, a
     fitting.shutdown()
 
 
+def test_a_warm_started_live_fit_posts_its_start_then_its_steps(scene_project, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.live import LiveFitting
+
+    pair = scene_project.pairs(scene_project.items()[0].id)[0].id
+    scene_project.add_fit(pair, scene_project.reference_fit(pair).params, kind="fit")  # the fit Live starts from
+    session = Session(scene_project)
+    session.set_model(anny, load_region_scheme("anny"))
+    fitting = LiveFitting(session, config=short_config(), process=False)
+    fitting.model_ready(anny)
+    session.open_item(scene_project.items()[0].id)
+    stored = np.stack(session.pair_vertices())
+    posted, worker = [], fitting.live_fit.worker
+    post = worker.post_progress
+    worker.post_progress = lambda progress: (posted.append(progress), post(progress))
+    finished = []
+    fitting.finished.connect(finished.append)
+    assert fitting.refit() and fitting.live_fit.wait(lambda: bool(finished))
+    assert (posted[0].iteration, posted[0].stage) == (0, "start")
+    np.testing.assert_allclose(posted[0].vertices, stored, atol=1e-5)  # the stored fit, before any step
+    assert [p.iteration for p in posted[1:]] == sorted(p.iteration for p in posted[1:]) and posted[1].iteration >= 1
+    fitting.shutdown()
+
+
 def test_suggestions_accept_and_dismiss(scene_project, anny):
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.workbench.session import Suggestions
