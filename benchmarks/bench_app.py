@@ -9,8 +9,12 @@ targets under 50 ms), reaction times (edit, mirror, swap, undo, redo until
 every view is redrawn, target <= 50 ms; contact suggestions; the review table
 computed once per fit, <= 300 ms, then kept), and resident memory after
 browsing 200 items. ``--quick`` skips the launch runs and the browsing.
+``--photo`` times only the real 30-person photo of the FlickrCI3D sample
+(``../shared``, imported as a user would: the signature with its images, then
+the OpenPose keypoints): item switch (target <= 150 ms), pair switch (<= 100
+ms) and a keypoint drag on the image view (>= 30 frames per second).
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py [--quick]
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py [--quick | --photo]
 """
 
 from __future__ import annotations
@@ -162,6 +166,92 @@ def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float
     return first, again, disk, suggest
 
 
+SAMPLE = REPO.parent / "shared" / "fixtures" / "flickrci3d-signatures-sample"
+CROWDED = "girls_250416"  # the 30-person photo
+
+
+def import_sample(folder: Path) -> None:
+    """The real sample as a user imports it: the signature with its images, then the OpenPose keypoints."""
+    from contactlab.io.store import Project
+    from contactlab.workbench.jobs import run_import
+
+    Project.create(folder).close()
+    quiet = lambda *_args: None  # noqa: E731
+    run_import(folder, SAMPLE / "interaction_contact_signature.json", "flickrci3d", SAMPLE / "images", False, quiet)
+    run_import(folder, SAMPLE / "keypoints", "openpose", None, False, quiet)
+
+
+def drag_keypoint(window, app, steps: int = 60) -> float | None:
+    """Frames per second of a keypoint dragged on the image view (mouse events, each frame painted)."""
+    from PySide6.QtCore import QEvent, QPointF, Qt
+    from PySide6.QtGui import QMouseEvent
+
+    view = window.image_view
+    person = window.item.person(window.controller.annotation.person_a)
+    if person is None or person.keypoints is None or not hasattr(view, "keypoint_at"):
+        return None
+    import numpy as np
+
+    keypoints = np.asarray(person.keypoints, dtype=float)
+    joint = int(np.argmax(keypoints[:, 2]))
+    start = view.scene_to_widget(*keypoints[joint, :2])
+    viewport = view.viewport()
+
+    def send(kind, pos, buttons):
+        event = QMouseEvent(kind, QPointF(pos), QPointF(viewport.mapToGlobal(pos)), Qt.MouseButton.LeftButton,
+                            buttons, Qt.KeyboardModifier.NoModifier)
+        app.sendEvent(viewport, event)
+
+    send(QEvent.Type.MouseButtonPress, start, Qt.MouseButton.LeftButton)
+    began = time.perf_counter()
+    for k in range(1, steps + 1):
+        pos = start + type(start)(k % 20, k % 15)
+        send(QEvent.Type.MouseMove, pos, Qt.MouseButton.LeftButton)
+        viewport.repaint()  # the frame the annotator sees
+    seconds = time.perf_counter() - began
+    send(QEvent.Type.MouseButtonRelease, pos, Qt.MouseButton.NoButton)
+    app.processEvents()
+    return steps / seconds
+
+
+def bench_photo(folder: Path, settings: Path, app) -> None:
+    """Item switch, pair switch and keypoint drag on the 30-person photo of the real sample."""
+    from PySide6.QtCore import QSettings
+
+    from contactlab.app.main_window import MainWindow
+    from contactlab.io.store import Project
+
+    if not SAMPLE.is_dir():
+        print(f"photo: skipped ({SAMPLE} is absent)")
+        return
+    import_sample(folder)
+    project = Project.open(folder)
+    window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
+    shown = []
+    window.item_shown.connect(shown.append)
+    window.resize(1600, 950)
+    window.show()
+    wait_for(app, lambda: shown)
+    crowded = project.item_by_name(CROWDED).id
+    other = next(i.id for i in project.items() if i.id != crowded)
+    items, pairs = [], []
+    for _ in range(8):
+        window.open_item(other)
+        app.processEvents()
+        items.append(timed(app, lambda: window.open_item(crowded)))
+    for _ in range(12):
+        pairs.append(timed(app, window.actions["next_pair"].trigger))
+    fps = drag_keypoint(window, app)
+    persons = len(window.item.persons)
+    print(f"30-person photo ({persons} persons, {len(window.item.pairs)} pairs): item switch median "
+          f"{statistics.median(items):.0f} ms (max {max(items):.0f}; target <= 150), pair switch median "
+          f"{statistics.median(pairs):.0f} ms (max {max(pairs):.0f}; target <= 100), keypoint drag "
+          + ("n/a" if fps is None else f"{fps:.0f} frames/s (target >= 30)")
+          + f"; load average {os.getloadavg()[0]:.1f}")
+    window.close()
+    project.close()
+
+
 def main() -> int:
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
@@ -173,6 +263,9 @@ def main() -> int:
     quick = "--quick" in sys.argv
     app = QApplication.instance() or QApplication([])
     with tempfile.TemporaryDirectory() as tmp:
+        bench_photo(Path(tmp) / "photo", Path(tmp) / "photo.ini", app)
+        if "--photo" in sys.argv:
+            return 0
         folder, settings = Path(tmp) / "project", Path(tmp) / "settings.ini"
         model = load_body_model("anny")
         project = build_project(folder, model, num_items=20 if quick else 200, persons_per_item=2)

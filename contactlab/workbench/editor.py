@@ -9,8 +9,13 @@ nothing and undo works after a restart. A finished fit (the *candidate*) is
 shown until kept (an undoable step that stores it) or reverted (a step kept
 in memory).
 
+Undo and redo also reach the open item's own steps (persons, keypoints,
+pairs made or deleted: :mod:`contactlab.workbench.persons`), with or without
+a pair open; undoing one fires ``item_changed(entry)``.
+
 Events: ``changed`` (the annotation), ``pending_changed`` (picks waiting,
-selection), ``mode_changed(mode)``, ``fit_changed`` (candidate or stored fits).
+selection), ``mode_changed(mode)``, ``fit_changed`` (candidate or stored fits),
+``item_changed(entry)`` (an undo or redo changed the item's persons or pairs).
 """
 
 from __future__ import annotations
@@ -74,6 +79,7 @@ class Editor:
         self.candidate = None
         self._kept: dict[int, object] = {}  # history id of a kept fit -> the candidate it stored
         self.changed, self.pending_changed, self.mode_changed, self.fit_changed = Event(), Event(), Event(), Event()
+        self.item_changed = Event()
 
     # -- state ---------------------------------------------------------------
     def open_pair(self, pair_key: int | None) -> None:
@@ -229,11 +235,13 @@ class Editor:
         return self._step(self.history.redo)
 
     def _step(self, action) -> bool:
-        if self.pair_key is None:
+        if self.pair_key is None and self.history.item_id is None:
             return False
         done = action(self.pair_key)
         if isinstance(done, HistoryEntry):
-            if done.entity == "fit":
+            if done.entity == "person" or (done.entity == "pair" and (done.before is None or done.after is None)):
+                self.item_changed.emit(done)
+            elif done.entity == "fit":
                 undone = action == self.history.undo
                 self.candidate = self._kept.get(done.id) if undone else None
                 self.fit_changed.emit()

@@ -9,6 +9,12 @@ only over the annotator's own steps: the app's annotation edits (action
 ``app: ...``) and the fits it kept (``fit.add`` of an accepted own fit of the
 pair). Imports, command-line fits and reviews are never undone from the window.
 
+The open item's own steps -- persons added, moved, resized or deleted,
+keypoints moved or hidden, pairs created or deleted (actions ``app: ...`` on
+a person, or a pair row that adds or deletes it) -- belong to every pair of
+that item and to the item with no pair open: set :attr:`History.item_id`
+and they join the pair's stacks in the order they were made.
+
 A few steps live only in memory (dropping a proposed fit): :meth:`History.push_session_step`
 records one; it can be undone while nothing was stored for the pair since.
 """
@@ -56,6 +62,10 @@ class History:
         self._fits_seen = 0
         self._session: list[SessionStep] = []
         self._pair_entries: dict[int, list[HistoryEntry]] = {}  # read once, then only the newer rows
+        self.item_id: int | None = None  # the open item, whose own steps (persons, pairs made) join every stack
+        self._item_entries: list[HistoryEntry] = []  # person and pair rows seen so far
+        self._item_of: dict[tuple[str, int], int] = {}  # (entity, id) -> item id, from the rows that name it
+        self._item_seen = 0
 
     # -- the log ---------------------------------------------------------------
     def _fit_history(self, pair_id: int) -> list[HistoryEntry]:
@@ -74,16 +84,37 @@ class History:
         entries += self.project.history(pair_id, after_id=entries[-1].id if entries else 0)
         return entries
 
+    def _item_history(self, item_id: int | None) -> list[HistoryEntry]:
+        """The item's own steps: its persons' rows and the rows that add or delete one of its pairs
+        (with the undo and redo rows of both)."""
+        if item_id is None:
+            return []
+        for entity in ("person", "pair"):
+            for entry in self.project.history(entity=entity, after_id=self._item_seen):
+                for state in (entry.before, entry.after):
+                    if isinstance(state, dict) and "item_id" in state and entry.entity_id is not None:
+                        self._item_of[(entity, entry.entity_id)] = int(state["item_id"])
+                self._item_entries.append(entry)
+        self._item_entries.sort(key=lambda e: e.id)
+        if self._item_entries:
+            self._item_seen = self._item_entries[-1].id
+        for person in self.project.persons(item_id):
+            self._item_of[("person", person.id)] = item_id
+        by_id = {e.id: e for e in self._item_entries}
+        return [e for e in self._item_entries if self._item_of.get((e.entity, e.entity_id)) == item_id
+                and _item_step(by_id.get(e.ref, e) if e.action in ("undo", "redo") else e)]
+
     @staticmethod
     def _undoable(entry: HistoryEntry) -> bool:
-        if entry.entity == "pair":
+        if entry.entity in ("pair", "person"):
             return entry.action.startswith(APP_PREFIX)
         after = entry.after if isinstance(entry.after, dict) else {}
         return entry.action == "fit.add" and after.get("kind") == "fit" and bool(after.get("accepted"))
 
     def stacks(self, pair_id: int) -> tuple[list[HistoryEntry], list[HistoryEntry]]:
         """(done, undone) of the pair: ``done[-1]`` is the next undo, ``undone[-1]`` the next redo."""
-        entries = sorted(self._pair_history(pair_id) + self._fit_history(pair_id), key=lambda e: e.id)
+        own = (self._pair_history(pair_id) + self._fit_history(pair_id)) if pair_id is not None else []
+        entries = sorted({e.id: e for e in own + self._item_history(self.item_id)}.values(), key=lambda e: e.id)
         by_id = {e.id: e for e in entries}
         done: list[HistoryEntry] = []
         undone: list[HistoryEntry] = []
@@ -101,7 +132,8 @@ class History:
         return done, undone
 
     def _newest_id(self, pair_id: int) -> int:
-        entries = self._pair_history(pair_id)[-1:] + self._fit_history(pair_id)[-1:]
+        entries = self._pair_history(pair_id)[-1:] + self._fit_history(pair_id)[-1:] + \
+            self._item_history(self.item_id)[-1:]
         return max((e.id for e in entries), default=0)
 
     # -- session steps -----------------------------------------------------------
@@ -119,26 +151,26 @@ class History:
 
     # -- undo / redo ---------------------------------------------------------------
     def undo_text(self, pair_id: int | None) -> str | None:
-        if pair_id is None:
+        if pair_id is None and self.item_id is None:
             return None
-        step = self._session_step(pair_id, undone=False)
+        step = None if pair_id is None else self._session_step(pair_id, undone=False)
         if step is not None:
             return step.text
         done, _ = self.stacks(pair_id)
         return step_text(done[-1]) if done else None
 
     def redo_text(self, pair_id: int | None) -> str | None:
-        if pair_id is None:
+        if pair_id is None and self.item_id is None:
             return None
-        step = self._session_step(pair_id, undone=True)
+        step = None if pair_id is None else self._session_step(pair_id, undone=True)
         if step is not None:
             return step.text
         _, undone = self.stacks(pair_id)
         return step_text(undone[-1]) if undone else None
 
-    def undo(self, pair_id: int) -> HistoryEntry | SessionStep | None:
+    def undo(self, pair_id: int | None) -> HistoryEntry | SessionStep | None:
         """Undo the pair's newest step; returns it (None: nothing to undo)."""
-        step = self._session_step(pair_id, undone=False)
+        step = None if pair_id is None else self._session_step(pair_id, undone=False)
         if step is not None:
             step.undo()
             step.undone = True
@@ -152,9 +184,9 @@ class History:
         self.changed.emit()
         return done[-1]
 
-    def redo(self, pair_id: int) -> HistoryEntry | SessionStep | None:
+    def redo(self, pair_id: int | None) -> HistoryEntry | SessionStep | None:
         """Redo the pair's newest undone step; returns it (None: nothing to redo)."""
-        step = self._session_step(pair_id, undone=True)
+        step = None if pair_id is None else self._session_step(pair_id, undone=True)
         if step is not None:
             step.redo()
             step.undone = False
@@ -191,3 +223,8 @@ class History:
         entry = self.project.update_annotation(pair_id, change, APP_PREFIX + text)
         self.changed.emit()
         return entry
+
+
+def _item_step(entry: HistoryEntry) -> bool:
+    """An item's own step: an edit of a person, or a pair's creation or deletion (not a pair's annotation)."""
+    return entry.entity == "person" or entry.before is None or entry.after is None

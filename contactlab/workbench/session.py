@@ -12,7 +12,9 @@ Events: ``item_loaded(item_id)`` (read, its pair not open yet), ``item_opened(it
 ``pair_opened(pair_id)``, ``items_changed()``
 (statuses or the list), ``bodies_changed(frame)`` (what the scene should show),
 ``message(text, ms)`` (a status line), ``leaving()`` (before another pair or
-item opens: the window commits typed text).
+item opens: the window commits typed text), ``persons_changed()`` (the open
+item's persons or pairs were edited, undone or redone; its image stays).
+:attr:`Session.persons` edits them (:class:`~contactlab.workbench.persons.PersonEdits`).
 """
 
 from __future__ import annotations
@@ -21,11 +23,11 @@ import dataclasses
 
 import numpy as np
 
-from contactlab.annotate.signature import PairAnnotation
 from contactlab.io.store import Fit, Item, Pair, Person, Project
 from contactlab.workbench.editor import Editor, PickedPoint
 from contactlab.workbench.events import Event
 from contactlab.workbench.history import History
+from contactlab.workbench.persons import PersonEdits
 
 
 @dataclasses.dataclass
@@ -108,7 +110,10 @@ class Session:
         self._box_clicks: list[int] = []
         self.item_opened, self.pair_opened, self.items_changed = Event(), Event(), Event()
         self.bodies_changed, self.message, self.leaving = Event(), Event(), Event()
-        self.model_loaded, self.item_loaded = Event(), Event()
+        self.model_loaded, self.item_loaded, self.persons_changed = Event(), Event(), Event()
+        self.persons = PersonEdits(self)
+        self.selected_person: int | None = None  # the person whose box was clicked last (its id in the image)
+        self.editor.item_changed.connect(self._item_step_undone)
 
     # -- model -------------------------------------------------------------------
     def set_scheme(self, scheme) -> None:
@@ -140,8 +145,10 @@ class Session:
         """Show item ``item_id`` and edit ``pair_id`` (default: its first pair)."""
         self.leaving.emit()
         self.item = load_item(self.project, item_id)
+        self.history.item_id = item_id
         self.item_loaded.emit(item_id)
         self._box_clicks = []
+        self.selected_person = None
         pair_ids = [p.id for p in self.item.pairs]
         self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None), _left=True)
         self.items_changed.emit()
@@ -195,10 +202,12 @@ class Session:
         self.step_item(1)
 
     def choose_person(self, index: int) -> None:
-        """Two clicks on persons' boxes make them persons A and B (a new pair if needed)."""
+        """Two clicks on persons' boxes make them persons A and B: their pair opens, or is created
+        (an undoable step, contact class unset). The clicked person is the selected one."""
         if self.item is None:
             return
         idx = self.item.persons[index].idx
+        self.select_person(idx)
         self._box_clicks = (self._box_clicks + [idx])[-2:]
         if len(self._box_clicks) < 2 or self._box_clicks[0] == self._box_clicks[1]:
             self.message.emit(f"Person #{idx} chosen as A; click person B's box", 4000)
@@ -206,10 +215,36 @@ class Session:
             return
         person_a, person_b = self._box_clicks
         self._box_clicks = []
-        pair = self.item.pair_of(person_a, person_b)
-        pair_id = pair.id if pair is not None else self.project.add_pair(self.item.item.id,
-                                                                          PairAnnotation(person_a, person_b))
-        self.open_item(self.item.item.id, pair_id)
+        self.persons.add_pair(person_a, person_b)
+
+    def select_person(self, idx: int | None) -> None:
+        """Make ``idx`` the person box edits and Delete person act on (None: none)."""
+        if idx != self.selected_person:
+            self.selected_person = idx
+            self.persons_changed.emit()
+
+    def reload_persons(self, pair_id: int | None = -1) -> None:
+        """Read the open item's persons and pairs again (its image stays) after an edit, undo or redo;
+        open ``pair_id`` (-1: the open pair if it still exists; None or gone: the item's first pair)."""
+        if self.item is None:
+            return
+        item_id = self.item.item.id
+        self.item.persons, self.item.pairs = self.project.persons(item_id), self.project.pairs(item_id)
+        if self.selected_person is not None and self.item.person(self.selected_person) is None:
+            self.selected_person = None
+        ids = [p.id for p in self.item.pairs]
+        wanted = self.pair_key if pair_id == -1 else pair_id
+        wanted = wanted if wanted in ids else (ids[0] if ids else None)
+        if wanted != self.pair_key or pair_id != -1:
+            self.open_pair(wanted)
+        self.persons_changed.emit()
+        self.items_changed.emit()
+
+    def _item_step_undone(self, entry) -> None:
+        """Undo or redo changed the item's persons or pairs: a pair brought back opens."""
+        state = self.project.history(entity=entry.entity, entity_id=entry.entity_id)[-1:]
+        back = entry.entity == "pair" and state and state[0].after is not None
+        self.reload_persons(entry.entity_id if back else -1)
 
     # -- bodies ----------------------------------------------------------------------
     def _load_bodies(self, pair_id: int | None = -1) -> None:

@@ -467,15 +467,16 @@ class Project:
             yield
 
     def add_person(self, item_id: int, box: list[float] | None = None, keypoints: list | None = None,
-                   layout: str | None = None, source: str | None = None, idx: int | None = None) -> Person:
-        """Add a person to an image (``idx`` defaults to the next free id)."""
+                   layout: str | None = None, source: str | None = None, idx: int | None = None,
+                   action: str = "person.add") -> Person:
+        """Add a person to an image (``idx`` defaults to the next free id; ``action`` names the history row)."""
         with self._tx(write=True) as cur:
             if idx is None:
                 idx = cur.execute("SELECT COALESCE(MAX(idx) + 1, 0) FROM persons WHERE item_id = ?",
                                   (item_id,)).fetchone()[0]
             state = {"item_id": item_id, "idx": idx, "box": box, "keypoints": keypoints, "layout": layout,
                      "source": source, "extra": {}}
-            person_id = self._edit("person.add", "person", None, lambda _: state).entity_id
+            person_id = self._edit(action, "person", None, lambda _: state).entity_id
             return person_record(cur.execute(f"SELECT {PERSON_COLUMNS} FROM persons WHERE id = ?", (person_id,)).fetchone())
 
     def update_person(self, person_id: int, action: str = "person.update", **changes: Any) -> HistoryEntry:
@@ -486,20 +487,32 @@ class Project:
         return self._edit(action, "person", person_id,
                           lambda s: _require(s, "person", person_id) | changes)
 
-    def add_pair(self, item_id: int, annotation: PairAnnotation, extra: dict | None = None) -> int:
-        """Add a pair of persons of ``item_id``; returns the pair id."""
+    def delete_person(self, person_id: int, action: str = "person.delete") -> HistoryEntry:
+        """Delete a person (undoable: its history row keeps it); refused while a pair names it."""
+        def delete(state: Any) -> None:
+            state = _require(state, "person", person_id)
+            for pair in self.pairs(state["item_id"]):
+                if state["idx"] in (pair.annotation.person_a, pair.annotation.person_b):
+                    raise ContactLabError(f"person {state['idx']} is in pair {pair.id}: delete the pair first",
+                                          entry=person_id)
+
+        return self._edit(action, "person", person_id, delete)
+
+    def add_pair(self, item_id: int, annotation: PairAnnotation, extra: dict | None = None,
+                 action: str = "pair.add") -> int:
+        """Add a pair of persons of ``item_id``; returns the pair id (``action`` names the history row)."""
         self._check_annotation(annotation)
         with self._tx(write=True) as cur:
             ord_ = cur.execute("SELECT COALESCE(MAX(ord) + 1, 0) FROM pairs WHERE item_id = ?", (item_id,)).fetchone()[0]
             state = {"item_id": item_id, "ord": ord_, "review_status": "unreviewed",
                      "annotation": annotation.to_dict(), "extra": extra or {}}
-            return self._edit("pair.add", "pair", None, lambda _: state).entity_id
+            return self._edit(action, "pair", None, lambda _: state).entity_id
 
-    def delete_pair(self, pair_id: int) -> HistoryEntry:
+    def delete_pair(self, pair_id: int, action: str = "pair.delete") -> HistoryEntry:
         def delete(state: Any) -> None:
             _require(state, "pair", pair_id)
 
-        return self._edit("pair.delete", "pair", pair_id, delete)
+        return self._edit(action, "pair", pair_id, delete)
 
     def update_annotation(self, pair_id: int, change: Callable[[PairAnnotation], PairAnnotation],
                           action: str = "pair.update") -> HistoryEntry:
