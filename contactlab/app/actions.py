@@ -16,8 +16,8 @@ from PySide6.QtWidgets import QMainWindow
 
 from contactlab.app.views import CAMERA_PRESETS
 
-MENUS = {"item": "&Item", "edit": "&Edit", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "view": "&View",
-         "help": "&Help"}
+MENUS = {"item": "&Item", "edit": "&Edit", "persons": "&Persons", "mode": "&Mode", "fit": "F&it", "review": "Re&view",
+         "view": "&View", "help": "&Help"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +63,19 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("edit_comment", "edit", "Type the co&mment", "C",
                "Put the cursor in the comment (the review comment in review mode)"),
     ActionSpec("shortcuts", "edit", "Shortcuts...", "", "Change the keys of every action", separator=True),
+    ActionSpec("draw_box", "persons", "&Draw a person's box", "B",
+               "The next drag on the image draws a new person's box (undoable)", checkable=True),
+    ActionSpec("delete_person", "persons", "Delete the selected &person", "Shift+Del",
+               "Delete the person whose box was clicked last (undoable; not while a pair names it)"),
+    ActionSpec("keypoint_not_visible", "persons", "&Keypoint not visible", "H",
+               "Mark the keypoint clicked or dragged last not visible (the fit ignores it; undoable)"),
+    ActionSpec("pair_persons", "persons", "Pair the &selected persons", "P",
+               "Make the two persons selected in the list a pair, contact class unset (undoable)", separator=True),
+    ActionSpec("delete_pair", "persons", "Delete the p&air", "Ctrl+Shift+Del", "Delete the open pair (undoable)"),
+    ActionSpec("hide_other_persons", "persons", "&Hide other persons", "O",
+               "Draw only the pair (and the selected person) on the image", checkable=True, separator=True),
+    ActionSpec("frame_pair", "persons", "&Frame the pair", "", "Zoom the image onto each pair that opens",
+               checkable=True),
     ActionSpec("region_mode", "mode", "Region mode", "R", "A pick takes the whole region", checkable=True,
                group="mode"),
     ActionSpec("facet_mode", "mode", "Facet mode", "F", "A pick takes the face and vertex too", checkable=True,

@@ -18,8 +18,8 @@ from contactlab.app.views.image_view import PersonOverlay, rasterize_meshes
 from contactlab.workbench.session import camera_matrix, project_to_image
 
 PATCH_RADIUS_M = 0.04
-PERSON_COLORS = [(255, 120, 60), (70, 170, 255), (120, 220, 90), (230, 90, 220), (240, 210, 60), (90, 230, 220)]
 ROLE_COLORS = {"A": (255, 120, 60), "B": (70, 170, 255)}
+OTHER_PERSON_COLOR = (205, 205, 190)  # every person outside the pair: no other person shares A's or B's colour
 CAMERA_TO_VIEW = np.diag([1.0, -1.0, -1.0])  # OpenCV camera frame (y down) -> view frame (y up)
 NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
 PENDING_COLOR = np.array([255, 255, 255], dtype=np.uint8)
@@ -134,6 +134,7 @@ class Drawing:
         self._bodies_key: tuple | None = None
         self._links_key: tuple | None = None
         self._persons_key: tuple | None = None
+        self.shown_persons: list[int] = []  # the item's persons drawn on the image, in the image view's order
         self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
@@ -142,6 +143,10 @@ class Drawing:
         session.item_loaded.connect(self._item_loaded)
         session.leaving.connect(self._forget_bodies)
         session.pair_opened.connect(lambda _pair: self.scene_view.reset_camera())
+        session.pair_opened.connect(lambda _pair: self.frame_pair() if self.frame_on_switch else None)
+        session.persons_changed.connect(self.draw_persons)
+        self.hide_others = False  # only the pair (and the selected person) drawn on the image
+        self.frame_on_switch = True  # the image view zooms onto each pair that opens
         session.model_loaded.connect(lambda _model: self._model_loaded())
         if review is not None:
             review.shown.connect(lambda _which: self.draw_review())
@@ -209,16 +214,48 @@ class Drawing:
             self.draw_overlay()
         self.draw_marks()
 
-    def draw_persons(self) -> None:
-        roles, overlays = self.roles(), []
+    def person_overlays(self) -> list[tuple[int, PersonOverlay]]:
+        """(index in the item's persons, what the image shows of it): the pair in focus in A's and B's
+        colours, the others faint in one other colour (or left out when hidden), the selected one with handles."""
+        if self.session.item is None:
+            return []
+        roles, selected, overlays = self.roles(), self.session.selected_person, []
         for k, person in enumerate(self.session.item.persons):
             role = roles.get(person.idx, "")
-            color = ROLE_COLORS[role] if role else PERSON_COLORS[(k + 2) % len(PERSON_COLORS)]
+            if self.hide_others and not role and person.idx != selected:
+                continue
             keypoints = None if person.keypoints is None else np.asarray(person.keypoints, dtype=float)
             box = person.box or box_from_keypoints(keypoints)
             if box is not None:
-                overlays.append(PersonOverlay(tuple(box), keypoints, person.layout or "coco17", color, role))
-        self.image_view.set_persons(overlays)
+                overlays.append((k, PersonOverlay(tuple(box), keypoints, person.layout or "coco17",
+                                                  ROLE_COLORS[role] if role else OTHER_PERSON_COLOR, role, person.idx,
+                                                  dimmed=bool(roles) and not role and person.idx != selected,
+                                                  selected=person.idx == selected)))
+        return overlays
+
+    def draw_persons(self) -> None:
+        overlays = self.person_overlays()
+        self.shown_persons = [k for k, _overlay in overlays]  # image view index -> index in the item's persons
+        self.image_view.set_persons([overlay for _k, overlay in overlays])
+
+    def set_hide_others(self, on: bool) -> None:
+        self.hide_others = bool(on)
+        if self.session.item is not None:
+            self.draw_persons()
+
+    def frame_pair(self) -> None:
+        """Zoom the image view onto the open pair's two persons (the whole image without a pair)."""
+        item, ann = self.session.item, self.session.editor.annotation
+        if item is None or ann is None:
+            self.image_view.fit_image()
+            return
+        boxes = []
+        for idx in (ann.person_a, ann.person_b):
+            person = item.person(idx)
+            if person is not None:
+                boxes.append(person.box or box_from_keypoints(
+                    None if person.keypoints is None else np.asarray(person.keypoints, dtype=float)))
+        self.image_view.frame_boxes(boxes)
 
     def draw_bodies(self, frame: bool = False) -> None:
         """The session's shown bodies changed (a fit step, a candidate, a review, the stored fit)."""

@@ -69,6 +69,7 @@ class MainWindow(QMainWindow):
         self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
         self._shown_corrs = self._shown_roles = None  # what the panels show (redrawn only when it changes)
+        self._running_job: str | None = None  # the Item-menu job running (one at a time)
         self.runner = QtRunner(self)
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
@@ -146,6 +147,10 @@ class MainWindow(QMainWindow):
             "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
             "reset_views": self.reset_views, "keys": self.show_keys,
+            "draw_box": lambda: self.image_view.set_draw_mode(self.actions["draw_box"].isChecked()),
+            "pair_persons": self._pair_listed_persons,
+            "hide_other_persons": lambda: self._set_person_flag("hide_other_persons"),
+            "frame_pair": lambda: self._set_person_flag("frame_pair"),
         })
         for key in ("accept", "send_back", "reject"):
             slots[f"review_{key}"] = lambda k=key: self.review.decide(k)
@@ -224,7 +229,7 @@ class MainWindow(QMainWindow):
             view.picked.connect(lambda f, v, r, sd=side: c.pick(sd, f, v, r))
             view.ctrl_clicked.connect(lambda f, sd=side: self.select_at(sd, f))
             view.hovered.connect(lambda r, who=side.upper(): self._hovered(who, r))
-        self.image_view.person_clicked.connect(s.choose_person)
+        self._connect_persons()
         self.items_panel.item_chosen.connect(s.open_item)
         self.items_panel.filter.currentTextChanged.connect(s.set_item_filter)
         self.persons_panel.pair_chosen.connect(s.open_pair)
@@ -240,6 +245,64 @@ class MainWindow(QMainWindow):
         self.opacity_b.valueChanged.connect(lambda v: self.scene_view.set_opacity(1, v / 100))
         self.overlay_box.currentTextChanged.connect(self.drawing.set_overlay_style)
         self.overlay_opacity.valueChanged.connect(lambda v: self.image_view.set_overlay_opacity(v / 100))
+
+    # ------------------------------------------------------------------ persons, boxes and keypoints
+    def _connect_persons(self) -> None:
+        """The image view's and the persons panel's edits go to the session's person edits
+        (:mod:`contactlab.workbench.persons`); the two view toggles come back from the settings."""
+        s, view, panel = self.session, self.image_view, self.persons_panel
+        view.person_clicked.connect(lambda k: s.choose_person(self._shown_person(k)))
+        view.box_drawn.connect(lambda box: self._run_step(lambda: s.persons.add_person(box)))
+        view.box_changed.connect(lambda k, box: self._run_step(lambda: s.persons.set_box(self._person_idx(k), box)))
+        view.keypoint_moved.connect(lambda k, joint, x, y: self._run_step(
+            lambda: s.persons.move_keypoint(self._person_idx(k), joint, x, y)))
+        view.keypoint_chosen.connect(lambda k, joint: self._keypoint_chosen(self._person_idx(k), joint))
+        view.draw_mode_changed.connect(lambda on: self.actions["draw_box"].setChecked(on))
+        panel.person_selected.connect(s.select_person)
+        panel.pair_requested.connect(lambda a, b: self._run_step(lambda: s.persons.add_pair(a, b)))
+        panel.delete_pair_requested.connect(lambda: self._run_step(s.persons.delete_pair))
+        panel.delete_person_requested.connect(lambda idx: self._run_step(lambda: s.persons.delete_person(idx)))
+        s.persons_changed.connect(self._persons_changed)
+        for name in ("hide_other_persons", "frame_pair"):
+            on = str(self.settings.state(name, "true" if name == "frame_pair" else "false")).lower() == "true"
+            self.actions[name].setChecked(on)
+            self._set_person_flag(name)
+
+    def _shown_person(self, k: int) -> int:
+        """The index in the item's persons of the image view's ``k``-th drawn person."""
+        return self.drawing.shown_persons[k]
+
+    def _person_idx(self, k: int) -> int:
+        return self.item.persons[self._shown_person(k)].idx
+
+    def _keypoint_chosen(self, idx: int, joint: int) -> None:
+        self.session.selected_keypoint = (idx, joint)
+        self.session.select_person(idx)
+        self.statusBar().showMessage(f"Keypoint {joint} of #{idx}: drag it, or H marks it not visible", 5000)
+
+    def _pair_listed_persons(self) -> None:
+        ids = self.persons_panel.selected_ids()
+        if len(ids) != 2:
+            self.statusBar().showMessage("Select two persons in the persons list (Ctrl+click) to pair them", 5000)
+            return
+        self.persons_panel._pair_selected()
+
+    def _set_person_flag(self, name: str) -> None:
+        on = self.actions[name].isChecked()
+        self.settings.set_state(name, "true" if on else "false")
+        if name == "hide_other_persons":
+            self.drawing.set_hide_others(on)
+        else:
+            self.drawing.frame_on_switch = on
+            if on:
+                self.drawing.frame_pair()
+
+    def _persons_changed(self) -> None:
+        """The item's persons, their selection or its pairs changed: the list shows them."""
+        if self.item is not None:
+            self.persons_panel.set_state(self.item.persons, self.item.pairs, self.controller.pair_key,
+                                         self.drawing.roles(), self.session.selected_person)
+        self._undo_state()
 
     def _annotation_changed(self) -> None:
         """Refresh the panels that show the pair's annotation (the views redraw themselves)."""
@@ -516,13 +579,14 @@ class MainWindow(QMainWindow):
 
         from contactlab.workbench.jobs import run_relink
 
+        if self._job_running():
+            return
         folder = folder or QFileDialog.getExistingDirectory(self, "Folder of the missing images",
                                                             str(self.project.folder))
         if not folder:
             return
         self.statusBar().showMessage(f"Relinking images from {folder}...")
-        self.runner.run(lambda: run_relink(Path(self.project.folder), Path(folder)), self._relinked,
-                        self._job_done)
+        self._start_job("relink", lambda: run_relink(Path(self.project.folder), Path(folder)), self._relinked)
 
     def _relinked(self, result) -> None:
         still = f": {', '.join(result.still_missing[:5])}{'...' if len(result.still_missing) > 5 else ''}" \
@@ -537,9 +601,31 @@ class MainWindow(QMainWindow):
         if self.item is None:
             self._job_done("No item is open")
             return
+        if self._job_running():
+            return
         item_id = self.item.item.id
         self.statusBar().showMessage(f"Detecting keypoints of {self.item.item.name}...")
-        self.runner.run(lambda: run_detect(Path(self.project.folder), item_id), self._detected, self._job_done)
+        self._start_job("detect", lambda: run_detect(Path(self.project.folder), item_id), self._detected)
+
+    def _job_running(self) -> bool:
+        """True (and said) while an Item-menu job runs: one at a time."""
+        running = self._running_job
+        if running is not None:
+            self.statusBar().showMessage(f"Wait: {running} is still running", 6000)
+        return running is not None
+
+    def _start_job(self, name: str, work, done) -> None:
+        self._running_job = name
+        for action in ("relink_images", "detect_keypoints"):
+            self.actions[action].setEnabled(False)
+
+        def finish(callback, value) -> None:
+            self._running_job = None
+            for action in ("relink_images", "detect_keypoints"):
+                self.actions[action].setEnabled(True)
+            callback(value)
+
+        self.runner.run(work, lambda value: finish(done, value), lambda message: finish(self._job_done, message))
 
     def _detected(self, found) -> None:
         if found.skipped:

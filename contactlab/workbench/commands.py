@@ -71,6 +71,9 @@ COMMANDS: dict[str, Callable] = {
     "flip_b": lambda w: w.editor.flip_facing("B"),
     "front_a": lambda w: w.editor.set_front("A"),
     "front_b": lambda w: w.editor.set_front("B"),
+    "delete_person": lambda w: w.session.persons.delete_selected_person(),
+    "keypoint_not_visible": lambda w: w.session.persons.hide_chosen_keypoint(),
+    "delete_pair": lambda w: w.session.persons.delete_pair(),
     "suggest_contacts": lambda w: w.suggestions.suggest(),
     "suggestion_accept": lambda w: w.suggestions.accept(),
     "suggestion_dismiss": lambda w: w.suggestions.dismiss(),
@@ -82,3 +85,4 @@ COMMANDS: dict[str, Callable] = {
 # The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
 VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",
                 "camera_front", "camera_back", "camera_left", "camera_right", "camera_top")
+VIEW_ACTIONS += ("draw_box", "pair_persons", "hide_other_persons", "frame_pair")  # the image view's own

@@ -85,7 +85,23 @@ class PersonEdits:
         self._done()
         return True
 
+    def delete_selected_person(self) -> bool:
+        """Delete the selected person (the box clicked last, or the row chosen in the list)."""
+        idx = self.session.selected_person
+        if idx is None:
+            self.session.message.emit("Select a person first (click its box)", 4000)
+            return False
+        return self.delete_person(idx)
+
     # -- keypoints ---------------------------------------------------------------------
+    def hide_chosen_keypoint(self) -> bool:
+        """Mark the keypoint clicked or dragged last not visible."""
+        chosen = self.session.selected_keypoint
+        if chosen is None:
+            self.session.message.emit("Click a keypoint first", 4000)
+            return False
+        return self.hide_keypoint(*chosen)
+
     def move_keypoint(self, idx: int, joint: int, x: float, y: float) -> bool:
         """Put keypoint ``joint`` of person ``idx`` at pixel (x, y); it is then visible and certain."""
         person = self._person(idx)
@@ -96,6 +112,7 @@ class PersonEdits:
             return False
         keypoints[joint] = new
         self.project.update_person(person.id, f"{APP_PREFIX}move keypoint {joint} of #{idx}", keypoints=keypoints)
+        self.session.selected_keypoint = (idx, joint)
         self._done()
         return True
 

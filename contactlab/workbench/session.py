@@ -113,6 +113,7 @@ class Session:
         self.model_loaded, self.item_loaded, self.persons_changed = Event(), Event(), Event()
         self.persons = PersonEdits(self)
         self.selected_person: int | None = None  # the person whose box was clicked last (its id in the image)
+        self.selected_keypoint: tuple[int, int] | None = None  # (person id, joint) clicked or dragged last
         self.editor.item_changed.connect(self._item_step_undone)
 
     # -- model -------------------------------------------------------------------
@@ -148,7 +149,7 @@ class Session:
         self.history.item_id = item_id
         self.item_loaded.emit(item_id)
         self._box_clicks = []
-        self.selected_person = None
+        self.selected_person = self.selected_keypoint = None
         pair_ids = [p.id for p in self.item.pairs]
         self.open_pair(pair_id if pair_id in pair_ids else (pair_ids[0] if pair_ids else None), _left=True)
         self.items_changed.emit()

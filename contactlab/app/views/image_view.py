@@ -1,9 +1,15 @@
 """The image of the current item: zoom (wheel), pan (drag), person boxes,
-2D keypoint skeletons and the fitted meshes projected over it.
+2D keypoint skeletons and the fitted meshes projected over it; boxes and
+keypoints edited with the mouse.
 
-Clicking inside a person's box emits ``person_clicked(index)``. The mesh
-overlay is one RGBA image (rasterised by :func:`rasterize_meshes`) whose
-opacity is adjustable.
+Clicking inside a person's box emits ``person_clicked(index)``. Dragging a
+keypoint emits ``keypoint_moved(index, joint, x, y)`` when released (a click
+on one: ``keypoint_chosen``); the selected person's box has handles (corners
+and edges resize it, the centre square moves it): ``box_changed(index, box)``;
+in draw mode (:meth:`set_draw_mode`) a drag draws a new box: ``box_drawn(box)``.
+Elsewhere a drag pans. Labels, handles and keypoints keep their screen size at
+any zoom; :meth:`frame_boxes` zooms onto a pair. The mesh overlay is one RGBA
+image (rasterised by :func:`rasterize_meshes`) whose opacity is adjustable.
 """
 
 from __future__ import annotations
@@ -14,10 +20,20 @@ import cv2
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QImage, QMouseEvent, QPainter, QPen, QPixmap, QTextOption, QWheelEvent
-from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsTextItem, QGraphicsView, QWidget
+from PySide6.QtWidgets import (
+    QGraphicsItem, QGraphicsPixmapItem, QGraphicsRectItem, QGraphicsScene, QGraphicsSimpleTextItem, QGraphicsTextItem,
+    QGraphicsView, QWidget,
+)
 
 ZOOM_STEP = 1.25
 KEYPOINT_MIN_CONFIDENCE = 0.1
+GRAB_PX = 8  # how near (screen pixels) a keypoint or a box handle is grabbed
+KEYPOINT_PX = 3.5  # keypoint radius on screen (A/B and the selected person: 4.5)
+LABEL_PX = {"pair": 16, "other": 11}  # label font size on screen
+HANDLE_PX = 5
+FRAME_MARGIN = 0.3  # room around a framed pair, as a share of its size
+DIMMED_OPACITY = 0.4
+FIXED_SIZE = QGraphicsItem.GraphicsItemFlag.ItemIgnoresTransformations
 
 
 @dataclasses.dataclass
@@ -30,6 +46,9 @@ class PersonOverlay:
         layout: keypoint layout name (``coco17``, ``body25``).
         color: (r, g, b) 0..255.
         role: "A", "B" or "" (not in the current pair).
+        idx: the person's id in the image (its label).
+        dimmed: drawn faint (not in the pair in focus).
+        selected: the person box edits act on (handles drawn).
     """
 
     box: tuple[float, float, float, float]
@@ -37,6 +56,9 @@ class PersonOverlay:
     layout: str
     color: tuple[int, int, int]
     role: str = ""
+    idx: int = -1
+    dimmed: bool = False
+    selected: bool = False
 
 
 def numpy_to_qimage(image: np.ndarray) -> QImage:
@@ -69,6 +91,11 @@ class ImageView(QGraphicsView):
     """See the module docstring."""
 
     person_clicked = Signal(int)
+    keypoint_moved = Signal(int, int, float, float)  # person index, joint, x, y (image pixels)
+    keypoint_chosen = Signal(int, int)  # person index, joint
+    box_changed = Signal(int, list)  # person index, [x0, y0, x1, y1]
+    box_drawn = Signal(list)  # [x0, y0, x1, y1]
+    draw_mode_changed = Signal(bool)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -76,13 +103,23 @@ class ImageView(QGraphicsView):
         self.setRenderHint(QPainter.RenderHint.Antialiasing, True)
         self.setDragMode(QGraphicsView.DragMode.ScrollHandDrag)
         self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
+        self.setViewportUpdateMode(QGraphicsView.ViewportUpdateMode.SmartViewportUpdate)
         self.setBackgroundBrush(QColor("#1e1f22"))
         self._image_item: QGraphicsPixmapItem | None = None
         self._overlay_item: QGraphicsPixmapItem | None = None
         self._person_items: list = []
         self._error_items: list = []
         self._boxes: list[QRectF] = []
+        self._persons: list[PersonOverlay] = []
+        self._points: list[np.ndarray | None] = []  # per person: (K, 3) keypoints as drawn (moved while dragged)
+        self._dots: dict[tuple[int, int], QGraphicsItem] = {}  # (person, joint) -> its marker
+        self._bones: dict[int, list] = {}  # person -> [(a, b, line item)]
+        self._rects: dict[int, QGraphicsRectItem] = {}
+        self._handles: list = []
         self._press = None
+        self._drag: tuple | None = None
+        self._rubber: QGraphicsRectItem | None = None
+        self.draw_mode = False
         self.message: QGraphicsTextItem | None = None
         self.overlay_opacity = 0.45
 
@@ -91,6 +128,8 @@ class ImageView(QGraphicsView):
         """Show a new image (clears boxes and overlay) and fit it in the view."""
         self.scene().clear()
         self._overlay_item, self._person_items, self._boxes, self._error_items = None, [], [], []
+        self._persons, self._points, self._dots, self._bones, self._rects, self._handles = [], [], {}, {}, {}, []
+        self._drag = self._rubber = None
         self.message = None  # the text shown instead of a missing image
         if image is None:
             self._image_item = None
@@ -131,51 +170,109 @@ class ImageView(QGraphicsView):
         elif self.message is not None:
             self.fitInView(self.scene().sceneRect(), Qt.AspectRatioMode.KeepAspectRatio)
 
-    def set_persons(self, persons: list[PersonOverlay]) -> None:
-        """Draw every person's box and skeleton; pair members get thicker boxes and a label."""
-        for item in self._person_items:
-            self.scene().removeItem(item)
-        self._person_items, self._boxes = [], []
-        for person in persons:
-            self._draw_person(person)
+    def frame_boxes(self, boxes: list[tuple[float, float, float, float]]) -> None:
+        """Zoom onto ``boxes`` (the pair in focus) with some room around them."""
+        boxes = [b for b in boxes if b is not None]
+        if not boxes:
+            return
+        x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
+        x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
+        room = FRAME_MARGIN * max(x1 - x0, y1 - y0, 1.0)
+        self.fitInView(QRectF(x0 - room, y0 - room, x1 - x0 + 2 * room, y1 - y0 + 2 * room),
+                       Qt.AspectRatioMode.KeepAspectRatio)
 
-    def _draw_person(self, person: PersonOverlay) -> None:
+    def set_persons(self, persons: list[PersonOverlay]) -> None:
+        """Draw every person's box, label and skeleton; the pair's (A, B) bold, the others faint."""
+        scene = self.scene()
+        for item in self._person_items:
+            scene.removeItem(item)
+        self._person_items, self._boxes, self._persons, self._points = [], [], list(persons), []
+        self._dots, self._bones, self._rects, self._handles = {}, {}, {}, []
+        for index, person in enumerate(persons):
+            self._draw_person(index, person)
+
+    def _draw_person(self, index: int, person: PersonOverlay) -> None:
         color = QColor(*person.color)
         x0, y0, x1, y1 = person.box
-        rect = QRectF(QPointF(x0, y0), QPointF(x1, y1))
+        rect = QRectF(QPointF(x0, y0), QPointF(x1, y1)).normalized()
         self._boxes.append(rect)
-        pen = QPen(color, 4 if person.role else 1.5)
+        focus = bool(person.role) or person.selected
+        pen = QPen(QColor("#ffffff") if person.selected and not person.role else color, 3.5 if focus else 1.2)
         pen.setCosmetic(True)
         if not person.role:
             pen.setStyle(Qt.PenStyle.DashLine)
-        self._add(self.scene().addRect(rect, pen))
-        if person.role:
-            label = self.scene().addSimpleText(person.role)
-            label.setBrush(QBrush(color))
-            font = label.font()
-            font.setPointSizeF(max(10.0, rect.height() / 18))
-            font.setBold(True)
-            label.setFont(font)
-            label.setPos(x0 + 4, y0 + 2)
-            self._add(label)
-        if person.keypoints is not None:
-            self._draw_skeleton(np.asarray(person.keypoints, dtype=float), person.layout, color)
+        box = self.scene().addRect(rect, pen)
+        self._rects[index] = box
+        self._add(box, person)
+        tag = f"{person.role} #{person.idx}" if person.role else f"#{person.idx}"
+        self._label(tag, color, QPointF(x0, y0), "pair" if focus else "other", person)
+        keypoints = None if person.keypoints is None else np.array(person.keypoints, dtype=float)
+        self._points.append(keypoints)
+        if keypoints is not None:
+            self._draw_skeleton(index, keypoints, person, color)
+        if person.selected:
+            self._draw_handles(index)
 
-    def _draw_skeleton(self, keypoints: np.ndarray, layout: str, color: QColor) -> None:
+    def _label(self, text: str, color: QColor, at: QPointF, size: str, person: PersonOverlay) -> None:
+        """A label of constant screen size on a dark plate, at the box's top-left corner."""
+        label = QGraphicsSimpleTextItem(text)
+        font = label.font()
+        font.setPixelSize(LABEL_PX[size])
+        font.setBold(True)
+        label.setFont(font)
+        label.setBrush(QBrush(color))
+        bounds = label.boundingRect().adjusted(-3, -1, 3, 1)
+        plate = QGraphicsRectItem(bounds)
+        plate.setBrush(QBrush(QColor(0, 0, 0, 170)))
+        plate.setPen(QPen(Qt.PenStyle.NoPen))
+        plate.setFlag(FIXED_SIZE, True)
+        label.setParentItem(plate)
+        plate.setPos(at)
+        self.scene().addItem(plate)
+        self._add(plate, person, z=4 if size == "pair" else 3)
+
+    def _draw_skeleton(self, index: int, keypoints: np.ndarray, person: PersonOverlay, color: QColor) -> None:
         from contactlab.body.keypoints import EDGES  # the body package imports torch: not at start-up
 
-        pen = QPen(color, 2.5)
+        focus = bool(person.role) or person.selected
+        pen = QPen(color, 2.5 if focus else 1.5)
         pen.setCosmetic(True)
-        visible = keypoints[:, 2] > KEYPOINT_MIN_CONFIDENCE if keypoints.shape[1] > 2 else np.ones(len(keypoints), bool)
-        for a, b in EDGES.get(layout, []):
+        visible = keypoint_visible(keypoints)
+        bones = self._bones.setdefault(index, [])
+        for a, b in EDGES.get(person.layout, []):
             if a < len(keypoints) and b < len(keypoints) and visible[a] and visible[b]:
-                self._add(self.scene().addLine(*keypoints[a, :2], *keypoints[b, :2], pen))
-        radius = max(2.0, self.sceneRect().height() / 250)
-        for x, y in keypoints[visible, :2]:
-            self._add(self.scene().addEllipse(x - radius, y - radius, 2 * radius, 2 * radius, pen, QBrush(color)))
+                line = self.scene().addLine(*keypoints[a, :2], *keypoints[b, :2], pen)
+                self._add(line, person)
+                bones.append((a, b, line))
+        radius = KEYPOINT_PX + (1.0 if focus else 0.0)
+        dot_pen = QPen(QColor("#000000") if focus else color, 1)
+        dot_pen.setCosmetic(True)
+        for joint, (x, y) in enumerate(keypoints[:, :2]):
+            if not visible[joint] and not focus:
+                continue  # a hidden keypoint of the pair or the selected person stays draggable (a ring)
+            dot = self.scene().addEllipse(-radius, -radius, 2 * radius, 2 * radius,
+                                          dot_pen if visible[joint] else QPen(color, 1.5),
+                                          QBrush(color) if visible[joint] else QBrush(Qt.BrushStyle.NoBrush))
+            dot.setFlag(FIXED_SIZE, True)
+            dot.setPos(x, y)
+            self._add(dot, person, z=3)
+            self._dots[(index, joint)] = dot
 
-    def _add(self, item) -> None:
-        item.setZValue(2)
+    def _draw_handles(self, index: int) -> None:
+        rect = self._boxes[index]
+        for point in (*_corners(rect), rect.center()):
+            handle = self.scene().addRect(-HANDLE_PX, -HANDLE_PX, 2 * HANDLE_PX, 2 * HANDLE_PX,
+                                          QPen(QColor("#000000"), 1), QBrush(QColor("#ffffff")))
+            handle.setFlag(FIXED_SIZE, True)
+            handle.setPos(point)
+            handle.setZValue(5)
+            self._person_items.append(handle)
+            self._handles.append(handle)
+
+    def _add(self, item, person: PersonOverlay | None = None, z: float = 2) -> None:
+        item.setZValue(z + (0.5 if person is not None and person.role else 0))
+        if person is not None and person.dimmed:
+            item.setOpacity(DIMMED_OPACITY)
         self._person_items.append(item)
 
     def set_overlay(self, rgba: np.ndarray | None) -> None:
@@ -212,20 +309,127 @@ class ImageView(QGraphicsView):
             self._overlay_item.setOpacity(self.overlay_opacity)
 
     # -- interaction ---------------------------------------------------------
+    def set_draw_mode(self, on: bool) -> None:
+        """In draw mode the next drag draws a new person's box (then the mode ends)."""
+        if on != self.draw_mode:
+            self.draw_mode = on
+            self.viewport().setCursor(Qt.CursorShape.CrossCursor if on else Qt.CursorShape.OpenHandCursor)
+            self.draw_mode_changed.emit(on)
+
     def wheelEvent(self, event: QWheelEvent) -> None:  # noqa: N802
         factor = ZOOM_STEP if event.angleDelta().y() > 0 else 1 / ZOOM_STEP
         self.scale(factor, factor)
 
+    def keypoint_at(self, pos) -> tuple[int, int] | None:
+        """(person index, joint) of the keypoint drawn nearest to viewport ``pos`` within the grab distance
+        (A and B before the others)."""
+        best = None
+        for (index, joint), dot in self._dots.items():
+            where = self.mapFromScene(dot.pos())
+            distance = (where.x() - pos.x()) ** 2 + (where.y() - pos.y()) ** 2
+            rank = (0 if self._persons[index].role or self._persons[index].selected else 1, distance)
+            if distance <= GRAB_PX ** 2 and (best is None or rank < best[0]):
+                best = (rank, index, joint)
+        return None if best is None else (best[1], best[2])
+
+    def box_handle_at(self, pos) -> tuple[int, str] | None:
+        """(person index, handle) of the selected box's handle under viewport ``pos``: ``move`` (the centre
+        square), a corner (``tl``, ``tr``, ``bl``, ``br``) or an edge (``l``, ``r``, ``t``, ``b``)."""
+        for index, person in enumerate(self._persons):
+            if not person.selected:
+                continue
+            rect = self._boxes[index]
+            screen = [self.mapFromScene(p) for p in (rect.topLeft(), rect.bottomRight(), rect.center())]
+            (left, top), (right, bottom) = (screen[0].x(), screen[0].y()), (screen[1].x(), screen[1].y())
+            if abs(pos.x() - screen[2].x()) <= GRAB_PX and abs(pos.y() - screen[2].y()) <= GRAB_PX:
+                return index, "move"
+            near_x = {"l": abs(pos.x() - left) <= GRAB_PX, "r": abs(pos.x() - right) <= GRAB_PX}
+            near_y = {"t": abs(pos.y() - top) <= GRAB_PX, "b": abs(pos.y() - bottom) <= GRAB_PX}
+            inside_x = left - GRAB_PX <= pos.x() <= right + GRAB_PX
+            inside_y = top - GRAB_PX <= pos.y() <= bottom + GRAB_PX
+            side_x = next((k for k, v in near_x.items() if v), "")
+            side_y = next((k for k, v in near_y.items() if v), "")
+            if side_x and side_y:
+                return index, side_y + side_x
+            if side_x and inside_y:
+                return index, side_x
+            if side_y and inside_x:
+                return index, side_y
+        return None
+
     def mousePressEvent(self, event: QMouseEvent) -> None:  # noqa: N802
-        self._press = event.position().toPoint()
+        pos = event.position().toPoint()
+        self._press = pos
+        if event.button() == Qt.MouseButton.LeftButton:
+            scene = self.mapToScene(pos)
+            if self.draw_mode:
+                self._drag = ("draw", scene)
+                pen = QPen(QColor("#ffffff"), 2, Qt.PenStyle.DashLine)
+                pen.setCosmetic(True)
+                self._rubber = self.scene().addRect(QRectF(scene, scene), pen)
+                self._rubber.setZValue(6)
+                return
+            handle = self.box_handle_at(pos)
+            if handle is not None:
+                self._drag = ("box", handle[0], handle[1], scene, QRectF(self._boxes[handle[0]]))
+                return
+            hit = self.keypoint_at(pos)
+            if hit is not None:
+                self._drag = ("keypoint", *hit)
+                return
         super().mousePressEvent(event)
 
+    def mouseMoveEvent(self, event: QMouseEvent) -> None:  # noqa: N802
+        if self._drag is None:
+            super().mouseMoveEvent(event)
+            return
+        scene = self.mapToScene(event.position().toPoint())
+        kind = self._drag[0]
+        if kind == "draw":
+            self._rubber.setRect(QRectF(self._drag[1], scene).normalized())
+        elif kind == "box":
+            _, index, handle, start, rect = self._drag
+            moved = _moved_rect(rect, handle, scene - start)
+            self._rects[index].setRect(moved)
+            for item, point in zip(self._handles, (*_corners(moved), moved.center())):
+                item.setPos(point)
+        else:
+            self._move_keypoint(self._drag[1], self._drag[2], scene)
+
+    def _move_keypoint(self, index: int, joint: int, scene: QPointF) -> None:
+        """Redraw one dragged keypoint and its bones (nothing else: drags stay smooth on crowded photos)."""
+        self._points[index][joint, :2] = (scene.x(), scene.y())
+        self._dots[(index, joint)].setPos(scene)
+        for a, b, line in self._bones.get(index, []):
+            if joint in (a, b):
+                line.setLine(*self._points[index][a, :2], *self._points[index][b, :2])
+
     def mouseReleaseEvent(self, event: QMouseEvent) -> None:  # noqa: N802
-        super().mouseReleaseEvent(event)
         pos = event.position().toPoint()
-        if self._press is not None and (pos - self._press).manhattanLength() <= 4:
-            self._click(self.mapToScene(pos))
-        self._press = None
+        clicked = self._press is not None and (pos - self._press).manhattanLength() <= 4
+        drag, self._drag, self._press = self._drag, None, None
+        if drag is None:
+            super().mouseReleaseEvent(event)
+            if clicked:
+                self._click(self.mapToScene(pos))
+            return
+        kind = drag[0]
+        if kind == "draw":
+            rect = self._rubber.rect()
+            self.scene().removeItem(self._rubber)
+            self._rubber = None
+            self.set_draw_mode(False)
+            if not clicked:
+                self.box_drawn.emit([rect.left(), rect.top(), rect.right(), rect.bottom()])
+        elif kind == "box":
+            rect = self._rects[drag[1]].rect()
+            if not clicked:
+                self.box_changed.emit(drag[1], [rect.left(), rect.top(), rect.right(), rect.bottom()])
+        elif clicked:
+            self.keypoint_chosen.emit(drag[1], drag[2])
+        else:
+            x, y = self._points[drag[1]][drag[2], :2]
+            self.keypoint_moved.emit(drag[1], drag[2], float(x), float(y))
 
     def _click(self, point: QPointF) -> None:
         """Emit the person whose box contains ``point`` and whose centre is nearest to it."""
@@ -239,3 +443,30 @@ class ImageView(QGraphicsView):
     def scene_to_widget(self, x: float, y: float):
         """Where image pixel (x, y) is in this widget's viewport (for tests and tools)."""
         return self.mapFromScene(QPointF(x, y))
+
+
+def keypoint_visible(keypoints: np.ndarray) -> np.ndarray:
+    """(K,) bool: the keypoints confident enough to draw as seen."""
+    if keypoints.shape[1] > 2:
+        return keypoints[:, 2] > KEYPOINT_MIN_CONFIDENCE
+    return np.ones(len(keypoints), bool)
+
+
+def _corners(rect: QRectF) -> tuple[QPointF, ...]:
+    return rect.topLeft(), rect.topRight(), rect.bottomLeft(), rect.bottomRight()
+
+
+def _moved_rect(rect: QRectF, handle: str, delta: QPointF) -> QRectF:
+    """``rect`` with ``handle`` (``move``, an edge or a corner) dragged by ``delta`` scene pixels."""
+    if handle == "move":
+        return rect.translated(delta)
+    left, top, right, bottom = rect.left(), rect.top(), rect.right(), rect.bottom()
+    if "l" in handle:
+        left += delta.x()
+    if "r" in handle:
+        right += delta.x()
+    if "t" in handle:
+        top += delta.y()
+    if "b" in handle:
+        bottom += delta.y()
+    return QRectF(QPointF(left, top), QPointF(right, bottom)).normalized()
