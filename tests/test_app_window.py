@@ -146,6 +146,7 @@ def test_clicking_two_boxes_makes_a_pair(qtbot, window, project):
 
     item_id = window.item.item.id
     boxes = [p.box for p in window.item.persons]
+    window.image_view.fit_image()  # the whole image (the open pair is framed)
     for index in (2, 0):
         x0, y0, x1, y1 = boxes[index]
         pos = window.image_view.scene_to_widget((x0 + x1) / 2, (y0 + y1) / 2)

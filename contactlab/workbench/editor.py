@@ -192,9 +192,15 @@ class Editor:
     # -- the fit hint (as ``contactlab fit-hint``: the next fit reads it) ----------------
     def fit_hint(self) -> dict | None:
         """The open pair's hint, ``{"flip": [person ids], "front": person id or None}`` (None: no pair)."""
+        from contactlab.errors import ContactLabError
         from contactlab.fit.jobs import pair_hint
 
-        return None if self.pair_key is None else pair_hint(self.project.pair(self.pair_key))
+        if self.pair_key is None:
+            return None
+        try:
+            return pair_hint(self.project.pair(self.pair_key))
+        except ContactLabError:  # an undo just deleted the open pair (the session opens another)
+            return None
 
     def _role_person(self, role: str) -> int:
         return self.annotation.person_a if role == "A" else self.annotation.person_b

@@ -93,7 +93,9 @@ class PersonsPanel(QGroupBox):
     def set_state(self, persons: list, pairs: list, pair_id: int | None, roles: dict[int, str],
                   selected: int | None = None) -> None:
         """Show ``persons`` (all of them), ``pairs`` with ``pair_id`` open, and the ``selected`` person."""
-        keep = set(self.selected_ids()) if selected is None else {selected}
+        keep = set(self.selected_ids())  # a Ctrl+click selection of two rows stays
+        if selected is not None and selected not in keep:
+            keep = {selected}
         self.persons.blockSignals(True)
         self.persons.clear()
         for person in persons:

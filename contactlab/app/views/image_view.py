@@ -423,7 +423,9 @@ class ImageView(QGraphicsView):
                 self.box_drawn.emit([rect.left(), rect.top(), rect.right(), rect.bottom()])
         elif kind == "box":
             rect = self._rects[drag[1]].rect()
-            if not clicked:
+            if clicked:
+                self._click(self.mapToScene(pos))
+            else:
                 self.box_changed.emit(drag[1], [rect.left(), rect.top(), rect.right(), rect.bottom()])
         elif clicked:
             self.keypoint_chosen.emit(drag[1], drag[2])
