@@ -94,6 +94,14 @@ def bench_pick(window, app, clicks: int = 30) -> list[float]:
     return times
 
 
+def timed_cpu(app, action) -> tuple[float, float]:
+    """(wall, CPU) milliseconds of ``action`` and the events it caused (CPU: less sensitive to the load)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    action()
+    app.processEvents()
+    return (time.perf_counter() - wall) * 1000, (time.process_time() - cpu) * 1000
+
+
 def timed(app, action, repeat: int = 1) -> float:
     """Milliseconds from triggering ``action`` until the events it caused (redraws included) are processed."""
     start = time.perf_counter()
@@ -203,15 +211,16 @@ def drag_keypoint(window, app, steps: int = 60) -> float | None:
         app.sendEvent(viewport, event)
 
     send(QEvent.Type.MouseButtonPress, start, Qt.MouseButton.LeftButton)
-    began = time.perf_counter()
+    app.processEvents()
+    began, cpu = time.perf_counter(), time.process_time()
     for k in range(1, steps + 1):
         pos = start + type(start)(k % 20, k % 15)
         send(QEvent.Type.MouseMove, pos, Qt.MouseButton.LeftButton)
-        viewport.repaint()  # the frame the annotator sees
-    seconds = time.perf_counter() - began
+        app.processEvents()  # Qt paints the changed part of the view: the frame the annotator sees
+    seconds, cpu = time.perf_counter() - began, time.process_time() - cpu
     send(QEvent.Type.MouseButtonRelease, pos, Qt.MouseButton.NoButton)
     app.processEvents()
-    return steps / seconds
+    return steps / seconds, steps / cpu
 
 
 def bench_photo(folder: Path, settings: Path, app) -> None:
@@ -238,15 +247,19 @@ def bench_photo(folder: Path, settings: Path, app) -> None:
     for _ in range(8):
         window.open_item(other)
         app.processEvents()
-        items.append(timed(app, lambda: window.open_item(crowded)))
+        items.append(timed_cpu(app, lambda: window.open_item(crowded)))
     for _ in range(12):
-        pairs.append(timed(app, window.actions["next_pair"].trigger))
+        pairs.append(timed_cpu(app, window.actions["next_pair"].trigger))
     fps = drag_keypoint(window, app)
     persons = len(window.item.persons)
-    print(f"30-person photo ({persons} persons, {len(window.item.pairs)} pairs): item switch median "
-          f"{statistics.median(items):.0f} ms (max {max(items):.0f}; target <= 150), pair switch median "
-          f"{statistics.median(pairs):.0f} ms (max {max(pairs):.0f}; target <= 100), keypoint drag "
-          + ("n/a" if fps is None else f"{fps:.0f} frames/s (target >= 30)")
+
+    def median(rows, k):
+        return statistics.median(row[k] for row in rows)
+
+    print(f"30-person photo ({persons} persons, {len(window.item.pairs)} pairs), wall (CPU) medians: item switch "
+          f"{median(items, 0):.0f} ms ({median(items, 1):.0f} CPU; target <= 150), pair switch "
+          f"{median(pairs, 0):.0f} ms ({median(pairs, 1):.0f} CPU; target <= 100), keypoint drag "
+          + ("n/a" if fps is None else f"{fps[0]:.0f} frames/s ({fps[1]:.0f} per CPU second; target >= 30)")
           + f"; load average {os.getloadavg()[0]:.1f}")
     window.close()
     project.close()

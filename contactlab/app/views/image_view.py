@@ -19,7 +19,9 @@ import dataclasses
 import cv2
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QFont, QImage, QMouseEvent, QPainter, QPen, QPixmap, QTextOption, QWheelEvent
+from PySide6.QtGui import (
+    QBrush, QColor, QFont, QImage, QMouseEvent, QPainter, QPainterPath, QPen, QPixmap, QTextOption, QWheelEvent,
+)
 from PySide6.QtWidgets import (
     QGraphicsItem, QGraphicsPixmapItem, QGraphicsRectItem, QGraphicsScene, QGraphicsSimpleTextItem, QGraphicsTextItem,
     QGraphicsView, QWidget,
@@ -112,8 +114,8 @@ class ImageView(QGraphicsView):
         self._boxes: list[QRectF] = []
         self._persons: list[PersonOverlay] = []
         self._points: list[np.ndarray | None] = []  # per person: (K, 3) keypoints as drawn (moved while dragged)
-        self._dots: dict[tuple[int, int], QGraphicsItem] = {}  # (person, joint) -> its marker
-        self._bones: dict[int, list] = {}  # person -> [(a, b, line item)]
+        self._grabbable: dict[int, np.ndarray] = {}  # person -> (K,) the keypoints drawn (and so draggable)
+        self._skeletons: dict[int, list] = {}  # person -> its path items (bones, dots, rings), redrawn on a drag
         self._rects: dict[int, QGraphicsRectItem] = {}
         self._handles: list = []
         self._press = None
@@ -128,7 +130,7 @@ class ImageView(QGraphicsView):
         """Show a new image (clears boxes and overlay) and fit it in the view."""
         self.scene().clear()
         self._overlay_item, self._person_items, self._boxes, self._error_items = None, [], [], []
-        self._persons, self._points, self._dots, self._bones, self._rects, self._handles = [], [], {}, {}, {}, []
+        self._persons, self._points, self._grabbable, self._skeletons, self._rects, self._handles = [], [], {}, {}, {}, []
         self._drag = self._rubber = None
         self.message = None  # the text shown instead of a missing image
         if image is None:
@@ -187,7 +189,7 @@ class ImageView(QGraphicsView):
         for item in self._person_items:
             scene.removeItem(item)
         self._person_items, self._boxes, self._persons, self._points = [], [], list(persons), []
-        self._dots, self._bones, self._rects, self._handles = {}, {}, {}, []
+        self._grabbable, self._skeletons, self._rects, self._handles = {}, {}, {}, []
         for index, person in enumerate(persons):
             self._draw_person(index, person)
 
@@ -232,31 +234,46 @@ class ImageView(QGraphicsView):
         self._add(plate, person, z=4 if size == "pair" else 3)
 
     def _draw_skeleton(self, index: int, keypoints: np.ndarray, person: PersonOverlay, color: QColor) -> None:
+        """Bones, dots and (for A, B and the selected person) rings at hidden keypoints: a few path items
+        per person, the dots drawn as round caps of a cosmetic pen so they keep their screen size."""
+        focus = bool(person.role) or person.selected
+        visible = keypoint_visible(keypoints)
+        placed = np.any(keypoints[:, :2] != 0, axis=1)  # (0, 0): a joint the detector did not find
+        self._grabbable[index] = placed if focus else visible & placed
+        bone_pen = QPen(color, 2.5 if focus else 1.5)
+        dot = 2 * (KEYPOINT_PX + (1.0 if focus else 0.0))
+        pens = [(2, bone_pen)]
+        if focus:
+            pens.append((3, _round_pen(QColor("#000000"), dot + 2)))  # an outline under the dots
+        pens += [(3.1, _round_pen(color, dot)), (3, _round_pen(color, dot)),
+                 (3.1, _round_pen(QColor(0, 0, 0, 200), dot - 3))]  # rings: a dark dot on a coloured one
+        items = []
+        for z, pen in pens:
+            pen.setCosmetic(True)
+            item = self.scene().addPath(QPainterPath(), pen)
+            self._add(item, person, z=z)
+            items.append(item)
+        self._skeletons[index] = items
+        self._update_skeleton(index)
+
+    def _update_skeleton(self, index: int) -> None:
         from contactlab.body.keypoints import EDGES  # the body package imports torch: not at start-up
 
-        focus = bool(person.role) or person.selected
-        pen = QPen(color, 2.5 if focus else 1.5)
-        pen.setCosmetic(True)
+        person, keypoints, items = self._persons[index], self._points[index], self._skeletons[index]
         visible = keypoint_visible(keypoints)
-        bones = self._bones.setdefault(index, [])
+        bones, dots, rings = QPainterPath(), QPainterPath(), QPainterPath()
         for a, b in EDGES.get(person.layout, []):
             if a < len(keypoints) and b < len(keypoints) and visible[a] and visible[b]:
-                line = self.scene().addLine(*keypoints[a, :2], *keypoints[b, :2], pen)
-                self._add(line, person)
-                bones.append((a, b, line))
-        radius = KEYPOINT_PX + (1.0 if focus else 0.0)
-        dot_pen = QPen(QColor("#000000") if focus else color, 1)
-        dot_pen.setCosmetic(True)
+                bones.moveTo(*keypoints[a, :2])
+                bones.lineTo(*keypoints[b, :2])
         for joint, (x, y) in enumerate(keypoints[:, :2]):
-            if not visible[joint] and not focus:
-                continue  # a hidden keypoint of the pair or the selected person stays draggable (a ring)
-            dot = self.scene().addEllipse(-radius, -radius, 2 * radius, 2 * radius,
-                                          dot_pen if visible[joint] else QPen(color, 1.5),
-                                          QBrush(color) if visible[joint] else QBrush(Qt.BrushStyle.NoBrush))
-            dot.setFlag(FIXED_SIZE, True)
-            dot.setPos(x, y)
-            self._add(dot, person, z=3)
-            self._dots[(index, joint)] = dot
+            if self._grabbable[index][joint]:
+                target = dots if visible[joint] else rings
+                target.moveTo(x, y)
+                target.lineTo(x + 1e-3, y)  # a round cap: a dot of the pen's width on screen
+        paths = [bones] + ([dots] if len(items) == 5 else []) + [dots, rings, rings]
+        for item, path in zip(items, paths):
+            item.setPath(path)
 
     def _draw_handles(self, index: int) -> None:
         rect = self._boxes[index]
@@ -322,13 +339,19 @@ class ImageView(QGraphicsView):
 
     def keypoint_at(self, pos) -> tuple[int, int] | None:
         """(person index, joint) of the keypoint drawn nearest to viewport ``pos`` within the grab distance
-        (A and B before the others)."""
+        (A, B and the selected person before the others)."""
+        t = self.viewportTransform()
         best = None
-        for (index, joint), dot in self._dots.items():
-            where = self.mapFromScene(dot.pos())
-            distance = (where.x() - pos.x()) ** 2 + (where.y() - pos.y()) ** 2
-            rank = (0 if self._persons[index].role or self._persons[index].selected else 1, distance)
-            if distance <= GRAB_PX ** 2 and (best is None or rank < best[0]):
+        for index, keypoints in enumerate(self._points):
+            if keypoints is None or index not in self._grabbable:
+                continue
+            x = t.m11() * keypoints[:, 0] + t.m21() * keypoints[:, 1] + t.dx() - pos.x()
+            y = t.m12() * keypoints[:, 0] + t.m22() * keypoints[:, 1] + t.dy() - pos.y()
+            distance = np.where(self._grabbable[index], x * x + y * y, np.inf)
+            joint = int(np.argmin(distance))
+            person = self._persons[index]
+            rank = (0 if person.role or person.selected else 1, float(distance[joint]))
+            if distance[joint] <= GRAB_PX ** 2 and (best is None or rank < best[0]):
                 best = (rank, index, joint)
         return None if best is None else (best[1], best[2])
 
@@ -397,12 +420,11 @@ class ImageView(QGraphicsView):
             self._move_keypoint(self._drag[1], self._drag[2], scene)
 
     def _move_keypoint(self, index: int, joint: int, scene: QPointF) -> None:
-        """Redraw one dragged keypoint and its bones (nothing else: drags stay smooth on crowded photos)."""
+        """Redraw the dragged person's skeleton only (drags stay smooth on crowded photos)."""
         self._points[index][joint, :2] = (scene.x(), scene.y())
-        self._dots[(index, joint)].setPos(scene)
-        for a, b, line in self._bones.get(index, []):
-            if joint in (a, b):
-                line.setLine(*self._points[index][a, :2], *self._points[index][b, :2])
+        if not keypoint_visible(self._points[index][joint:joint + 1])[0]:
+            self._points[index][joint, 2] = 1.0  # dragged: seen (as stored on release)
+        self._update_skeleton(index)
 
     def mouseReleaseEvent(self, event: QMouseEvent) -> None:  # noqa: N802
         pos = event.position().toPoint()
@@ -452,6 +474,12 @@ def keypoint_visible(keypoints: np.ndarray) -> np.ndarray:
     if keypoints.shape[1] > 2:
         return keypoints[:, 2] > KEYPOINT_MIN_CONFIDENCE
     return np.ones(len(keypoints), bool)
+
+
+def _round_pen(color: QColor, width: float) -> QPen:
+    pen = QPen(color, width)
+    pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+    return pen
 
 
 def _corners(rect: QRectF) -> tuple[QPointF, ...]:
