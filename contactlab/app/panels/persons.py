@@ -110,8 +110,8 @@ class PersonsPanel(QGroupBox):
             self.persons.addItem(row)
             if person.idx in keep:
                 row.setSelected(True)
-                if person.idx == selected:
-                    self.persons.scrollToItem(row)
+            if person.idx == selected or (selected is None and role == "A"):
+                self.persons.scrollToItem(row, QAbstractItemView.ScrollHint.PositionAtCenter)
         self.persons.blockSignals(False)
         self._selection_changed()
         self.setTitle(f"Persons ({len(persons)}) and pair" if persons else "Persons and pair (no persons)")
