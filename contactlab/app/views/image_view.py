@@ -102,6 +102,11 @@ class ImageView(QGraphicsView):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.setScene(QGraphicsScene(self))
+        # The viewport paints into a window of its own: in the main window the 3D views (OpenGL widgets)
+        # make Qt compose the whole window with OpenGL on every flush, which held a keypoint drag to
+        # about 40 frames per CPU second (its own window: about 600).
+        self.viewport().setAttribute(Qt.WidgetAttribute.WA_DontCreateNativeAncestors, True)
+        self.viewport().setAttribute(Qt.WidgetAttribute.WA_NativeWindow, True)
         self.setRenderHint(QPainter.RenderHint.Antialiasing, True)
         self.setDragMode(QGraphicsView.DragMode.ScrollHandDrag)
         self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
@@ -245,8 +250,8 @@ class ImageView(QGraphicsView):
         pens = [(2, bone_pen)]
         if focus:
             pens.append((3, _round_pen(QColor("#000000"), dot + 2)))  # an outline under the dots
-        pens += [(3.1, _round_pen(color, dot)), (3, _round_pen(color, dot)),
-                 (3.1, _round_pen(QColor(0, 0, 0, 200), dot - 3))]  # rings: a dark dot on a coloured one
+        pens += [(3.1, _round_pen(color, dot)), (3, _round_pen(color, dot + 3)),
+                 (3.1, _round_pen(QColor(0, 0, 0, 220), dot - 2))]  # rings: a dark dot on a coloured one
         items = []
         for z, pen in pens:
             pen.setCosmetic(True)
