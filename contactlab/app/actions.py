@@ -19,8 +19,8 @@ from contactlab.app.views import CAMERA_PRESETS
 # The window's dock panels: name (``show_<name>`` actions, dock object names) -> title.
 PANELS = {"items": "Items", "persons": "Persons", "correspondences": "Correspondences", "description": "Description",
           "fit": "Fit", "review": "Review"}
-MENUS = {"item": "&Item", "edit": "&Edit", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "view": "&View",
-         "help": "&Help"}
+MENUS = {"item": "&Item", "edit": "&Edit", "persons": "&Persons", "mode": "&Mode", "fit": "F&it", "review": "Re&view",
+         "view": "&View", "help": "&Help"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +68,19 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("shortcuts", "edit", "Shortcuts...", "", "Change the keys of every action", separator=True),
     ActionSpec("annotator_name", "edit", "Annotator &name...", "",
                "Who your edits are attributed to (saved; contactlab open --user NAME overrides it)"),
+    ActionSpec("draw_box", "persons", "&Draw a person's box", "B",
+               "The next drag on the image draws a new person's box (undoable)", checkable=True),
+    ActionSpec("delete_person", "persons", "Delete the selected &person", "Shift+Del",
+               "Delete the person whose box was clicked last (undoable; not while a pair names it)"),
+    ActionSpec("keypoint_not_visible", "persons", "&Keypoint not visible", "H",
+               "Mark the keypoint clicked or dragged last not visible (the fit ignores it; undoable)"),
+    ActionSpec("pair_persons", "persons", "Pair the &selected persons", "P",
+               "Make the two persons selected in the list a pair, contact class unset (undoable)", separator=True),
+    ActionSpec("delete_pair", "persons", "Delete the p&air", "Ctrl+Shift+Del", "Delete the open pair (undoable)"),
+    ActionSpec("hide_other_persons", "persons", "&Hide other persons", "O",
+               "Draw only the pair (and the selected person) on the image", checkable=True, separator=True),
+    ActionSpec("frame_pair", "persons", "&Frame the pair", "", "Zoom the image onto each pair that opens",
+               checkable=True),
     ActionSpec("region_mode", "mode", "Region mode", "R", "A pick takes the whole region", checkable=True,
                group="mode"),
     ActionSpec("facet_mode", "mode", "Facet mode", "F", "A pick takes the face and vertex too", checkable=True,

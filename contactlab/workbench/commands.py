@@ -74,6 +74,9 @@ COMMANDS: dict[str, Callable] = {
     "flip_b": lambda w: w.editor.flip_facing("B"),
     "front_a": lambda w: w.editor.set_front("A"),
     "front_b": lambda w: w.editor.set_front("B"),
+    "delete_person": lambda w: w.session.persons.delete_selected_person(),
+    "keypoint_not_visible": lambda w: w.session.persons.hide_chosen_keypoint(),
+    "delete_pair": lambda w: w.session.persons.delete_pair(),
     "suggest_contacts": lambda w: w.suggestions.suggest(),
     "suggestion_accept": lambda w: w.suggestions.accept(),
     "suggestion_dismiss": lambda w: w.suggestions.dismiss(),
@@ -88,3 +91,4 @@ VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortc
                 "region_map", "reset_layout", *(f"show_{name}" for name in ("items", "persons", "correspondences",
                                                                              "description", "fit", "review")),
                 "annotator_name", "adjudicate")
+VIEW_ACTIONS += ("draw_box", "pair_persons", "hide_other_persons", "frame_pair")  # the image view's own
