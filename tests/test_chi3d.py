@@ -109,3 +109,99 @@ def test_span_end_before_start_is_refused(tmp_path):
     with Project.create(tmp_path / "proj") as project:
         with pytest.raises(ContactLabError, match="end_fr 3 is before start_fr 9"):
             import_source(project, tmp_path, "chi3d")
+
+
+# ------------------------------------------------------------------ per-frame bodies and videos
+
+BODY_FRAMES = 6
+
+
+def write_bodies_and_video(root, subject: str = "s04", frames: int = BODY_FRAMES, video_frames: int = BODY_FRAMES):
+    """A subject with one action, its SMPL-X parameters per frame and one camera's video."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from contactlab.video.frames import write_video
+
+    folder = root / subject
+    folder.mkdir(parents=True)
+    action = {"Hug 3": {"fr_id": 3, "start_fr": 2, "end_fr": 4, "smplx_signature": {"region_id": [[5, 6]]}}}
+    (folder / "interaction_contact_signature.json").write_text(json.dumps(action))
+    rng = np.random.default_rng(0)
+
+    def rotations(*shape):
+        return Rotation.from_rotvec(rng.normal(0, 0.3, (int(np.prod(shape)), 3))).as_matrix().reshape(*shape, 3, 3)
+
+    bodies = {"transl": rng.normal(0, 1, (2, frames, 3)).tolist(), "global_orient": rotations(2, frames, 1).tolist(),
+              "body_pose": rotations(2, frames, 21).tolist(), "betas": rng.normal(0, 1, (2, frames, 10)).tolist(),
+              "jaw_pose": rotations(2, frames, 1).tolist(), "expression": rng.normal(0, 1, (2, frames, 10)).tolist()}
+    (folder / "smplx").mkdir()
+    (folder / "smplx" / "Hug 3.json").write_text(json.dumps(bodies))
+    video = folder / "videos" / "50591643" / "Hug 3.mp4"
+    write_video(video, [np.full((48, 64, 3), 20 * k, np.uint8) for k in range(video_frames)], fps=50)
+    return bodies, video
+
+
+def test_chi3d_bodies_become_reference_fits_and_the_video_the_item_video(tmp_path):
+    import numpy as np
+
+    from contactlab.video.item import video_frames
+
+    bodies, video = write_bodies_and_video(tmp_path / "in")
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir, body_model="smplx").close()
+    assert main(["import", str(project_dir), str(tmp_path / "in"), "--format", "chi3d"]) == 0
+    with Project.open(project_dir) as project:
+        item = project.item_by_name("s04_Hug 3")
+        pair = project.pairs(item.id)[0]
+        references = project.fits(pair.id, "reference")
+        assert [f.metrics["frame"] for f in references] == list(range(BODY_FRAMES))
+        third = project.reference_fit(pair.id, 3)
+        assert np.allclose(third.params["1"]["transl"], bodies["transl"][1][3])
+        assert project.current_fit(pair.id, 3) is None  # references are never the current fit
+        assert (item.width, item.height) == (64, 48) and item.extra["video"]["frames"] == BODY_FRAMES
+        with video_frames(project, item) as frames:
+            assert frames.count == BODY_FRAMES
+    # a second import replaces the imported references instead of adding more
+    assert main(["import", str(project_dir), str(tmp_path / "in"), "--format", "chi3d"]) == 0
+    with Project.open(project_dir) as project:
+        assert len(project.fits(project.pairs()[0].id, "reference")) == BODY_FRAMES
+    assert main(["export", str(project_dir), str(tmp_path / "out"), "--format", "chi3d"]) == 0
+    back = load(tmp_path / "out" / "s04" / "smplx" / "Hug 3.json")
+    assert set(back) == set(bodies)
+    for key, value in bodies.items():
+        assert np.allclose(np.asarray(back[key]), np.asarray(value), atol=1e-9), key
+
+
+def test_chi3d_bodies_in_an_anny_project_are_kept_but_never_posed(tmp_path):
+    write_bodies_and_video(tmp_path / "in")
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir).close()
+    assert main(["import", str(project_dir), str(tmp_path / "in"), "--format", "chi3d"]) == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        assert len(project.fits(pair.id, "reference")) == BODY_FRAMES
+        assert project.reference_fit(pair.id, 3) is None  # SMPL-X bodies cannot be posed by Anny
+    assert main(["export", str(project_dir), str(tmp_path / "out"), "--format", "chi3d"]) == 0
+    assert (tmp_path / "out" / "s04" / "smplx" / "Hug 3.json").is_file()
+
+
+@pytest.mark.parametrize("damage", ["frame count", "truncated", "span past the end"])
+def test_bad_chi3d_video_is_one_error_naming_it_and_nothing_is_written(tmp_path, damage, capsys):
+    from contactlab.io.importer import import_source
+
+    frames = {"frame count": BODY_FRAMES + 2, "truncated": BODY_FRAMES, "span past the end": BODY_FRAMES}[damage]
+    _, video = write_bodies_and_video(tmp_path / "in", video_frames=frames)
+    if damage == "truncated":
+        data = video.read_bytes()
+        video.write_bytes(data[: len(data) // 2])
+    if damage == "span past the end":
+        path = tmp_path / "in" / "s04" / "interaction_contact_signature.json"
+        actions = load(path)
+        actions["Hug 3"]["end_fr"] = BODY_FRAMES + 3
+        path.write_text(json.dumps(actions))
+    with Project.create(tmp_path / "proj") as project:
+        with pytest.raises(ContactLabError) as error:
+            import_source(project, tmp_path / "in", "chi3d")
+        assert error.value.file == str(video)
+        assert project.items() == [] and project.all_fits("reference") == []

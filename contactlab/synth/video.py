@@ -121,5 +121,9 @@ def write_video_scene(project, video: VideoScene) -> int | None:
             frames = {k: sig for k in range(start, end + 1) if (sig := video.signatures[k]) != middle}
             save_spans(project, project.pair(pair_id), [Span(start, end, middle, frames)])
         project.add_fit(pair_id, {0: video.scene.params.select(0), 1: video.scene.params.select(1)},
-                        {"frame": "contact"}, kind="reference")
+                        {"pose": "contact"}, kind="reference")
+        for k in range(len(video.offsets)):  # each frame's ground truth, the reference of that frame
+            params = video.params_at(k)
+            project.add_fit(pair_id, {0: params.select(0), 1: params.select(1)},
+                            {"frame": k, "source": "synthetic"}, kind="reference")
     return item_id

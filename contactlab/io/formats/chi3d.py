@@ -16,6 +16,18 @@ becomes the pair's contact span (``extra["spans"]``, see docs/video.md) with
 the action's signature. ``export --format chi3d`` writes the same layout back
 from the project (the span and signature as edited, every other field as
 imported).
+
+Where present, ``smplx/<action>.json`` (both people's SMPL-X parameters per
+frame, arrays ``(2, T, ...)``, rotations as 3x3 matrices) becomes one
+``reference`` fit per frame (``metrics {"frame": t, "source": "chi3d"}``,
+axis-angle as :class:`~contactlab.body.params.BodyParams` stores them; the
+fitter never reads them); the keys the store does not model (hands, jaw,
+eyes, expression) are kept in ``extra["chi3d"]["smplx_keys"]``.
+``videos/<camera>/<action>.mp4`` become the item's video (the first camera,
+``extra["video"]`` as a video item has it, see docs/video.md) and
+``extra["chi3d"]["videos"]``; each is opened and its last frame decoded here
+(a truncated file, a frame count other than the body parameters', a span
+past the end: one error naming the file).
 """
 
 from __future__ import annotations
@@ -31,11 +43,16 @@ from contactlab.io.formats.common import Checker, inside
 from contactlab.io.formats.jsonfile import load_json
 from contactlab.io.formats.flickrci3d import check_block
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, ImportFormat, ImportRequest, Progress, register
-from contactlab.io.store import ImportBatch, ItemIn, PairIn, PersonIn
+from contactlab.io.store import FitIn, ImportBatch, ItemIn, PairIn, PersonIn
 
 FRAME_KEYS = ("fr_id", "start_fr", "end_fr")
 SIGNATURE_FILE = "interaction_contact_signature.json"
 CAMERA_FOLDER = "camera_parameters"
+SMPLX_FOLDER = "smplx"
+VIDEO_FOLDER = "videos"
+# smplx/<action>.json arrays the store models: name -> (BodyParams field, per-person shape after (2, T))
+SMPLX_FIELDS = {"transl": ("transl", (3,)), "global_orient": ("global_orient", (1, 3, 3)),
+                "body_pose": ("body_pose", (21, 3, 3)), "betas": ("shape", (10,))}
 # camera block -> its fields and how many numbers each holds
 CAMERA_FIELDS = {"extrinsics": {"R": 9, "T": 3},
                  "intrinsics_w_distortion": {"f": 2, "c": 2, "k": 3, "p": 2},
@@ -79,14 +96,86 @@ def _read_subject(path: Path, body_model: str) -> list[ItemIn]:
         extra["spans"] = [{"start": frames["start_fr"], "end": frames["end_fr"],
                            "signature": [list(p) for p in annotation.region_pairs()]}]
         cameras = _read_cameras(path.parent, action)
+        fits, smplx_keys, count = _read_bodies(path.parent, action)
+        meta = {"subject": subject, "action": action, **frames, "keys": keep,
+                **({"cameras": cameras} if cameras else {}), **({"smplx_keys": smplx_keys} if fits else {})}
+        videos = _read_videos(path.parent, action, count, frames["end_fr"])
+        item_extra, size = {"chi3d": meta}, (None, None)
+        if videos:
+            meta["videos"] = {camera: video["source"] for camera, video in videos.items()}
+            first = videos[min(videos)]
+            item_extra["video"] = {k: first[k] for k in ("source", "frames", "fps")} | {"keypoints": None}
+            size = first["width"], first["height"]
         items.append(ItemIn(
-            name=f"{subject}_{action}", status="annotated",
-            extra={"chi3d": {"subject": subject, "action": action, **frames, "keys": keep,
-                             **({"cameras": cameras} if cameras else {})}},
+            name=f"{subject}_{action}", status="annotated", width=size[0], height=size[1], extra=item_extra,
             persons=[PersonIn(idx=0, source="chi3d"), PersonIn(idx=1, source="chi3d")],
-            pairs=[PairIn(annotation, ord=0, extra=extra)],
+            pairs=[PairIn(annotation, ord=0, extra=extra, fits=fits)],
         ))
     return items
+
+
+def _read_bodies(subject: Path, action: str) -> tuple[list[FitIn], dict, int | None]:
+    """``smplx/<action>.json`` as one reference fit per frame; (fits, the other keys, frame count)."""
+    from scipy.spatial.transform import Rotation
+
+    path = subject / SMPLX_FOLDER / f"{action}.json"
+    if not path.is_file():
+        return [], {}, None
+    check = Checker(path)
+    data = check.obj(load_json(path))
+    arrays, count = {}, None
+    for key, (_field, shape) in SMPLX_FIELDS.items():
+        if key not in data:
+            check.fail("missing field", field=key)
+        try:
+            array = np.asarray(data[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            check.fail("not an array of numbers", field=key)
+        count = array.shape[1] if count is None and array.ndim > 1 else count
+        if array.shape != (2, count, *shape) or not np.isfinite(array).all():
+            check.fail(f"must be {(2, 'T', *shape)} finite numbers (T = {count} frames), got {array.shape}",
+                       field=key)
+        arrays[key] = array
+    rotvec = {key: Rotation.from_matrix(arrays[key].reshape(-1, 3, 3)).as_rotvec().reshape(2, count, -1, 3)
+              for key in ("global_orient", "body_pose")}
+    fits = []
+    for t in range(count):
+        params = {str(p): {"model": "smplx", "version": "", "transl": [arrays["transl"][p, t].tolist()],
+                           "global_orient": [rotvec["global_orient"][p, t, 0].tolist()],
+                           "body_pose": [rotvec["body_pose"][p, t].tolist()],
+                           "shape": [arrays["betas"][p, t].tolist()]}
+                  for p in (0, 1)}  # one person each, as BodyParams.select(k).to_dict() stores it
+        fits.append(FitIn(params, kind="reference", body_model="smplx", metrics={"frame": t, "source": "chi3d"}))
+    return fits, {k: v for k, v in data.items() if k not in SMPLX_FIELDS}, count
+
+
+def _read_videos(subject: Path, action: str, count: int | None, end_fr: int) -> dict[str, dict]:
+    """Every camera's video of ``action``: opened, its last frame decoded, its length checked."""
+    import cv2
+
+    videos = {}
+    for path in sorted(subject.glob(f"{VIDEO_FOLDER}/*/{action}.mp4")):
+        check = Checker(path)
+        capture = cv2.VideoCapture(str(path))
+        try:
+            frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else 0
+            if frames <= 0:
+                check.fail("cannot open the video (not a video, or a codec OpenCV lacks)")
+            capture.set(cv2.CAP_PROP_POS_FRAMES, frames - 1)
+            if not capture.read()[0]:
+                check.fail(f"cannot decode frame {frames - 1} of {frames} (truncated or damaged video)")
+            if count is not None and frames != count:
+                check.fail(f"the video has {frames} frames, {SMPLX_FOLDER}/{action}.json has {count}")
+            if end_fr >= frames:
+                check.fail(f"the contact span ends at frame {end_fr}, past the video (frames 0..{frames - 1})",
+                           field="end_fr")
+            videos[path.parent.name] = {"source": str(path), "frames": frames,
+                                        "fps": float(capture.get(cv2.CAP_PROP_FPS)) or 25.0,
+                                        "width": int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                                        "height": int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))}
+        finally:
+            capture.release()
+    return videos
 
 
 def _read_cameras(subject: Path, action: str) -> dict[str, dict]:
@@ -152,6 +241,7 @@ def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions
 
     subjects: dict[str, dict] = {}
     cameras: list[tuple[str, str, str, dict]] = []
+    written = []
     items = [item for item in snapshot.items if isinstance(item.extra.get("chi3d"), dict)]
     advance = progress("chi3d", len(items))
     for item in items:
@@ -161,9 +251,13 @@ def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions
         if not pairs:
             continue
         subjects.setdefault(meta["subject"], {})[meta["action"]] = _action_entry(meta, pairs[0], snapshot.body_model)
+        bodies = _bodies_entry(meta, snapshot.references.get(pairs[0].id, []))
+        if bodies is not None:
+            path = inside(out, out / meta["subject"] / SMPLX_FOLDER / f"{meta['action']}.json")
+            write_json_atomic(path, bodies)
+            written.append(path)
         cameras += [(meta["subject"], camera, meta["action"], data)
                     for camera, data in (meta.get("cameras") or {}).items()]
-    written = []
     for subject, actions in subjects.items():
         path = inside(out, out / subject / SIGNATURE_FILE)
         write_json_atomic(path, actions)
@@ -173,6 +267,29 @@ def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions
         write_json_atomic(path, data)
         written.append(path)
     return written
+
+
+def _bodies_entry(meta: dict, references: list) -> dict | None:
+    """``smplx/<action>.json`` from the pair's imported per-frame reference fits (None: none imported)."""
+    from scipy.spatial.transform import Rotation
+
+    by_frame = {f.metrics["frame"]: f for f in references
+                if f.metrics.get("source") == "chi3d" and isinstance(f.metrics.get("frame"), int)}
+    if not by_frame or "smplx_keys" not in meta:
+        return None
+    frames = [by_frame[t] for t in sorted(by_frame)]
+
+    def stack(field: str) -> np.ndarray:
+        return np.asarray([[f.params[str(p)][field][0] for f in frames] for p in (0, 1)], dtype=np.float64)
+
+    def matrices(field: str) -> list:
+        rotvec = stack(field)
+        shape = rotvec.shape[:-1]
+        return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*shape, 3, 3).tolist()
+
+    orient = np.asarray(matrices("global_orient"))[:, :, None].tolist()  # (2, T, 1, 3, 3) as CHI3D has it
+    return {"transl": stack("transl").tolist(), "global_orient": orient, "body_pose": matrices("body_pose"),
+            "betas": stack("shape").tolist(), **meta["smplx_keys"]}
 
 
 def _action_entry(meta: dict, pair, body_model: str) -> dict:
@@ -203,5 +320,6 @@ def _action_entry(meta: dict, pair, body_model: str) -> dict:
 register(ExportFormat(
     name="chi3d", order=40, write=export_chi3d,
     description="CHI3D: per subject, actions with frames, contact span, signature, and cameras",
-    writes="`OUT/<subject>/interaction_contact_signature.json`, `OUT/<subject>/camera_parameters/<camera>/<action>.json`",
+    writes="`OUT/<subject>/interaction_contact_signature.json`, `OUT/<subject>/camera_parameters/<camera>/<action>.json`, "
+           "`OUT/<subject>/smplx/<action>.json` (imported body parameters)",
 ))

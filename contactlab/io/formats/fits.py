@@ -1,4 +1,7 @@
-"""``fits``: the current fit of every pair as ``fits/<image>/pair_<a>_<b>.npz`` plus ``fits/fits.jsonl``."""
+"""``fits``: the current fit of every pair as ``fits/<image>/pair_<a>_<b>.npz`` plus ``fits/fits.jsonl``.
+
+A video's pair has a current fit per fitted frame (:func:`current_frame_fits`):
+``fits/<video>/pair_<a>_<b>_frame_<k>.npz``, its row with ``"frame": k``."""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ from pathlib import Path
 from contactlab.atomic import write_text_atomic
 from contactlab.io.formats.common import inside, sample_names, unique_file_names
 from contactlab.io.formats.registry import ExportFormat, ExportOptions, Progress, register
-from contactlab.io.store import Fit, Pair, Snapshot, current_fit
+from contactlab.io.store import Fit, Pair, Snapshot, current_fit, current_frame_fits
 
 
 def fit_params(fit: Fit, pair: Pair):
@@ -25,16 +28,19 @@ def export_fits(snapshot: Snapshot, out: Path, progress: Progress, options: Expo
     folders = unique_file_names(item.name for item in snapshot.items)
     for name, item, pair in rows:
         advance(1)
-        fit = current_fit(snapshot.fits.get(pair.id, []))
-        if fit is None:
-            continue
+        fits = snapshot.fits.get(pair.id, [])
         a, b = pair.annotation.person_a, pair.annotation.person_b
-        path = inside(out, out / "fits" / folders[item.name] / f"pair_{a}_{b}.npz")
-        fit_params(fit, pair).save_npz(path)
-        written.append(path)
-        index.append({"sample": name, "image": item.name, "person_ids": [a, b], "fit_id": fit.id,
-                      "body_model": fit.body_model, "accepted": fit.accepted, "metrics": fit.metrics,
-                      "file": str(path.relative_to(out))})
+        current = {None: current_fit(fits)} | current_frame_fits(fits)
+        for frame, fit in current.items():
+            if fit is None:
+                continue
+            tail = "" if frame is None else f"_frame_{frame:06d}"
+            path = inside(out, out / "fits" / folders[item.name] / f"pair_{a}_{b}{tail}.npz")
+            fit_params(fit, pair).save_npz(path)
+            written.append(path)
+            index.append({"sample": name, "image": item.name, "person_ids": [a, b], "fit_id": fit.id,
+                          "body_model": fit.body_model, "accepted": fit.accepted, "metrics": fit.metrics,
+                          "file": str(path.relative_to(out)), **({} if frame is None else {"frame": frame})})
     listing = out / "fits" / "fits.jsonl"
     write_text_atomic(listing, "".join(json.dumps(row) + "\n" for row in index))
     return written + [listing]

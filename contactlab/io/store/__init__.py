@@ -18,6 +18,7 @@ from contactlab.io.store.records import (
     ITEM_STATUSES,
     REVIEW_STATUSES,
     Fit,
+    FitIn,
     HistoryEntry,
     ImportBatch,
     Item,
@@ -29,6 +30,8 @@ from contactlab.io.store.records import (
     Review,
     Snapshot,
     current_fit,
+    current_frame_fits,
+    fit_frame,
 )
 from contactlab.io.store.schema import DB_NAME, MIGRATIONS, SCHEMA_VERSION
 
@@ -36,4 +39,5 @@ __all__ = [
     "DB_NAME", "FIT_KINDS", "ITEM_STATUSES", "MIGRATIONS", "REVIEW_STATUSES", "SCHEMA_VERSION",
     "Fit", "HistoryEntry", "ImportBatch", "Item", "ItemIn", "Pair", "PairIn", "Person", "PersonIn",
     "Project", "Review", "Snapshot", "acting_as", "current_fit", "default_actor",
+    "FitIn", "current_frame_fits", "fit_frame",
 ]

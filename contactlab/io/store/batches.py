@@ -1,7 +1,10 @@
 """Merging an import batch into the database: items by name, persons by id, pairs by their persons.
 
 :meth:`Project.import_batch` validates a whole :class:`ImportBatch` and then
-calls :func:`merge_item` for each item inside one write transaction.
+calls :func:`merge_item` for each item inside one write transaction. A pair's
+imported bodies (:class:`FitIn`, e.g. CHI3D's per-frame reference fits) are
+written with it; a re-import replaces the pair's imported fits of the same
+kind, source and frame.
 """
 
 from __future__ import annotations
@@ -10,11 +13,11 @@ import sqlite3
 import time
 from pathlib import Path
 
-from contactlab.io.store.records import ItemIn, PairIn, PersonIn, decoded, dumps, loads
+from contactlab.io.store.records import FitIn, ItemIn, PairIn, PersonIn, decoded, dumps, loads
 from contactlab.io.store.rows import PAIR_COLUMNS, read_pairs, store_pair
 
 
-def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int], folder: Path) -> None:
+def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int], folder: Path, body_model: str = "anny") -> None:
     """Insert ``item`` or merge it into the item of the same name (an image that is there is kept
     when the import's image is not: a re-import never points an item at a missing file)."""
     now = time.time()
@@ -40,8 +43,11 @@ def merge_item(cur: sqlite3.Cursor, item: ItemIn, stats: dict[str, int], folder:
         _merge_person(cur, item_id, person)
         stats["persons"] += 1
     for pair in item.pairs:
-        _merge_pair(cur, item_id, pair)
+        pair_id = _merge_pair(cur, item_id, pair)
         stats["pairs"] += 1
+        if pair.fits:
+            _merge_fits(cur, pair_id, pair.fits, body_model)
+            stats["fits"] = stats.get("fits", 0) + len(pair.fits)
 
 
 def _better_image(folder: Path, old: str | None, new: str | None) -> bool:
@@ -64,7 +70,7 @@ def _merge_person(cur: sqlite3.Cursor, item_id: int, person: PersonIn) -> None:
     )
 
 
-def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> None:
+def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> int:
     a = pair.annotation
     row = cur.execute(
         f"SELECT {PAIR_COLUMNS} FROM pairs WHERE item_id = ? AND ((person_a = ? AND person_b = ?)"
@@ -72,8 +78,7 @@ def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> None:
         (item_id, a.person_a, a.person_b, a.person_b, a.person_a),
     ).fetchone()
     if row is None:
-        store_pair(cur, None, item_id, pair.ord, a, pair.extra)
-        return
+        return store_pair(cur, None, item_id, pair.ord, a, pair.extra)
     existing = read_pairs(cur, None, pair_id=row[0])[0]
     old = existing.annotation
     if (old.person_a, old.person_b) != (a.person_a, a.person_b) and "correspondences" not in pair.fields:
@@ -81,4 +86,24 @@ def _merge_pair(cur: sqlite3.Cursor, item_id: int, pair: PairIn) -> None:
     merged = old.replace(**{name: getattr(a, name) for name in pair.fields})
     if "correspondences" in pair.fields:
         merged = merged.replace(person_a=a.person_a, person_b=a.person_b)
-    store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | decoded(pair.extra), existing.review_status)
+    return store_pair(cur, existing.id, item_id, existing.ord, merged, existing.extra | decoded(pair.extra),
+                      existing.review_status)
+
+
+def _fit_key(kind: str, metrics: dict) -> tuple:
+    return kind, metrics.get("source"), metrics.get("frame")
+
+
+def _merge_fits(cur: sqlite3.Cursor, pair_id: int, fits: list[FitIn], body_model: str) -> None:
+    """Add the pair's imported fits, replacing those a previous import of the same source left for the
+    same frames (the fitter's own fits are never touched)."""
+    now = time.time()
+    wanted = {_fit_key(f.kind, f.metrics) for f in fits}
+    rows = cur.execute("SELECT id, kind, metrics FROM fits WHERE pair_id = ? AND kind = 'reference'", (pair_id,))
+    stale = [fit_id for fit_id, kind, metrics in rows.fetchall()
+             if _fit_key(kind, loads(metrics)) in wanted and loads(metrics).get("source") is not None]
+    cur.executemany("DELETE FROM fits WHERE id = ?", [(fit_id,) for fit_id in stale])
+    cur.executemany(
+        "INSERT INTO fits (pair_id, kind, body_model, params, metrics, accepted, created, updated)"
+        " VALUES (?,?,?,?,?,?,?,?)",
+        [(pair_id, f.kind, f.body_model or body_model, dumps(f.params), dumps(f.metrics), 0, now, now) for f in fits])

@@ -50,7 +50,7 @@ from contactlab.io.store.connection import (
 )
 from contactlab.io.store.records import (
     FIT_KINDS, ITEM_STATUSES, REVIEW_STATUSES, Fit, HistoryEntry, ImportBatch, Item, Pair, Person, Review,
-    Snapshot, current_fit, dumps,
+    Snapshot, current_fit, current_frame_fits, dumps, fit_frame,
 )
 from contactlab.io.store.rows import (
     ITEM_COLUMNS, PERSON_COLUMNS, fit_record, item_record, person_record, read_pairs,
@@ -313,7 +313,11 @@ class Project:
                 fit = fit_record(row)
                 fits.setdefault(fit.pair_id, []).append(fit)
             last_reviewed = dict(cur.execute("SELECT pair_id, MAX(time) FROM reviews GROUP BY pair_id"))
-        return Snapshot(self.body_model, self.folder, items, persons, pairs, fits, last_reviewed)
+            references: dict[int, list[Fit]] = {}
+            for row in cur.execute("SELECT * FROM fits WHERE kind = 'reference' ORDER BY id"):
+                fit = fit_record(row)
+                references.setdefault(fit.pair_id, []).append(fit)
+        return Snapshot(self.body_model, self.folder, items, persons, pairs, fits, last_reviewed, references)
 
     def fits(self, pair_id: int, kind: str | None = None) -> list[Fit]:
         """The pair's fits, oldest first; ``kind`` "fit" or "reference" filters."""
@@ -321,13 +325,21 @@ class Project:
         rows = self._run(sql, (pair_id, kind) if kind else (pair_id,)).fetchall()
         return [fit_record(row) for row in rows]
 
-    def current_fit(self, pair_id: int) -> Fit | None:
-        """The pair's current fit (:func:`current_fit`), or None before its first fit."""
-        return current_fit(self.fits(pair_id, "fit"))
+    def current_fit(self, pair_id: int, frame: int | None = None) -> Fit | None:
+        """The pair's current fit (:func:`current_fit`) of ``frame`` (a video's frame; None: a still
+        image's fit), or None before its first fit."""
+        return current_fit(self.fits(pair_id, "fit"), frame)
 
-    def reference_fit(self, pair_id: int) -> Fit | None:
-        """The pair's newest reference bodies (synthetic ground truth, imported bodies), if any."""
-        references = self.fits(pair_id, "reference")
+    def frame_fits(self, pair_id: int) -> dict[int, Fit]:
+        """The current fit of each frame of a video's pair that has one (:func:`current_frame_fits`)."""
+        return current_frame_fits(self.fits(pair_id, "fit"))
+
+    def reference_fit(self, pair_id: int, frame: int | None = None) -> Fit | None:
+        """The pair's newest reference bodies (synthetic ground truth, imported bodies) of ``frame``, if any
+        (None: the references of no frame); bodies of another model than the project's (CHI3D's SMPL-X in an
+        Anny project) are kept for export but never posed."""
+        references = [fit for fit in self.fits(pair_id, "reference")
+                      if fit_frame(fit) == frame and fit.body_model == self.body_model]
         return references[-1] if references else None
 
     def all_fits(self, kind: str = "fit") -> list[Fit]:
@@ -592,6 +604,11 @@ class Project:
                     raise ContactLabError(exc.message, file=batch.source, entry=f"{item.name} pair {pair.ord}",
                                           field=exc.field) from None
         for item in batch.items:
+            for pair in item.pairs:
+                for fit in pair.fits:
+                    _check_status(fit.kind, FIT_KINDS, "kind")
+                    _check_params(fit.params)
+        for item in batch.items:
             if item.image is not None and os.path.isabs(item.image):
                 item.image = self.relative_path(item.image)
         stats = {"items": 0, "persons": 0, "pairs": 0}
@@ -601,7 +618,7 @@ class Project:
         with paused_gc(), self._tx(write=True) as cur:
             for item in batch.items:
                 try:
-                    merge_item(cur, item, stats, self.folder)
+                    merge_item(cur, item, stats, self.folder, self.body_model)
                 except (OverflowError, RecursionError, ValueError) as exc:
                     raise ContactLabError(f"cannot store this entry ({exc})", file=batch.source,
                                           entry=item.name) from None

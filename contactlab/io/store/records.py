@@ -151,16 +151,32 @@ class Fit:
     updated: float
 
 
-def current_fit(fits: list[Fit]) -> Fit | None:
+def fit_frame(fit: Fit) -> int | None:
+    """The video frame a fit is of (``metrics["frame"]``, set by ``span fit``), None for a still image's fit."""
+    frame = (fit.metrics or {}).get("frame")
+    return frame if isinstance(frame, int) and not isinstance(frame, bool) else None
+
+
+def current_fit(fits: list[Fit], frame: int | None = None) -> Fit | None:
     """The one rule for a pair's current fit, given its fits oldest first.
 
     The newest fit an annotator kept (``accepted``), else the newest own fit;
     reference bodies never count (see :meth:`Project.reference_fit`). Every
     reader (window, review, export, ``fit`` warm start, ``evaluate``) asks this.
+
+    Only the fits of ``frame`` count: a video's pair has one current fit per
+    frame (``frame`` = the frame index, fits of ``span fit``), a still image's
+    pair one (``frame`` None: the fits of no frame).
     """
-    own = [fit for fit in fits if fit.kind == "fit"]
+    own = [fit for fit in fits if fit.kind == "fit" and fit_frame(fit) == frame]
     kept = [fit for fit in own if fit.accepted]
     return (kept or own or [None])[-1]
+
+
+def current_frame_fits(fits: list[Fit]) -> dict[int, Fit]:
+    """The current fit of every frame that has one (:func:`current_fit` per frame), by frame."""
+    frames = sorted({f for f in map(fit_frame, fits) if f is not None})
+    return {frame: current_fit(fits, frame) for frame in frames if current_fit(fits, frame) is not None}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,12 +226,25 @@ class PersonIn:
 
 
 @dataclasses.dataclass
+class FitIn:
+    """Bodies to import with a pair (e.g. CHI3D's per-frame body parameters as ``reference`` fits):
+    ``params`` maps a person id to ``BodyParams.to_dict()``; ``metrics["frame"]`` names a video frame."""
+
+    params: dict[str, dict]
+    kind: str = "reference"
+    body_model: str | None = None
+    metrics: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
 class PairIn:
-    """A pair to import. On an existing pair only the annotation ``fields`` are set."""
+    """A pair to import. On an existing pair only the annotation ``fields`` are set; ``fits`` are added
+    (a re-import replaces the pair's imported reference fits of the same frames)."""
 
     annotation: PairAnnotation
     ord: int = 0
     extra: "dict | EncodedJSON" = dataclasses.field(default_factory=dict)
+    fits: list[FitIn] = dataclasses.field(default_factory=list)
     fields: tuple[str, ...] = ("contact_class", "description", "comment", "correspondences", "annotator")
 
 
@@ -262,3 +291,4 @@ class Snapshot:
     pairs: dict[int, list[Pair]]
     fits: dict[int, list[Fit]]
     last_reviewed: dict[int, float] = dataclasses.field(default_factory=dict)  # pair id -> newest review time
+    references: dict[int, list[Fit]] = dataclasses.field(default_factory=dict)  # pair id -> its reference fits
