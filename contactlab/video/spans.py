@@ -86,6 +86,19 @@ def remove_span(spans: list[Span], frame: int) -> list[Span]:
     return [s for s in spans if s is not found]
 
 
+def resize_span(spans: list[Span], frame: int, start: int | None = None, end: int | None = None) -> list[Span]:
+    """Move the start and/or end of the span covering ``frame`` (its frames' own signatures outside go)."""
+    found = span_at(spans, frame, required=True)
+    start = found.start if start is None else start
+    end = found.end if end is None else end
+    if end < start:
+        raise ContactLabError(f"span ends ({end}) before it starts ({start})", field="end")
+    _check_free([s for s in spans if s is not found], start, end)
+    frames = {f: sig for f, sig in found.frames.items() if start <= f <= end}
+    changed = Span(start, end, found.signature, frames)
+    return [changed if s is found else s for s in spans]
+
+
 def set_frame_signature(spans: list[Span], frame: int, signature) -> list[Span]:
     """Edit the signature at one frame of a span."""
     found = span_at(spans, frame, required=True)
@@ -140,12 +153,13 @@ def pair_spans(pair) -> list[Span]:
     return [Span.from_dict(d) for d in (pair.extra or {}).get(SPANS_KEY, [])]
 
 
-def save_spans(project, pair, spans: list[Span]):
-    """Store the pair's spans (one undoable history row), after checking them against the video's length."""
+def save_spans(project, pair, spans: list[Span], action: str = "pair.extra"):
+    """Store the pair's spans (one undoable history row named ``action``), after checking them against
+    the video's length."""
     video = item_video(project, project.item(pair.item_id))
     count = int(video["frames"])
     for span in spans:
         if span.start < 0 or span.end >= count:
             raise ContactLabError(f"span {span.start}..{span.end} is outside the video (frames 0..{count - 1})",
                                   file=Path(project.folder) / video["source"], field="end")
-    return project.set_pair_extra(pair.id, SPANS_KEY, [s.to_dict() for s in spans] or None)
+    return project.set_pair_extra(pair.id, SPANS_KEY, [s.to_dict() for s in spans] or None, action)

@@ -16,6 +16,7 @@ from contactlab.workbench.jobs import InlineRunner, Runner
 from contactlab.workbench.live import LiveFitting
 from contactlab.workbench.review import Review
 from contactlab.workbench.session import Session, Suggestions
+from contactlab.workbench.timeline import JUMP, Timeline
 
 
 @dataclasses.dataclass
@@ -26,13 +27,16 @@ class Workbench:
     live: LiveFitting
     review: Review
     suggestions: Suggestions
+    timeline: Timeline | None = None
 
     @classmethod
     def create(cls, project, runner: Runner | None = None, reviewer: str = "unknown", notify=None,
                config=None) -> "Workbench":
         session = Session(project)
-        return cls(session, LiveFitting(session, notify=notify, config=config),
-                   Review(session, runner or InlineRunner(), reviewer), Suggestions(session))
+        timeline = Timeline(session)  # first to hear of an opened item: it puts the video's frame in it
+        live = LiveFitting(session, notify=notify, config=config)
+        timeline.attach_live(live)
+        return cls(session, live, Review(session, runner or InlineRunner(), reviewer), Suggestions(session), timeline)
 
     @property
     def editor(self):
@@ -78,6 +82,17 @@ COMMANDS: dict[str, Callable] = {
     "review_accept": _decide("accept"),
     "review_send_back": _decide("send_back"),
     "review_reject": _decide("reject"),
+    "frame_back": lambda w: w.timeline.step(-1),
+    "frame_forward": lambda w: w.timeline.step(1),
+    "jump_back": lambda w: w.timeline.step(-JUMP),
+    "jump_forward": lambda w: w.timeline.step(JUMP),
+    "span_start": lambda w: w.timeline.set_start(),
+    "span_end": lambda w: w.timeline.set_end(),
+    "span_add": lambda w: w.timeline.add_span(),
+    "span_remove": lambda w: w.timeline.remove_span(),
+    "copy_forward": lambda w: w.timeline.copy_signature(1),
+    "copy_back": lambda w: w.timeline.copy_signature(-1),
+    "play_pause": lambda w: w.timeline.toggle_play(),
 }
 # The window's own actions: views, dialogs, focus, and the background jobs of workbench.jobs.
 VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortcuts", "edit_description", "edit_comment", "reset_views", "keys",

@@ -368,6 +368,7 @@ class LiveFitting:
         self._seen: tuple | None = None
         self._running_pair: int | None = None
         self._proxy_faces: np.ndarray | None = None
+        self.problem_for: Callable | None = None  # pair id -> FitProblem instead of the pair's own (a video frame)
         self.status, self.buttons, self.losses, self.updated = Event(), Event(), Event(), Event()
         self.live_changed, self.started, self.finished, self.cancelled = Event(), Event(), Event(), Event()
         editor = session.editor
@@ -458,6 +459,8 @@ class LiveFitting:
     def _problem(self, pair_key: int):
         from contactlab.fit.jobs import job_problem, pair_job
 
+        if self.problem_for is not None:  # a video's frame (workbench.timeline): that frame's problem
+            return self.problem_for(pair_key)
         project = self.session.project
         pair = project.pair(pair_key)
         return job_problem(pair_job(project, project.item(pair.item_id), pair), self.session.model)

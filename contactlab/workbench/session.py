@@ -60,9 +60,10 @@ def load_item(project: Project, item_id: int) -> ItemData:
     return ItemData(item, load_image(project.image_path(item)), project.persons(item_id), project.pairs(item_id))
 
 
-def shown_fit(project: Project, pair_id: int) -> Fit | None:
-    """The bodies the window shows for a pair: its current fit, else its reference bodies."""
-    return project.current_fit(pair_id) or project.reference_fit(pair_id)
+def shown_fit(project: Project, pair_id: int, frame: int | None = None) -> Fit | None:
+    """The bodies the window shows for a pair (at a video's ``frame``): its current fit, else its reference
+    bodies."""
+    return project.current_fit(pair_id, frame) or project.reference_fit(pair_id, frame)
 
 
 def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
@@ -100,6 +101,8 @@ class Session:
         self.model = None
         self.scheme = None
         self.item: ItemData | None = None
+        self.frame: int | None = None  # the video frame shown (None: a still image); see workbench.timeline
+        self._posed: dict[int, dict[int, np.ndarray]] = {}  # fit id -> posed bodies (playback poses each once)
         self.bodies: dict[int, np.ndarray] = {}  # posed shown fit of the open pair, camera frame
         self.shown: np.ndarray | None = None  # (2, V, 3) drawn instead (a fit running, a candidate, a review)
         self.overlay_faces: np.ndarray | None = None  # cheaper faces for the image overlay of ``shown``
@@ -217,9 +220,22 @@ class Session:
         self.bodies = {}
         if pair_id is None or self.model is None:
             return
-        fit = shown_fit(self.project, pair_id)
+        fit = shown_fit(self.project, pair_id, self.frame)
         if fit is not None:
-            self.bodies = posed_bodies(self.model, fit)
+            if fit.id not in self._posed:
+                if len(self._posed) >= 256:
+                    self._posed.pop(next(iter(self._posed)))
+                self._posed[fit.id] = posed_bodies(self.model, fit)
+            self.bodies = self._posed[fit.id]
+
+    def set_frame(self, frame: int | None) -> None:
+        """Show the open pair at a video's ``frame``: that frame's shown fit (the scene and the overlay)."""
+        if frame == self.frame:
+            return
+        self.frame = frame
+        if self.shown is None:  # a running fit or a proposal stays on screen
+            self._load_bodies()
+            self.bodies_changed.emit(False)
 
     def pair_vertices(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(A, B) camera-frame vertices the scene shows for the open pair, or None (no fit, no model)."""
