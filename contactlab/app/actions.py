@@ -16,7 +16,7 @@ from PySide6.QtWidgets import QMainWindow
 
 from contactlab.app.views import CAMERA_PRESETS
 
-MENUS = {"item": "&Item", "edit": "&Edit", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "view": "&View",
+MENUS = {"item": "&Item", "edit": "&Edit", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "video": "Vi&deo", "view": "&View",
          "help": "&Help"}
 
 
@@ -90,6 +90,22 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("review_accept", "review", "&Accept", "Ctrl+1", "Accept the pair's fit"),
     ActionSpec("review_send_back", "review", "&Send back", "Ctrl+2", "Send the pair back (needs a comment)"),
     ActionSpec("review_reject", "review", "Re&ject", "Ctrl+3", "Reject the pair's fit"),
+    ActionSpec("frame_back", "video", "Previous &frame", "Left", "Show the video's previous frame"),
+    ActionSpec("frame_forward", "video", "&Next frame", "Right", "Show the video's next frame"),
+    ActionSpec("jump_back", "video", "10 frames back", "Shift+Left", "Go 10 frames back"),
+    ActionSpec("jump_forward", "video", "10 frames forward", "Shift+Right", "Go 10 frames forward"),
+    ActionSpec("play_pause", "video", "&Play / pause", "Space", "Play the video (the fitted bodies follow) or pause"),
+    ActionSpec("span_start", "video", "Contact &starts here", "I",
+               "Set the start of the contact span at the current frame (inside a span: move its start)",
+               separator=True),
+    ActionSpec("span_end", "video", "Contact &ends here", "O",
+               "Set the end of the contact span at the current frame (after a start: add the span)"),
+    ActionSpec("span_add", "video", "&Add a one-frame span", "", "A contact span of the current frame only"),
+    ActionSpec("span_remove", "video", "&Remove the span", "Shift+Del", "Remove the contact span at the current frame"),
+    ActionSpec("copy_forward", "video", "Copy signature &forward", "Ctrl+Right",
+               "Copy the current frame's signature to the next frame and go there"),
+    ActionSpec("copy_back", "video", "Copy signature &back", "Ctrl+Left",
+               "Copy the current frame's signature to the previous frame and go there"),
     *(ActionSpec(f"camera_{name}", "view", f"Camera: {name}", f"Alt+{k + 1}", f"Look from the {name} (every 3D view)",
                  icon_text=name) for k, name in enumerate(CAMERA_PRESETS)),
     ActionSpec("reset_views", "view", "Reset views", "Alt+0", "Reset every 3D view", icon_text="reset"),

@@ -111,8 +111,24 @@ class MainWindow(QMainWindow):
         right.addWidget(_titled(QLabel("Scene (fitted)"), self.scene_view))
         right.setSizes([520, 380])
         self.splitter = QSplitter(Qt.Orientation.Horizontal)
-        self.splitter.addWidget(self.image_view)
+        self.splitter.addWidget(self._build_timeline())
         self.splitter.addWidget(right)
+
+    def _build_timeline(self) -> QWidget:
+        """The image view over the video timeline (hidden for still images), bound to the workbench's."""
+        from contactlab.app.panels.timeline import TimelineCoordinator
+        from contactlab.app.views.timeline import TimelineView
+
+        self.timeline_view = TimelineView()
+        self.timeline = TimelineCoordinator(self.bench.timeline, self.timeline_view, self.image_view,
+                                            lambda: getattr(self, "drawing", None), self)
+        box = QWidget()
+        layout = QVBoxLayout(box)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(0)
+        layout.addWidget(self.image_view, 1)
+        layout.addWidget(self.timeline_view)
+        return box
 
     def _build_panels(self) -> None:
         self.items_panel, self.persons_panel = ItemsPanel(), PersonsPanel()

@@ -8,5 +8,7 @@ from contactlab.app.views.image_view import ImageView, PersonOverlay
 from contactlab.app.views.mesh_view import CAMERA_PRESETS, MeshView
 from contactlab.app.views.pick_view import PickView
 from contactlab.app.views.scene_view import SceneView
+from contactlab.app.views.timeline import TimelineView
 
-__all__ = ["CAMERA_PRESETS", "ImageView", "MeshView", "PersonOverlay", "PickView", "SceneView"]
+__all__ = ["CAMERA_PRESETS", "ImageView", "MeshView", "PersonOverlay", "PickView", "SceneView",
+           "TimelineView"]

@@ -101,6 +101,14 @@ class ImageView(QGraphicsView):
         self.scene().setSceneRect(QRectF(qimage.rect()))
         self.fit_image()
 
+    def show_frame(self, image: np.ndarray) -> None:
+        """Another frame of the same video: only the pixels change (zoom, persons and overlay stay)."""
+        if self._image_item is None or (self._image_item.pixmap().width(), self._image_item.pixmap().height()) \
+                != (image.shape[1], image.shape[0]):
+            self.set_image(image)
+        else:
+            self._image_item.setPixmap(QPixmap.fromImage(numpy_to_qimage(image)))
+
     def show_message(self, text: str, size: tuple[int, int] | None = None) -> None:
         """Say ``text`` over the empty view (no image). With the image's ``size`` (width, height) the
         text sits in an empty frame of that size, so the persons' boxes are drawn where they belong."""
