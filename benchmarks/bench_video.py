@@ -5,7 +5,9 @@ in a temporary folder:
 
 - rate: a ``--rate-frames``-frame 1920x1080 video, read forward (playback),
   stepped back one frame at a time, and at random frames (scrubbing); frames
-  per second of decoded RGB frames, target >= 25 (issue 16).
+  per second of decoded RGB frames, target >= 25 (issue 16); then the scrub
+  and the random frames shown by the window's image view and timeline
+  (offscreen Qt): decoded, shown and painted.
 - memory: a ``--memory-frames``-frame video at ``--memory-size`` read through
   once with the frame source's cache; RSS before and after (flat: the cache
   holds at most 32 frames).
@@ -88,6 +90,42 @@ def bench_rate(folder: Path, count: int) -> None:
             fps = rate(frames, indices)
         verdict = "ok" if fps >= RATE_TARGET else "BELOW"
         print(f"  {label:20s} {fps:7.1f} frames/s decoded  (target >= {RATE_TARGET:.0f}: {verdict})")
+    for label in ("scrub (jumps of 1..8)", "random frames"):
+        with open_frames(path) as frames:
+            fps = shown_rate(frames, plans[label])
+        verdict = "ok" if fps >= RATE_TARGET else "BELOW"
+        print(f"  {label:20s} {fps:7.1f} frames/s shown by the window's views  (target >= {RATE_TARGET:.0f}: {verdict})")
+
+
+def shown_rate(frames, indices) -> float:
+    """Frames per second shown: decoded, put in the image view (ImageView.show_frame) and painted with the
+    timeline (offscreen Qt, one 1100x700 image view over the timeline, as in the window)."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from PySide6.QtWidgets import QApplication, QVBoxLayout, QWidget
+
+    from contactlab.app.views import ImageView, TimelineView
+
+    app = QApplication.instance() or QApplication([])
+    box = QWidget()
+    layout = QVBoxLayout(box)
+    image_view, timeline = ImageView(), TimelineView()
+    layout.addWidget(image_view, 1)
+    layout.addWidget(timeline)
+    box.resize(1100, 760)
+    box.show()
+    image_view.set_image(frames.frame(indices[0]))
+    timeline.set_state(frames.count, indices[0], [(10, 30, [])])
+    app.processEvents()
+    start = time.perf_counter()
+    for index in indices:
+        image_view.show_frame(frames.frame(index))
+        timeline.set_frame(index)
+        image_view.viewport().repaint()
+        timeline.repaint()
+        app.processEvents()
+    seconds = time.perf_counter() - start
+    box.close()
+    return len(indices) / seconds
 
 
 def bench_memory(folder: Path, count: int, width: int, height: int) -> None:

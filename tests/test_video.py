@@ -57,6 +57,30 @@ def test_stepping_back_and_skipping_ahead_give_the_right_frames(video, cache_siz
         assert frames.cached() <= cache_size
 
 
+def moving_frames(count: int, size=(72, 96)):
+    """A slowly moving gradient: the encoder makes groups of pictures (keyframes every few frames)."""
+    x = np.linspace(0, 255, size[1], dtype=np.float32)[None, :]
+    y = np.linspace(0, 255, size[0], dtype=np.float32)[:, None]
+    return [np.stack([(x + 3 * k) % 256 + 0 * y, (y + 5 * k) % 256 + 0 * x, (x + y) / 2 % 256], -1).astype(np.uint8)
+            for k in range(count)]
+
+
+def test_jumps_seek_to_the_keyframe_before_and_give_the_frames_of_a_sequential_read(tmp_path):
+    import random
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(60), fps=25)
+    with open_frames(path, cache_size=60) as frames:
+        sequential = [frames.frame(k).copy() for k in range(60)]
+    with open_frames(path, cache_size=4) as frames:
+        keys = frames._keys
+        assert 2 < len(keys) < 30 and keys[0] == 0  # groups of pictures: a seek lands on their keyframe
+        assert all(frames.keyframe_before(k) == max(key for key in keys if key <= k) for k in range(60))
+        order = random.Random(1).sample(range(60), 60) + [59, 58, 57, 30, 31, 45, 44, 2]
+        assert all(np.array_equal(frames.frame(k), sequential[k]) for k in order)
+        assert frames.cached() <= 4
+
+
 def test_frame_folder_reads_frames_in_name_order(tmp_path):
     import cv2
 

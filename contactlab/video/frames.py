@@ -1,17 +1,20 @@
-"""Frames on demand from a video file (OpenCV) or a folder of frame images.
+"""Frames on demand from a video file (PyAV, FFmpeg) or a folder of frame images.
 
 A :class:`FrameSource` holds at most ``cache_size`` decoded frames (least
 recently used first out), so memory stays flat however many frames are
-scrubbed. Stepping forward reads the next frame of the decoder; any other
-jump seeks. Frames are RGB ``uint8`` arrays ``(height, width, 3)``.
+scrubbed. A video file is indexed on open (every frame's time, the
+keyframes): stepping forward decodes on, a jump seeks to the keyframe
+before the frame (:class:`VideoFile`). Frames are RGB ``uint8`` arrays
+``(height, width, 3)``. Videos are written with OpenCV (:func:`write_video`).
 
 Bad input raises one :class:`ContactLabError` naming the file: a video
-OpenCV cannot open, one whose last frame cannot be decoded (truncated), a
+FFmpeg cannot open, one whose last frame cannot be decoded (truncated), a
 folder without frames, a frame index outside the video.
 """
 
 from __future__ import annotations
 
+import bisect
 import collections
 import os
 from pathlib import Path
@@ -83,84 +86,136 @@ class FrameSource:
 
 
 class VideoFile(FrameSource):
-    """A video file read with OpenCV's ``VideoCapture``."""
+    """A video file, decoded with PyAV (FFmpeg) from a packet index read on open.
+
+    Opening demuxes the file once (no decoding: about 1 ms per 100 frames) into the presentation
+    time of every frame and which frames are keyframes, so a jump seeks straight to the keyframe
+    at or before the frame and decodes only from there (OpenCV's ``CAP_PROP_POS_FRAMES`` seeks 16
+    frames further back and decodes all of them). A jump ahead decodes through when that is
+    cheaper than the seek (no keyframe in between); a step back decodes the frames from the
+    keyframe on into the cache, so the next steps back are cache hits.
+    """
 
     def __init__(self, path: str | os.PathLike, cache_size: int = DEFAULT_CACHE) -> None:
-        import cv2
+        import av
 
         super().__init__(cache_size)
         self.path = Path(path)
         if not self.path.is_file():
             raise ContactLabError("video file not found", file=self.path)
-        self._capture = cv2.VideoCapture(str(self.path))
-        if not self._capture.isOpened():
-            raise ContactLabError("cannot open the video (not a video, or a codec OpenCV lacks)", file=self.path)
-        self.count = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        self.width = int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH))
-        self.height = int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        self.fps = float(self._capture.get(cv2.CAP_PROP_FPS)) or 25.0
-        self._next = 0  # the index the decoder returns on its next read
+        try:
+            self._container = av.open(str(self.path))
+        except (av.FFmpegError, ValueError, OSError):
+            raise ContactLabError("cannot open the video (not a video, or a codec FFmpeg lacks)",
+                                  file=self.path) from None
+        try:
+            self._index()
+            self._probe()
+        except ContactLabError:
+            self._container.close()
+            raise
+
+    def _index(self) -> None:
+        """Every frame's presentation time and the keyframes, from one pass over the packets."""
+        import av
+
+        streams = self._container.streams.video
+        if not streams:
+            raise ContactLabError("the file holds no video stream", file=self.path)
+        self._stream = streams[0]
+        packets = []
+        try:
+            for packet in self._container.demux(self._stream):
+                time = packet.pts if packet.pts is not None else packet.dts
+                if time is not None and packet.size:
+                    packets.append((time, packet.is_keyframe))
+        except av.FFmpegError:
+            raise ContactLabError("cannot read the video's packets (truncated or damaged video)",
+                                  file=self.path) from None
+        packets.sort()
+        self._times = [time for time, _ in packets]
+        self._frame_of = {time: k for k, time in enumerate(self._times)}
+        self._keys = [k for k, (_time, key) in enumerate(packets) if key] or [0]
+        context = self._stream.codec_context
+        self.count, self.width, self.height = len(packets), int(context.width), int(context.height)
+        self.fps = float(self._stream.average_rate or 0) or 25.0
         if self.count <= 0 or self.width <= 0 or self.height <= 0:
-            self._capture.release()
-            raise ContactLabError("the video has no frames OpenCV can read", file=self.path)
-        self._probe()
+            raise ContactLabError("the video has no frames FFmpeg can read", file=self.path)
+        self._frames = None  # the decoder's frame iterator, positioned at frame ``self._next``
+        self._next = -1
 
     def _probe(self) -> None:
         """Decode the first and the last frame: a truncated file fails here, not mid-scrub."""
         self.frame(0)
         self.frame(self.count - 1)
 
-    def _decode(self, index: int) -> np.ndarray:
-        window = min(WINDOW, self._cache_size)
-        if self._next < index <= self._next + window:
-            self._skip(index - self._next)  # a short jump ahead: cheaper to decode through than to seek
-        elif index < self._next and self._next - index <= window and self._cache_size > 1:
-            return self._decode_back(index, window)
-        elif index != self._next:
-            self._seek(index)
-        return self._read(index)
+    def keyframe_before(self, index: int) -> int:
+        """The last keyframe at or before ``index`` (where a seek to ``index`` starts decoding)."""
+        return self._keys[bisect.bisect_right(self._keys, index) - 1]
 
-    def _decode_back(self, index: int, window: int) -> np.ndarray:
-        """Stepping back: one seek decodes the ``window`` frames before too, so the next steps hit the cache."""
-        first = max(0, index - window + 1)
-        self._seek(first)
-        for k in range(first, index):
-            image = self._read(k)
-            if k not in self._cache:
-                self._cache[k] = image
+    def _decode(self, index: int) -> np.ndarray:
+        key = self.keyframe_before(index)
+        if index < self._next or self._next < key or self._frames is None:
+            if index < self._next and self._cache_size > 1:
+                return self._decode_back(key, index)
+            self._seek(key)
+        return self._decode_to(index)
+
+    def _decode_back(self, key: int, index: int) -> np.ndarray:
+        """A step back: decode from the keyframe and keep the frames just before ``index`` too."""
+        first = max(key, index - min(WINDOW, self._cache_size - 1) + 1)
+        self._seek(key)
+        for k in range(key, index):
+            frame = self._next_frame(k)
+            if k >= first and k not in self._cache:
+                self._cache[k] = frame.to_ndarray(format="rgb24")
                 if len(self._cache) > self._cache_size - 1:  # keep room for ``index`` itself
                     self._cache.popitem(last=False)
-        return self._read(index)
+        return self._next_frame(index).to_ndarray(format="rgb24")
 
-    def _seek(self, index: int) -> None:
-        import cv2
+    def _seek(self, key: int) -> None:
+        import av
 
-        self._capture.set(cv2.CAP_PROP_POS_FRAMES, index)
-        self._next = index
+        try:
+            self._container.seek(self._times[key], stream=self._stream, backward=True, any_frame=False)
+        except av.FFmpegError:
+            self._fail(key)
+        self._frames = self._container.decode(self._stream)
+        self._next = key
 
-    def _skip(self, frames: int) -> None:
-        for _ in range(frames):
-            if not self._capture.grab():
-                self._fail(self._next)
-            self._next += 1
+    def _decode_to(self, index: int) -> np.ndarray:
+        """Decode on to ``index`` (the frames before are decoded, not converted) and return it as RGB."""
+        while True:
+            frame = self._next_frame(index)
+            if self._next > index:
+                return frame.to_ndarray(format="rgb24")
 
-    def _read(self, index: int) -> np.ndarray:
-        import cv2
+    def _next_frame(self, wanted: int):
+        """The decoder's next frame (it must be frame ``self._next``; a seek that landed early decodes on)."""
+        import av
 
-        ok, image = self._capture.read()
-        if not ok or image is None:
-            self._fail(index)
-        self._next = index + 1
-        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        try:
+            while True:
+                frame = next(self._frames)
+                time = frame.pts if frame.pts is not None else frame.dts
+                k = self._frame_of.get(time, self._next)
+                if k >= self._next:
+                    break
+        except (StopIteration, av.FFmpegError):
+            self._fail(wanted)
+        if k != self._next:
+            self._fail(wanted)
+        self._next = k + 1
+        return frame
 
     def _fail(self, index: int) -> None:
-        self._next = -(10 ** 9)  # position unknown: the next read seeks
+        self._frames, self._next = None, -1  # position unknown: the next read seeks
         raise ContactLabError(f"cannot decode frame {index} of {self.count} (truncated or damaged video)",
                               file=self.path, field="frame")
 
     def close(self) -> None:
         super().close()
-        self._capture.release()
+        self._container.close()
 
 
 class FrameFolder(FrameSource):
