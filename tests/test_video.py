@@ -239,3 +239,34 @@ def test_synth_video_stores_the_ground_truth_span_and_signatures(tmp_path, capsy
         assert len(frame_people(video_keypoint_files(project, item), 6)) == 2
     assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
     assert "1 already present" in capsys.readouterr().out
+
+
+def test_evaluate_scores_each_frames_current_fit(tmp_path, capsys):
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        for frame in (2, 3):  # the frames' ground truth stored as their fits: a perfect fit of each frame
+            truth = project.reference_fit(pair.id, frame)
+            project.add_fit(pair.id, truth.params, {"frame": frame})
+        assert project.current_fit(pair.id) is None and set(project.frame_fits(pair.id)) == {2, 3}
+    out = tmp_path / "scores.json"
+    assert run("evaluate", project_dir, "--json", out) == 0
+    scores = json.loads(out.read_text())["per_pair"]
+    assert set(scores) == {"synth_handshake_0_video_0 frame 2", "synth_handshake_0_video_0 frame 3"}
+    for entry in scores.values():
+        assert max(entry["mpjpe_mm"]) < 1e-3  # against that frame's reference, not another frame's
+        assert entry["pcc"]["0.05"] == 100.0  # the frame's own signature is met by its ground truth
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_video_add_of_a_bad_video_is_one_line_naming_it_and_writes_nothing(tmp_path, video, damage, capsys):
+    path = tmp_path / "bad.mp4"
+    path.write_bytes(b"not a video at all" * 100 if damage == "garbage" else video.read_bytes()[:300])
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir).close()
+    assert run("video", "add", project_dir, "bad", path) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and str(path) in err
+    with Project.open(project_dir) as project:
+        assert project.items() == []

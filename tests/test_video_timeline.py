@@ -114,3 +114,15 @@ def test_each_frame_has_its_own_current_fit(bench):
     assert project.current_fit(pair_id) is None  # a still image's fit: none of the frames' fits
     assert {k: f.id for k, f in project.frame_fits(pair_id).items()} == {2: kept, 3: other}
     assert shown_fit(project, pair_id, 4) is None
+
+
+def test_a_video_damaged_since_it_was_added_is_said_once_naming_the_file(tmp_path, bench):
+    session = bench.session
+    video = tmp_path / "clip.avi"
+    video.write_bytes(video.read_bytes()[:200])
+    messages = []
+    session.message.connect(lambda text, _ms: messages.append(text))
+    session.open_item(session.item.item.id)
+    assert not bench.timeline.active and session.frame is None
+    assert len(messages) == 1 and str(video) in messages[0]
+    assert not bench.run("frame_forward")

@@ -158,10 +158,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
         per_pair = {}
         for job in _pair_jobs(project, None):
             current = project.current_fit(job.pair_id)
-            if current is None:
-                continue
-            scores = evaluate_pair(model, scheme, proxy, job, current, project.reference_fit(job.pair_id))
-            per_pair[job.entry] = dict(scores, fit_id=current.id)
+            if current is not None:
+                scores = evaluate_pair(model, scheme, proxy, job, current, project.reference_fit(job.pair_id))
+                per_pair[job.entry] = dict(scores, fit_id=current.id)
+            per_pair |= _evaluate_frames(project, model, scheme, proxy, job)
     finally:
         project.close()
     summary = {"pairs": len(per_pair), "mean": averaged(list(per_pair.values())), "per_pair": per_pair}
@@ -169,6 +169,21 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         write_json_atomic(args.json, summary, indent=1)
     return 0
+
+
+def _evaluate_frames(project, model, scheme, proxy, job) -> dict:
+    """A video's pair: each fitted frame's current fit, against that frame's keypoints, signature, reference."""
+    from contactlab.fit.jobs import evaluate_pair
+    from contactlab.fit.temporal import frame_job
+
+    pair = project.pair(job.pair_id)
+    item = project.item(pair.item_id)
+    scores = {}
+    for frame, fit in project.frame_fits(pair.id).items():
+        framed = frame_job(project, item, pair, job, frame)
+        scores[framed.entry] = dict(evaluate_pair(model, scheme, proxy, framed, fit,
+                                                  project.reference_fit(pair.id, frame)), fit_id=fit.id, frame=frame)
+    return scores
 
 
 _SHOWN = ["pcc.0.05", "pcc.0.1", "contact.f1", "contact.iou", "interpenetration.inside_vertices",

@@ -157,7 +157,9 @@ def run_span_fit(args: argparse.Namespace) -> int:
     import torch
 
     from contactlab.body import load_body_model
-    from contactlab.fit.temporal import DEFAULT_SMOOTHNESS, fit_span, joint_acceleration, span_problems
+    from contactlab.fit.temporal import (
+        DEFAULT_SMOOTHNESS, fit_span, frame_warm_start, joint_acceleration, span_problems,
+    )
     from contactlab.video.spans import pair_spans, span_at
 
     threads = torch.get_num_threads()
@@ -172,6 +174,8 @@ def run_span_fit(args: argparse.Namespace) -> int:
             item = project.item(pair.item_id)
             problems = span_problems(project, item, pair, span.start, span.end)
             model = load_body_model(project.body_model)
+            # the span's first frame starts from its current fit (or the frame before's): a refit continues
+            problems[0].init_params = frame_warm_start(project, pair, span.start, model)
             start = time.monotonic()
             results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps,
                                progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))

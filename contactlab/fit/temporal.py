@@ -108,3 +108,27 @@ def span_problems(project, item, pair, start: int, end: int) -> list[FitProblem]
             layout="body25", region_pairs=np.asarray(signature, dtype=np.int64).reshape(-1, 2),
             entry=f"{item.name} frame {frame}"))
     return problems
+
+
+def frame_warm_start(project, pair, frame: int, model=None):
+    """Where a fit of a video's ``frame`` starts: that frame's current fit, else the previous frame's
+    (:meth:`Project.current_fit` of the frame); None when neither is fitted yet."""
+    from contactlab.body.posing import stored_params
+
+    fit = project.current_fit(pair.id, frame) or project.current_fit(pair.id, frame - 1)
+    if fit is None:
+        return None
+    return stored_params(fit.params, (pair.annotation.person_a, pair.annotation.person_b), model,
+                         source=f"fit {fit.id}")
+
+
+def frame_job(project, item, pair, job, frame: int):
+    """``job`` (the pair's :class:`~contactlab.fit.jobs.PairJob`) at a video's ``frame``: that frame's
+    keypoints and the signature of the span there (``contactlab evaluate`` scores each frame's fit)."""
+    import dataclasses
+
+    problem = span_problems(project, item, pair, frame, frame)[0]
+    return dataclasses.replace(job, entry=f"{job.entry} frame {frame}",
+                               keypoints=[np.asarray(k).tolist() for k in problem.keypoints],
+                               layouts=["body25", "body25"],
+                               region_pairs=[tuple(int(v) for v in p) for p in problem.region_pairs])

@@ -58,7 +58,7 @@ def frame_count(project, item) -> int:
 def video_frames(project, item, cache_size: int = 32) -> FrameSource:
     """The item's frames, read on demand; the file must still have the frame count it was added with."""
     video = item_video(project, item)
-    frames = open_frames(Path(project.folder) / video["source"], cache_size)
+    frames = open_frames(project_file(project, video["source"]), cache_size)
     if frames.count != video["frames"]:
         frames.close()
         raise ContactLabError(f"the video has {frames.count} frames, the item was added with {video['frames']}",
@@ -70,4 +70,9 @@ def video_keypoint_files(project, item) -> list[Path]:
     video = item_video(project, item)
     if not video.get("keypoints"):
         return []
-    return keypoint_files(Path(project.folder) / video["keypoints"], video["frames"])
+    return keypoint_files(project_file(project, video["keypoints"]), video["frames"])
+
+
+def project_file(project, relative: str) -> Path:
+    """A path stored relative to the project folder, as the file system names it (no ``..`` left)."""
+    return Path(os.path.normpath(Path(project.folder) / relative))

@@ -14,10 +14,9 @@ frame). Spans of a pair never overlap.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 from contactlab.errors import ContactLabError
-from contactlab.video.item import item_video
+from contactlab.video.item import item_video, project_file
 
 SPANS_KEY = "spans"
 Signature = list[tuple[int, int]]
@@ -161,5 +160,5 @@ def save_spans(project, pair, spans: list[Span], action: str = "pair.extra"):
     for span in spans:
         if span.start < 0 or span.end >= count:
             raise ContactLabError(f"span {span.start}..{span.end} is outside the video (frames 0..{count - 1})",
-                                  file=Path(project.folder) / video["source"], field="end")
+                                  file=project_file(project, video["source"]), field="end")
     return project.set_pair_extra(pair.id, SPANS_KEY, [s.to_dict() for s in spans] or None, action)

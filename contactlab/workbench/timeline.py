@@ -305,17 +305,13 @@ class Timeline:
     # -- fitting the current frame -------------------------------------------------------------
     def _frame_problem(self, pair_key: int):
         """The current frame's fit problem, warm-started from that frame's fit, else the previous one's."""
-        from contactlab.body.posing import stored_params
-        from contactlab.fit.temporal import span_problems
+        from contactlab.fit.temporal import frame_warm_start, span_problems
 
         project = self.session.project
         pair = project.pair(pair_key)
         problem = span_problems(project, project.item(pair.item_id), pair, self.frame, self.frame)[0]
-        warm = project.current_fit(pair_key, self.frame) or project.current_fit(pair_key, self.frame - 1)
-        if warm is not None:
-            ids = (pair.annotation.person_a, pair.annotation.person_b)
-            problem = dataclasses.replace(problem, init_params=stored_params(warm.params, ids, self.session.model))
-        return problem
+        return dataclasses.replace(problem, init_params=frame_warm_start(project, pair, self.frame,
+                                                                         self.session.model))
 
     def _fit_started(self, generation: int) -> None:
         if self.active:
