@@ -270,3 +270,33 @@ def test_video_add_of_a_bad_video_is_one_line_naming_it_and_writes_nothing(tmp_p
     assert len(err.strip().splitlines()) == 1 and str(path) in err
     with Project.open(project_dir) as project:
         assert project.items() == []
+
+
+def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
+    from fit_scene import short_config
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.commands import Workbench
+
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        bench = Workbench.create(project, config=short_config())
+        session, timeline, live = bench.session, bench.timeline, bench.live
+        session.set_model(anny, load_region_scheme("anny"))
+        session.open_item(project.items()[0].id)
+        pair = session.pair_key
+        timeline.seek(3)
+        reference = session.bodies
+        finished = []
+        live.finished.connect(finished.append)
+        assert bench.run("refit")
+        assert live.live_fit.wait(lambda: bool(finished))
+        assert bench.run("keep_fit")
+        fit = project.current_fit(pair, 3)
+        assert fit is not None and fit.metrics["frame"] == 3 and project.current_fit(pair) is None
+        assert not np.allclose(session.bodies[1], reference[1])  # the scene shows frame 3's fit now
+        timeline.seek(4)
+        assert project.current_fit(pair, 4) is None  # other frames keep their reference bodies
+        assert bench.run("undo") and project.current_fit(pair, 3) is None
+        live.shutdown()
