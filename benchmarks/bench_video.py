@@ -116,16 +116,15 @@ def shown_rate(frames, indices) -> float:
     image_view.set_image(frames.frame(indices[0]))
     timeline.set_state(frames.count, indices[0], [(10, 30, [])])
     app.processEvents()
+    painted = timeline.shown
     start = time.perf_counter()
-    for index in indices:
+    for index in indices:  # as the window does: new pixels, the cursor moved, one paint of both
         image_view.show_frame(frames.frame(index))
         timeline.set_frame(index)
-        image_view.viewport().repaint()
-        timeline.repaint()
         app.processEvents()
     seconds = time.perf_counter() - start
     box.close()
-    return len(indices) / seconds
+    return (timeline.shown - painted) / seconds  # frames actually painted
 
 
 def bench_memory(folder: Path, count: int, width: int, height: int) -> None:

@@ -107,7 +107,10 @@ class ImageView(QGraphicsView):
                 != (image.shape[1], image.shape[0]):
             self.set_image(image)
         else:
-            self._image_item.setPixmap(QPixmap.fromImage(numpy_to_qimage(image)))
+            self._frame_pixels = np.ascontiguousarray(image)  # kept while shown: the pixmap may share them
+            pixels = self._frame_pixels
+            self._image_item.setPixmap(QPixmap.fromImage(QImage(pixels.data, pixels.shape[1], pixels.shape[0],
+                                                                pixels.strides[0], QImage.Format.Format_RGB888)))
 
     def show_message(self, text: str, size: tuple[int, int] | None = None) -> None:
         """Say ``text`` over the empty view (no image). With the image's ``size`` (width, height) the

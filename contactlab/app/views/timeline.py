@@ -10,7 +10,7 @@ faster than frames can be shown asks for the newest frame only.
 from __future__ import annotations
 
 from PySide6.QtCore import QRectF, Qt, QTimer, Signal
-from PySide6.QtGui import QColor, QFont, QMouseEvent, QPainter, QPaintEvent, QPen
+from PySide6.QtGui import QColor, QFont, QMouseEvent, QPainter, QPaintEvent, QPen, QPixmap
 from PySide6.QtWidgets import QWidget
 
 SPAN_COLOR = QColor(230, 90, 60, 190)
@@ -35,6 +35,7 @@ class TimelineView(QWidget):
         self.spans: list = []
         self.shown = 0  # frames drawn since start (the benchmark's shown frames per second)
         self._wanted: int | None = None
+        self._background: QPixmap | None = None  # axis, ticks, spans and mark, redrawn when they change
         self._flush = QTimer(self)
         self._flush.setSingleShot(True)
         self._flush.setInterval(0)
@@ -44,6 +45,7 @@ class TimelineView(QWidget):
     def set_state(self, count: int, frame: int, spans, mark: int | None = None, playing: bool = False) -> None:
         """What to draw: ``count`` frames, the current ``frame``, ``spans`` (start, end, frames edited)."""
         self.count, self.frame, self.spans, self.mark, self.playing = count, frame, list(spans), mark, playing
+        self._background = None
         self.setVisible(count > 0)
         self.update()
 
@@ -66,10 +68,28 @@ class TimelineView(QWidget):
 
     # -- drawing ------------------------------------------------------------------
     def paintEvent(self, _event: QPaintEvent) -> None:  # noqa: N802
+        """The axis and spans (drawn once per state and size, then copied), the cursor and frame number."""
+        if self._background is None or self._background.size() != self.size():
+            self._background = QPixmap(self.size())
+            painter = QPainter(self._background)
+            self._draw_background(painter)
+            painter.end()
         painter = QPainter(self)
+        painter.drawPixmap(0, 0, self._background)
+        if self.count > 0:
+            axis = self._axis()
+            painter.setPen(QPen(CURSOR_COLOR, 2))
+            x = self.x_of(self.frame)
+            painter.drawLine(int(x), int(axis.top()) - 2, int(x), int(axis.bottom()) + 2)
+            text = f"frame {self.frame} / {self.count - 1}" + ("  \u25b6" if self.playing else "")
+            painter.setPen(QPen(QColor("#e0e0e0"), 1))
+            painter.drawText(QRectF(0, 0, self.width() - MARGIN, 16), Qt.AlignmentFlag.AlignRight, text)
+        painter.end()
+        self.shown += 1
+
+    def _draw_background(self, painter: QPainter) -> None:
         painter.fillRect(self.rect(), QColor("#1e1f22"))
         if self.count <= 0:
-            painter.end()
             return
         axis = self._axis()
         painter.fillRect(axis, QColor("#2d3036"))
@@ -95,14 +115,6 @@ class TimelineView(QWidget):
             painter.setPen(QPen(MARK_COLOR, 2))
             x = self.x_of(self.mark - 0.5)
             painter.drawLine(int(x), int(axis.top()), int(x), int(axis.bottom()))
-        painter.setPen(QPen(CURSOR_COLOR, 2))
-        x = self.x_of(self.frame)
-        painter.drawLine(int(x), int(axis.top()) - 2, int(x), int(axis.bottom()) + 2)
-        text = f"frame {self.frame} / {self.count - 1}" + ("  \u25b6" if self.playing else "")
-        painter.setPen(QPen(QColor("#e0e0e0"), 1))
-        painter.drawText(QRectF(0, 0, self.width() - MARGIN, 16), Qt.AlignmentFlag.AlignRight, text)
-        painter.end()
-        self.shown += 1
 
     # -- scrubbing -------------------------------------------------------------------
     def mousePressEvent(self, event: QMouseEvent) -> None:  # noqa: N802
