@@ -116,7 +116,8 @@ def test_span_end_before_start_is_refused(tmp_path):
 BODY_FRAMES = 6
 
 
-def write_bodies_and_video(root, subject: str = "s04", frames: int = BODY_FRAMES, video_frames: int = BODY_FRAMES):
+def write_bodies_and_video(root, subject: str = "s04", frames: int = BODY_FRAMES, video_frames: int = BODY_FRAMES,
+                           orient_joint_axis: bool = True):
     """A subject with one action, its SMPL-X parameters per frame and one camera's video."""
     import numpy as np
     from scipy.spatial.transform import Rotation
@@ -132,7 +133,8 @@ def write_bodies_and_video(root, subject: str = "s04", frames: int = BODY_FRAMES
     def rotations(*shape):
         return Rotation.from_rotvec(rng.normal(0, 0.3, (int(np.prod(shape)), 3))).as_matrix().reshape(*shape, 3, 3)
 
-    bodies = {"transl": rng.normal(0, 1, (2, frames, 3)).tolist(), "global_orient": rotations(2, frames, 1).tolist(),
+    orient = rotations(2, frames, 1) if orient_joint_axis else rotations(2, frames)
+    bodies = {"transl": rng.normal(0, 1, (2, frames, 3)).tolist(), "global_orient": orient.tolist(),
               "body_pose": rotations(2, frames, 21).tolist(), "betas": rng.normal(0, 1, (2, frames, 10)).tolist(),
               "jaw_pose": rotations(2, frames, 1).tolist(), "expression": rng.normal(0, 1, (2, frames, 10)).tolist()}
     (folder / "smplx").mkdir()
@@ -142,12 +144,13 @@ def write_bodies_and_video(root, subject: str = "s04", frames: int = BODY_FRAMES
     return bodies, video
 
 
-def test_chi3d_bodies_become_reference_fits_and_the_video_the_item_video(tmp_path):
+@pytest.mark.parametrize("orient_joint_axis", [True, False], ids=["orient (2,T,1,3,3)", "orient (2,T,3,3)"])
+def test_chi3d_bodies_become_reference_fits_and_the_video_the_item_video(tmp_path, orient_joint_axis):
     import numpy as np
 
     from contactlab.video.item import video_frames
 
-    bodies, video = write_bodies_and_video(tmp_path / "in")
+    bodies, video = write_bodies_and_video(tmp_path / "in", orient_joint_axis=orient_joint_axis)
     project_dir = tmp_path / "proj"
     Project.create(project_dir, body_model="smplx").close()
     assert main(["import", str(project_dir), str(tmp_path / "in"), "--format", "chi3d"]) == 0
@@ -170,6 +173,7 @@ def test_chi3d_bodies_become_reference_fits_and_the_video_the_item_video(tmp_pat
     back = load(tmp_path / "out" / "s04" / "smplx" / "Hug 3.json")
     assert set(back) == set(bodies)
     for key, value in bodies.items():
+        assert np.asarray(back[key]).shape == np.asarray(value).shape, key
         assert np.allclose(np.asarray(back[key]), np.asarray(value), atol=1e-9), key
 
 

@@ -132,6 +132,8 @@ def _read_bodies(subject: Path, action: str) -> tuple[list[FitIn], dict, int | N
         except (TypeError, ValueError):
             check.fail("not an array of numbers", field=key)
         count = array.shape[1] if count is None and array.ndim > 1 else count
+        if key == "global_orient" and array.shape == (2, count, 3, 3):  # the dataset's files hold both forms
+            shape = (3, 3)
         if array.shape != (2, count, *shape) or not np.isfinite(array).all():
             check.fail(f"must be {(2, 'T', *shape)} finite numbers (T = {count} frames), got {array.shape}",
                        field=key)
@@ -146,7 +148,8 @@ def _read_bodies(subject: Path, action: str) -> tuple[list[FitIn], dict, int | N
                            "shape": [arrays["betas"][p, t].tolist()]}
                   for p in (0, 1)}  # one person each, as BodyParams.select(k).to_dict() stores it
         fits.append(FitIn(params, kind="reference", body_model="smplx", metrics={"frame": t, "source": "chi3d"}))
-    return fits, {k: v for k, v in data.items() if k not in SMPLX_FIELDS}, count
+    kept = {k: v for k, v in data.items() if k not in SMPLX_FIELDS}
+    return fits, kept | {"_global_orient_shape": list(arrays["global_orient"].shape[2:])}, count
 
 
 def _read_videos(subject: Path, action: str, count: int | None, end_fr: int) -> dict[str, dict]:
@@ -287,9 +290,11 @@ def _bodies_entry(meta: dict, references: list) -> dict | None:
         shape = rotvec.shape[:-1]
         return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*shape, 3, 3).tolist()
 
-    orient = np.asarray(matrices("global_orient"))[:, :, None].tolist()  # (2, T, 1, 3, 3) as CHI3D has it
+    kept = dict(meta["smplx_keys"])
+    shape = kept.pop("_global_orient_shape", [1, 3, 3])  # (2, T, 1, 3, 3) or (2, T, 3, 3), as imported
+    orient = np.asarray(matrices("global_orient")).reshape(2, len(frames), *shape).tolist()
     return {"transl": stack("transl").tolist(), "global_orient": orient, "body_pose": matrices("body_pose"),
-            "betas": stack("shape").tolist(), **meta["smplx_keys"]}
+            "betas": stack("shape").tolist(), **kept}
 
 
 def _action_entry(meta: dict, pair, body_model: str) -> dict:
