@@ -286,6 +286,16 @@ def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
         session.set_model(anny, load_region_scheme("anny"))
         session.open_item(project.items()[0].id)
         pair = session.pair_key
+        import time
+
+        from contactlab.workbench.session import shown_frame_fits
+
+        ahead = [fit.id for fit in shown_frame_fits(project, pair, 7).values()]
+        assert len(ahead) == 7  # every frame has its reference bodies: posed ahead in a thread
+        deadline = time.monotonic() + 60
+        while not set(ahead) <= set(session._posed) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert set(ahead) <= set(session._posed)
         timeline.seek(3)
         reference = session.bodies
         finished = []

@@ -18,6 +18,7 @@ item opens: the window commits typed text).
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from contactlab.io.store import Fit, Item, Pair, Person, Project
 from contactlab.workbench.editor import Editor, PickedPoint
 from contactlab.workbench.events import Event
 from contactlab.workbench.history import History
+
+
+POSED_KEPT = 256  # posed fits kept: a played span poses each frame's fit once
 
 
 @dataclasses.dataclass
@@ -66,6 +70,16 @@ def shown_fit(project: Project, pair_id: int, frame: int | None = None) -> Fit |
     return project.current_fit(pair_id, frame) or project.reference_fit(pair_id, frame)
 
 
+def shown_frame_fits(project: Project, pair_id: int, count: int) -> dict[int, Fit]:
+    """:func:`shown_fit` of each of a video's ``count`` frames that has one (two reads, not one a frame)."""
+    from contactlab.io.store import current_frame_fits, fit_frame
+
+    current = current_frame_fits(project.fits(pair_id, "fit"))
+    references = {fit_frame(f): f for f in project.fits(pair_id, "reference") if f.body_model == project.body_model}
+    shown = {frame: current.get(frame) or references.get(frame) for frame in range(count)}
+    return {frame: fit for frame, fit in shown.items() if fit is not None}
+
+
 def posed_bodies(model, fit: Fit) -> dict[int, np.ndarray]:
     """Vertices (V, 3) of each person of ``fit``, keyed by person id in the image."""
     from contactlab.body.posing import posed_fit  # imported late: the window shows before torch has loaded
@@ -103,6 +117,7 @@ class Session:
         self.item: ItemData | None = None
         self.frame: int | None = None  # the video frame shown (None: a still image); see workbench.timeline
         self._posed: dict[int, dict[int, np.ndarray]] = {}  # fit id -> posed bodies (playback poses each once)
+        self._posed_lock = threading.Lock()  # the timeline poses a video's fits ahead in a thread
         self.bodies: dict[int, np.ndarray] = {}  # posed shown fit of the open pair, camera frame
         self.shown: np.ndarray | None = None  # (2, V, 3) drawn instead (a fit running, a candidate, a review)
         self.overlay_faces: np.ndarray | None = None  # cheaper faces for the image overlay of ``shown``
@@ -222,11 +237,19 @@ class Session:
             return
         fit = shown_fit(self.project, pair_id, self.frame)
         if fit is not None:
-            if fit.id not in self._posed:
-                if len(self._posed) >= 256:
+            self.bodies = self.posed(fit)
+
+    def posed(self, fit: Fit, model=None) -> dict[int, np.ndarray]:
+        """``fit``'s posed bodies, posed once and kept (the newest :data:`POSED_KEPT` fits); any thread."""
+        with self._posed_lock:
+            bodies = self._posed.get(fit.id)
+        if bodies is None:
+            bodies = posed_bodies(model or self.model, fit)
+            with self._posed_lock:
+                while len(self._posed) >= POSED_KEPT:
                     self._posed.pop(next(iter(self._posed)))
-                self._posed[fit.id] = posed_bodies(self.model, fit)
-            self.bodies = self._posed[fit.id]
+                self._posed[fit.id] = bodies
+        return bodies
 
     def set_frame(self, frame: int | None) -> None:
         """Show the open pair at a video's ``frame``: that frame's shown fit (the scene and the overlay)."""

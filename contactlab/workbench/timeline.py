@@ -13,7 +13,8 @@ live-fit path; the fit kept is that frame's.
 
 Playback: :meth:`Timeline.toggle_play` starts a :class:`PlaybackClock`; a driver (the window's
 timer) calls :meth:`Timeline.tick`, which shows the frame the clock says is due (frames are
-skipped when showing falls behind, the clock never slows).
+skipped when showing falls behind, the clock never slows). A thread poses every frame's fit
+ahead (about 0.1 s each on a loaded core), so playing does not wait for the body model.
 
 Events: ``changed()`` (the item, its spans or the pending start mark), ``frame_changed(frame)``,
 ``playing_changed(on)``.
@@ -22,6 +23,7 @@ Events: ``changed()`` (the item, its spans or the pending start mark), ``frame_c
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from typing import Callable
 
@@ -69,9 +71,11 @@ class Timeline:
         self.playback: PlaybackClock | None = None
         self._persons: list = []  # the item's stored persons (their first frame's keypoints)
         self._fit_frames: dict[int, int] = {}  # live-fit generation -> the frame it fits
+        self._posing = 0  # generation of the thread posing the frames' fits ahead (a newer one stops it)
         self.changed, self.frame_changed, self.playing_changed = Event(), Event(), Event()
         session.item_loaded.connect(self._item_loaded)
-        session.pair_opened.connect(lambda _pair: self._reload_spans())
+        session.pair_opened.connect(lambda _pair: (self._reload_spans(), self._pose_ahead()))
+        session.model_loaded.connect(lambda _model: self._pose_ahead())
         session.history.changed.connect(self._reload_spans)
         if live is not None:
             self.attach_live(live)
@@ -116,7 +120,29 @@ class Timeline:
                 self.live.problem_for = self._frame_problem
         self.changed.emit()
 
+    def _pose_ahead(self) -> None:
+        """Pose every frame's shown fit of the open pair in a thread (from the current frame on), so that
+        playing never waits for the body model; the scene reads them from the session's cache."""
+        from contactlab.workbench.session import POSED_KEPT, shown_frame_fits
+
+        s = self.session
+        self._posing += 1
+        if not self.active or s.model is None or s.pair_key is None:
+            return
+        fits = shown_frame_fits(s.project, s.pair_key, self.count)
+        todo = [fits[k] for k in sorted(fits, key=lambda k: (k < self.frame, k))][:POSED_KEPT // 2]
+        generation, model = self._posing, s.model
+
+        def pose() -> None:
+            for fit in todo:
+                if generation != self._posing:
+                    return
+                s.posed(fit, model)
+
+        threading.Thread(target=pose, name="contactlab-pose-ahead", daemon=True).start()
+
     def _close(self) -> None:
+        self._posing += 1
         self.pause()
         if self.frames is not None:
             self.frames.close()
