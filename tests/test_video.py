@@ -57,6 +57,30 @@ def test_stepping_back_and_skipping_ahead_give_the_right_frames(video, cache_siz
         assert frames.cached() <= cache_size
 
 
+def moving_frames(count: int, size=(72, 96)):
+    """A slowly moving gradient: the encoder makes groups of pictures (keyframes every few frames)."""
+    x = np.linspace(0, 255, size[1], dtype=np.float32)[None, :]
+    y = np.linspace(0, 255, size[0], dtype=np.float32)[:, None]
+    return [np.stack([(x + 3 * k) % 256 + 0 * y, (y + 5 * k) % 256 + 0 * x, (x + y) / 2 % 256], -1).astype(np.uint8)
+            for k in range(count)]
+
+
+def test_jumps_seek_to_the_keyframe_before_and_give_the_frames_of_a_sequential_read(tmp_path):
+    import random
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(60), fps=25)
+    with open_frames(path, cache_size=60) as frames:
+        sequential = [frames.frame(k).copy() for k in range(60)]
+    with open_frames(path, cache_size=4) as frames:
+        keys = frames._keys
+        assert 2 < len(keys) < 30 and keys[0] == 0  # groups of pictures: a seek lands on their keyframe
+        assert all(frames.keyframe_before(k) == max(key for key in keys if key <= k) for k in range(60))
+        order = random.Random(1).sample(range(60), 60) + [59, 58, 57, 30, 31, 45, 44, 2]
+        assert all(np.array_equal(frames.frame(k), sequential[k]) for k in order)
+        assert frames.cached() <= 4
+
+
 def test_frame_folder_reads_frames_in_name_order(tmp_path):
     import cv2
 
@@ -215,3 +239,74 @@ def test_synth_video_stores_the_ground_truth_span_and_signatures(tmp_path, capsy
         assert len(frame_people(video_keypoint_files(project, item), 6)) == 2
     assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
     assert "1 already present" in capsys.readouterr().out
+
+
+def test_evaluate_scores_each_frames_current_fit(tmp_path, capsys):
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        for frame in (2, 3):  # the frames' ground truth stored as their fits: a perfect fit of each frame
+            truth = project.reference_fit(pair.id, frame)
+            project.add_fit(pair.id, truth.params, {"frame": frame})
+        assert project.current_fit(pair.id) is None and set(project.frame_fits(pair.id)) == {2, 3}
+    out = tmp_path / "scores.json"
+    assert run("evaluate", project_dir, "--json", out) == 0
+    scores = json.loads(out.read_text())["per_pair"]
+    assert set(scores) == {"synth_handshake_0_video_0 frame 2", "synth_handshake_0_video_0 frame 3"}
+    for entry in scores.values():
+        assert max(entry["mpjpe_mm"]) < 1e-3  # against that frame's reference, not another frame's
+        assert entry["pcc"]["0.05"] == 100.0  # the frame's own signature is met by its ground truth
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_video_add_of_a_bad_video_is_one_line_naming_it_and_writes_nothing(tmp_path, video, damage, capsys):
+    path = tmp_path / "bad.mp4"
+    path.write_bytes(b"not a video at all" * 100 if damage == "garbage" else video.read_bytes()[:300])
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir).close()
+    assert run("video", "add", project_dir, "bad", path) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and str(path) in err
+    with Project.open(project_dir) as project:
+        assert project.items() == []
+
+
+def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
+    from fit_scene import short_config
+
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.workbench.commands import Workbench
+
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        bench = Workbench.create(project, config=short_config())
+        session, timeline, live = bench.session, bench.timeline, bench.live
+        session.set_model(anny, load_region_scheme("anny"))
+        session.open_item(project.items()[0].id)
+        pair = session.pair_key
+        import time
+
+        from contactlab.workbench.session import shown_frame_fits
+
+        ahead = [fit.id for fit in shown_frame_fits(project, pair, 7).values()]
+        assert len(ahead) == 7  # every frame has its reference bodies: posed ahead in a thread
+        deadline = time.monotonic() + 60
+        while not set(ahead) <= set(session._posed) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert set(ahead) <= set(session._posed)
+        timeline.seek(3)
+        reference = session.bodies
+        finished = []
+        live.finished.connect(finished.append)
+        assert bench.run("refit")
+        assert live.live_fit.wait(lambda: bool(finished))
+        assert bench.run("keep_fit")
+        fit = project.current_fit(pair, 3)
+        assert fit is not None and fit.metrics["frame"] == 3 and project.current_fit(pair) is None
+        assert not np.allclose(session.bodies[1], reference[1])  # the scene shows frame 3's fit now
+        timeline.seek(4)
+        assert project.current_fit(pair, 4) is None  # other frames keep their reference bodies
+        assert bench.run("undo") and project.current_fit(pair, 3) is None
+        live.shutdown()

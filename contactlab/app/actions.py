@@ -19,7 +19,7 @@ from contactlab.app.views import CAMERA_PRESETS
 # The window's dock panels: name (``show_<name>`` actions, dock object names) -> title.
 PANELS = {"items": "Items", "persons": "Persons", "correspondences": "Correspondences", "description": "Description",
           "fit": "Fit", "review": "Review"}
-MENUS = {"item": "&Item", "edit": "&Edit", "persons": "&Persons", "mode": "&Mode", "fit": "F&it", "review": "Re&view",
+MENUS = {"item": "&Item", "edit": "&Edit", "persons": "&Persons", "mode": "&Mode", "fit": "F&it", "review": "Re&view", "video": "Vi&deo",
          "view": "&View", "help": "&Help"}
 
 
@@ -77,7 +77,7 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("pair_persons", "persons", "Pair the &selected persons", "P",
                "Make the two persons selected in the list a pair, contact class unset (undoable)", separator=True),
     ActionSpec("delete_pair", "persons", "Delete the p&air", "Ctrl+Shift+Del", "Delete the open pair (undoable)"),
-    ActionSpec("hide_other_persons", "persons", "&Hide other persons", "O",
+    ActionSpec("hide_other_persons", "persons", "&Hide other persons", "Ctrl+H",
                "Draw only the pair (and the selected person) on the image", checkable=True, separator=True),
     ActionSpec("frame_pair", "persons", "&Frame the pair", "", "Zoom the image onto each pair that opens",
                checkable=True),
@@ -110,6 +110,22 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("review_reject", "review", "Re&ject", "Ctrl+3", "Reject the pair's fit"),
     ActionSpec("adjudicate", "review", "A&djudicate...", "Ctrl+4",
                "Compare both annotators' work on a double-annotated pair and settle it", separator=True),
+    ActionSpec("frame_back", "video", "Previous &frame", "Left", "Show the video's previous frame"),
+    ActionSpec("frame_forward", "video", "&Next frame", "Right", "Show the video's next frame"),
+    ActionSpec("jump_back", "video", "10 frames back", "Shift+Left", "Go 10 frames back"),
+    ActionSpec("jump_forward", "video", "10 frames forward", "Shift+Right", "Go 10 frames forward"),
+    ActionSpec("play_pause", "video", "&Play / pause", "Space", "Play the video (the fitted bodies follow) or pause"),
+    ActionSpec("span_start", "video", "Contact &starts here", "I",
+               "Set the start of the contact span at the current frame (inside a span: move its start)",
+               separator=True),
+    ActionSpec("span_end", "video", "Contact &ends here", "O",
+               "Set the end of the contact span at the current frame (after a start: add the span)"),
+    ActionSpec("span_add", "video", "&Add a one-frame span", "", "A contact span of the current frame only"),
+    ActionSpec("span_remove", "video", "&Remove the span", "Alt+Del", "Remove the contact span at the current frame"),
+    ActionSpec("copy_forward", "video", "Copy signature &forward", "Ctrl+Right",
+               "Copy the current frame's signature to the next frame and go there"),
+    ActionSpec("copy_back", "video", "Copy signature &back", "Ctrl+Left",
+               "Copy the current frame's signature to the previous frame and go there"),
     *(ActionSpec(f"camera_{name}", "view", f"Camera: {name}", f"Alt+{k + 1}", f"Look from the {name} (every 3D view)",
                  icon_text=name) for k, name in enumerate(CAMERA_PRESETS)),
     ActionSpec("reset_views", "view", "Reset views", "Alt+0", "Reset every 3D view", icon_text="reset"),

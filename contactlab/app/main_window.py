@@ -113,6 +113,7 @@ class MainWindow(QMainWindow):
         image_layout.setContentsMargins(0, 0, 0, 0)
         image_layout.setSpacing(2)
         image_layout.addWidget(self.image_view, 1)
+        image_layout.addWidget(self._build_timeline())
         self.pick_a, self.pick_b = PickView(), PickView()
         self.scene_view = SceneView()
         self.title_a, self.title_b = QLabel("Person A"), QLabel("Person B")
@@ -132,6 +133,16 @@ class MainWindow(QMainWindow):
         for view in (self.image_view, self.pick_a, self.pick_b, self.scene_view):
             view.setMinimumSize(120, 100)
         self.setCentralWidget(self.splitter)
+
+    def _build_timeline(self) -> QWidget:
+        """The video timeline under the image view (hidden for still images), bound to the workbench's."""
+        from contactlab.app.panels.timeline import TimelineCoordinator
+        from contactlab.app.views.timeline import TimelineView
+
+        self.timeline_view = TimelineView()
+        self.timeline = TimelineCoordinator(self.bench.timeline, self.timeline_view, self.image_view,
+                                            lambda: getattr(self, "drawing", None), self)
+        return self.timeline_view
 
     def _build_panels(self) -> None:
         """The side panels, each in a dock (moved, closed and shown again from the View menu): items and

@@ -405,6 +405,7 @@ class LiveFitting:
         self._seen: tuple | None = None
         self._running_pair: int | None = None
         self._proxy_faces: np.ndarray | None = None
+        self.problem_for: Callable | None = None  # pair id -> FitProblem instead of the pair's own (a video frame)
         self.status, self.buttons, self.losses, self.updated = Event(), Event(), Event(), Event()
         self.live_changed, self.started, self.finished, self.cancelled = Event(), Event(), Event(), Event()
         editor = session.editor
@@ -498,6 +499,8 @@ class LiveFitting:
         ``contactlab fit`` fits it."""
         from contactlab.fit.jobs import image_job, job_problem
 
+        if self.problem_for is not None:  # a video's frame (workbench.timeline): that frame's problem
+            return self.problem_for(pair_key)
         project = self.session.project
         pair = project.pair(pair_key)
         skipped: list[str] = []
