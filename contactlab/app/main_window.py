@@ -16,8 +16,8 @@ import numpy as np
 from PySide6.QtCore import QPoint, QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QCloseEvent, QGuiApplication, QImage, QPainter
 from PySide6.QtWidgets import (
-    QCheckBox, QComboBox, QDockWidget, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
-    QVBoxLayout, QWidget,
+    QCheckBox, QComboBox, QDockWidget, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter,
+    QToolBar, QVBoxLayout, QWidget,
 )
 
 from contactlab.app.actions import PANELS, SPECS, apply_shortcut, build_actions
@@ -69,8 +69,8 @@ class MainWindow(QMainWindow):
         self.settings = AppSettings(settings, project.folder)
         self._review_on_start = review
         self._shown_pending: int | None = None  # item_shown waits for the body model
-        self._shown_corrs = self._shown_roles = None
-        self._layout_before_review = None  # the dock layout review mode changed (put back when it ends)  # what the panels show (redrawn only when it changes)
+        self._shown_corrs = self._shown_roles = None  # what the panels show (redrawn only when it changes)
+        self._layout_before_review = None  # the dock layout review mode changed (put back when it ends)
         self.runner = QtRunner(self)
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
@@ -131,7 +131,7 @@ class MainWindow(QMainWindow):
     def _build_panels(self) -> None:
         """The side panels, each in a dock (moved, closed and shown again from the View menu): items and
         persons left of the image, the pair's correspondences, description and fit right of the 3D views;
-        review shares the fit's place (a tab)."""
+        review takes the fit's place in review mode."""
         self.items_panel, self.persons_panel = ItemsPanel(), PersonsPanel()
         self.corr_panel, self.description_panel = CorrespondencesPanel(), DescriptionPanel()
         self.fit_panel, self.review_panel = FitPanel(), ReviewPanel()
