@@ -16,8 +16,8 @@ import numpy as np
 from PySide6.QtCore import QPoint, QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QCloseEvent, QGuiApplication, QImage, QPainter
 from PySide6.QtWidgets import (
-    QCheckBox, QComboBox, QDockWidget, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter, QToolBar,
-    QVBoxLayout, QWidget,
+    QCheckBox, QComboBox, QDockWidget, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar, QSlider, QSplitter,
+    QToolBar, QVBoxLayout, QWidget,
 )
 
 from contactlab.app.actions import PANELS, SPECS, apply_shortcut, build_actions
@@ -147,7 +147,7 @@ class MainWindow(QMainWindow):
     def _build_panels(self) -> None:
         """The side panels, each in a dock (moved, closed and shown again from the View menu): items and
         persons left of the image, the pair's correspondences, description and fit right of the 3D views;
-        review shares the fit's place (a tab)."""
+        review takes the fit's place in review mode."""
         self.items_panel, self.persons_panel = ItemsPanel(), PersonsPanel()
         self.corr_panel, self.description_panel = CorrespondencesPanel(), DescriptionPanel()
         self.fit_panel, self.review_panel = FitPanel(), ReviewPanel()
