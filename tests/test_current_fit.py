@@ -36,13 +36,18 @@ def _project(folder, anny):
 
 def test_rule_order():
     class F:
-        def __init__(self, id_, kind="fit", accepted=False):
+        def __init__(self, id_, kind="fit", accepted=False, frame=None):
             self.id, self.kind, self.accepted = id_, kind, accepted
+            self.metrics = {} if frame is None else {"frame": frame}
 
     assert current_fit([]) is None
     assert current_fit([F(1, "reference")]) is None
     assert current_fit([F(1), F(2)]).id == 2
     assert current_fit([F(1, accepted=True), F(2), F(3, "reference")]).id == 1
+    # a video's frames: the same rule among the fits of that frame only
+    frames = [F(1), F(2, frame=4, accepted=True), F(3, frame=4), F(4, frame=5)]
+    assert current_fit(frames).id == 1 and current_fit(frames, 4).id == 2 and current_fit(frames, 5).id == 4
+    assert current_fit(frames, 6) is None
 
 
 def test_every_reader_agrees(tmp_path, anny):
