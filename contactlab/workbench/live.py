@@ -499,8 +499,8 @@ class LiveFitting:
         ``contactlab fit`` fits it."""
         from contactlab.fit.jobs import image_job, job_problem
 
-        if self.problem_for is not None:  # a video's frame (workbench.timeline): that frame's problem
-            return self.problem_for(pair_key)
+        if self.problem_for is not None:  # a video's frame (workbench.timeline): that frame's problem, one pair
+            return self.problem_for(pair_key), None, (0, 1)
         project = self.session.project
         pair = project.pair(pair_key)
         skipped: list[str] = []
