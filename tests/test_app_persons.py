@@ -226,7 +226,8 @@ def test_every_person_of_the_30_person_photo_is_listed(qtbot, tmp_path, shared_d
         panel = window.persons_panel
         assert panel.persons.count() == 30
         assert [int(panel.persons.item(r).text().split()[0][1:]) for r in range(30)] == list(range(30))
-        assert panel.persons.verticalScrollBar().maximum() > 0  # it scrolls
+        window.resize(1280, 720)  # a laptop's screen: the 30 rows do not fit the dock
+        qtbot.waitUntil(lambda: panel.persons.verticalScrollBar().maximum() > 0, timeout=5000)  # it scrolls
         colours = {o.color for _k, o in window.drawing.person_overlays() if not o.role}
         assert len(colours) == 1 and not colours & set(ROLE_COLORS.values())
         window.close()

@@ -41,6 +41,21 @@ def visible_belly_face(vertices: np.ndarray, faces: np.ndarray) -> int:
     return int(candidates[np.argmax(centers[candidates, 2])])
 
 
+def clickable(face: int, *views) -> int:
+    """``face``, or the nearest face to it whose centre's pixel picks that same face in every view of ``views``.
+
+    A face of the 27k-face body is one or two pixels wide in a pick view: the pixel its centre rounds to
+    may show a neighbour, depending on the view's size (the docks' layout)."""
+    mesh = views[0]._mesh
+    centers = np.asarray(mesh.points)[views[0]._faces].mean(axis=1)
+    for candidate in np.argsort(np.linalg.norm(centers - centers[face], axis=1))[:50]:
+        candidate = int(candidate)
+        if all((hit := view.pick_at(view.widget_position_of_face(candidate))) is not None and hit.face == candidate
+               for view in views):
+            return candidate
+    raise AssertionError(f"no face near {face} can be clicked exactly")
+
+
 def click_face(qtbot, view, face: int) -> None:
     from PySide6.QtCore import Qt
 
@@ -84,7 +99,8 @@ def test_title_and_first_item(window, project):
 def test_picks_on_both_views_store_a_correspondence(qtbot, window, project, anny):
     window.controller.set_mode("facet")
     neutral = anny.neutral_vertices()
-    face_a, face_b = visible_chest_face(neutral, anny.faces), visible_belly_face(neutral, anny.faces)
+    face_a = clickable(visible_chest_face(neutral, anny.faces), window.pick_a)
+    face_b = clickable(visible_belly_face(neutral, anny.faces), window.pick_b)
     click_face(qtbot, window.pick_a, face_a)
     assert project.annotation(window.controller.pair_key).correspondences == ()
     click_face(qtbot, window.pick_b, face_b)
@@ -258,7 +274,8 @@ def test_ctrl_click_selects_a_correspondence_and_a_pick_edits_it(qtbot, window, 
     from PySide6.QtCore import Qt
 
     neutral = anny.neutral_vertices()
-    face_a, face_b = visible_chest_face(neutral, anny.faces), visible_belly_face(neutral, anny.faces)
+    face_a = clickable(visible_chest_face(neutral, anny.faces), window.pick_a)
+    face_b = clickable(visible_belly_face(neutral, anny.faces), window.pick_a, window.pick_b)
     click_face(qtbot, window.pick_a, face_a)
     click_face(qtbot, window.pick_b, face_b)
     view = window.pick_a
@@ -277,7 +294,8 @@ def test_ctrl_click_selects_a_correspondence_and_a_pick_edits_it(qtbot, window, 
 
 def test_mirror_and_description_are_stored(qtbot, window, project, anny):
     neutral = anny.neutral_vertices()
-    face_a, face_b = visible_chest_face(neutral, anny.faces), visible_belly_face(neutral, anny.faces)
+    face_a = clickable(visible_chest_face(neutral, anny.faces), window.pick_a)
+    face_b = clickable(visible_belly_face(neutral, anny.faces), window.pick_b)
     click_face(qtbot, window.pick_a, face_a)
     click_face(qtbot, window.pick_b, face_b)
     pair = window.controller.pair_key

@@ -44,3 +44,25 @@ def test_identical_starts_are_recognised(anny):
     assert _same_start(fitters[0], fitters[0])
     # side by side at the same depth: "0 in front" and "1 in front" are different starts
     assert not _same_start(fitters[0], fitters[1])
+
+
+def test_every_start_of_every_group_reports_its_persons_and_a_raise_stops_the_fit(anny):
+    import pytest
+
+    from contactlab.fit.fitter import fit_from_best_start
+    from fit_scene import short_config
+
+    problem = _problem(4, [(0, 1), (2, 3)])
+    seen: list[tuple[int, ...] | None] = []
+    fit_from_best_start(anny, problem, short_config(2, 1), callback=lambda event: seen.append(event.persons))
+    assert set(seen) == {(0, 1), (2, 3)}  # both groups are drawn, each event names whose bodies it holds
+    assert seen.count((0, 1)) > 3  # more than one start's steps (the live window shows each start tried)
+
+    class Stop(Exception):
+        pass
+
+    def stop(_event):
+        raise Stop
+
+    with pytest.raises(Stop):  # the window's cancel: raising from the callback stops the fit at once
+        fit_from_best_start(anny, problem, short_config(2, 1), callback=stop)

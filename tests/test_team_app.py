@@ -86,15 +86,15 @@ def test_the_window_redraws_what_another_window_edits(qtbot, team_project, tmp_p
     primary = next(a for a, r in team.assignments(project, item.id)[item.id].items() if r == "primary")
     window = _window(qtbot, project, tmp_path, primary)
     window.open_item(item.id, pair.id)
-    assert window.corr_panel.list.count() == 1
+    assert window.corr_panel.table.rowCount() == 1
     with Project.open(store_location, actor=primary) as other:
         other.add_correspondence(pair.id, Correspondence(10, 11))
-        qtbot.waitUntil(lambda: window.corr_panel.list.count() == 2, timeout=10_000)
+        qtbot.waitUntil(lambda: window.corr_panel.table.rowCount() == 2, timeout=10_000)
         assert window.controller.annotation.correspondences[-1] == Correspondence(10, 11)
         window.controller.add_correspondence(Correspondence(12, 13))  # both edits compose
         assert project.annotation(pair.id).correspondences[1:] == (Correspondence(10, 11), Correspondence(12, 13))
         other.add_person(item.id, box=[5.0, 5.0, 60.0, 200.0])
-        qtbot.waitUntil(lambda: window.persons_panel.persons.text().startswith("3 persons"), timeout=10_000)
+        qtbot.waitUntil(lambda: window.persons_panel.persons.count() == 3, timeout=10_000)
         assert len(window.image_view._boxes) == 3  # the new person's box is drawn
 
 

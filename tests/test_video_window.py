@@ -59,7 +59,7 @@ def test_span_set_by_keys_matches_the_ground_truth_span(qtbot, video_window):
     assert stored_spans(window) == [truth]  # synth's own span: removed, then annotated again
     press(qtbot, window, Qt.Key.Key_Right, times=truth[0])
     assert timeline.frame == truth[0]
-    press(qtbot, window, Qt.Key.Key_Delete, Qt.KeyboardModifier.ShiftModifier)
+    press(qtbot, window, Qt.Key.Key_Delete, Qt.KeyboardModifier.AltModifier)
     assert stored_spans(window) == []
     press(qtbot, window, Qt.Key.Key_I)  # contact starts here
     press(qtbot, window, Qt.Key.Key_Right, times=truth[1] - truth[0])

@@ -46,6 +46,9 @@ class ProgressEvent:
         done: True on the last event of a run.
         reason: why the run ended (``converged``, ``max_steps``, ``cancelled``,
             ``diverged``), empty while running.
+        persons: which persons of the fitted problem ``vertices`` holds, in
+            order (None: all of them); :func:`fit_from_best_start` fits the
+            groups of an image's persons one by one.
     """
 
     iteration: int
@@ -55,6 +58,7 @@ class ProgressEvent:
     params: BodyParams
     done: bool = False
     reason: str = ""
+    persons: tuple[int, ...] | None = None
 
 
 @dataclasses.dataclass
@@ -483,8 +487,9 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     weights: keypoints, contact, penetration, priors) is kept: a short trial
     did not predict which minimum a start reaches (docs/fitting.md). With
     ``trial_steps`` the starts run that many steps and only the best goes on
-    (cheaper, the former behaviour). ``callback`` gets the progress of a
-    problem with one group only.
+    (cheaper, the former behaviour). ``callback`` gets the progress of every
+    start of every group (each event's ``persons`` says whose bodies it holds);
+    raising from it stops the fit.
     """
     started = time.monotonic()
     if region_vertices is None and len(problem.region_pairs):
@@ -493,8 +498,8 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     if len(groups) == 1:
         result = _fit_group(model, problem, config, trial_steps, region_vertices, callback)
     else:
-        parts = [(group, _fit_group(model, group_problem(problem, group), config, trial_steps, region_vertices, None))
-                 for group in groups]
+        parts = [(group, _fit_group(model, group_problem(problem, group), config, trial_steps, region_vertices,
+                                    _tagged(callback, group))) for group in groups]
         result = _merged(model, problem, parts, region_vertices)
     result.seconds = time.monotonic() - started  # every start and group included
     return result
@@ -517,8 +522,15 @@ def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices,
                 if fitter.step() is None:
                     break
         fitters = [min(fitters, key=lambda f: f.history[-1]["criterion"] if f.history else np.inf)]
-    results = [(fitter.run(callback if len(fitters) == 1 else None), fitter) for fitter in fitters]
+    results = [(fitter.run(callback), fitter) for fitter in fitters]
     return min(results, key=lambda r: r[1].final_criterion)[0]
+
+
+def _tagged(callback: ProgressCallback | None, persons: list[int]) -> ProgressCallback | None:
+    """``callback`` for a group's fit: its events say which persons they hold."""
+    if callback is None:
+        return None
+    return lambda event: callback(dataclasses.replace(event, persons=tuple(persons)))
 
 
 def _same_start(a: "Fitter", b: "Fitter") -> bool:

@@ -213,10 +213,14 @@ class FitWorker(Mailbox):
         def on_step(event) -> None:
             if self._pending() or self._is_cancelled(request.generation):
                 raise _Interrupted
+            persons = list(event.persons) if event.persons is not None else list(range(len(event.vertices)))
+            if not set(request.shown) <= set(persons):
+                return  # another group of the image's persons: the open pair is fitted before or after it
             now = time.monotonic()
             if now - last_post[0] >= self.min_interval or event.done:
+                shown = [persons.index(p) for p in request.shown]
                 self.post_progress(FitProgress(request.generation, event.iteration, event.stage, dict(event.losses),
-                                               event.vertices[list(request.shown)], now))
+                                               event.vertices[shown], now))
                 last_post[0] = now
 
         self._post_start(request)
@@ -240,7 +244,7 @@ class FitWorker(Mailbox):
         """A warm-started fit's first iterate (its start: the stored fit), drawn at once."""
         init = getattr(request.problem, "init_params", None)
         if init is None:
-            return  # a cold start first tries the plausible starts; its steps come with the chosen one
+            return  # a cold start has no start to draw: its steps come with each start it tries
         from contactlab.body.posing import posed_vertices
 
         vertices = posed_vertices(self.model, init).cpu().numpy()[list(request.shown)]
