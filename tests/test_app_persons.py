@@ -225,6 +225,7 @@ def test_every_person_of_the_30_person_photo_is_listed(qtbot, tmp_path, shared_d
         window.open_item(real.item_by_name("girls_250416").id)
         panel = window.persons_panel
         assert panel.persons.count() == 30
+        assert window.credit_label.text().startswith("Photo: gina pina, CC BY 2.0, http://www.flickr.com/")
         assert [int(panel.persons.item(r).text().split()[0][1:]) for r in range(30)] == list(range(30))
         window.resize(1280, 720)  # a laptop's screen: the 30 rows do not fit the dock
         qtbot.waitUntil(lambda: panel.persons.verticalScrollBar().maximum() > 0, timeout=5000)  # it scrolls

@@ -519,3 +519,12 @@ def test_fit_hint_commands_reach_the_next_fit_and_undo(scene_project):
     assert bench.run("redo") and job().depth_order == ((0, 1),)
     assert bench.run("front_a") and bench.run("flip_b")  # both off: no hint left
     assert HINT_KEY not in scene_project.pair(pair_id).extra
+
+
+def test_a_photo_credit_names_author_licence_and_address():
+    from contactlab.workbench.session import photo_credit
+
+    entry = {"original_url": "http://www.flickr.com/photos/1/2/", "original_user_nickname": "gina pina",
+             "original_license_url": "http://creativecommons.org/licenses/by-sa/2.0/"}
+    assert photo_credit(entry) == "Photo: gina pina, CC BY-SA 2.0, http://www.flickr.com/photos/1/2/"
+    assert photo_credit({"original_license_url": "http://creativecommons.org/licenses/by/2.0/"}) is None

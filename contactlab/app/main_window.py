@@ -244,6 +244,8 @@ class MainWindow(QMainWindow):
 
     def _build_status_bar(self) -> None:
         self.mode_label, self.hover_label, self.image_label = QLabel(), QLabel(), QLabel()
+        self.credit_label = QLabel()  # the photo's attribution (CC BY: shown wherever the photo is)
+        self.credit_label.setStyleSheet("color: #808080;")
         self.image_label.setStyleSheet("color: #c08000;")
         self.progress = QProgressBar()
         self.progress.setRange(0, 0)
@@ -251,6 +253,7 @@ class MainWindow(QMainWindow):
         self.user_label = QLabel()
         bar = self.statusBar()
         bar.addPermanentWidget(self.user_label)
+        bar.addPermanentWidget(self.credit_label)
         bar.addPermanentWidget(self.image_label)
         bar.addPermanentWidget(self.hover_label)
         bar.addPermanentWidget(self.mode_label)
@@ -270,6 +273,7 @@ class MainWindow(QMainWindow):
         s.items_changed.connect(self._refresh_items)
         s.item_loaded.connect(lambda _item: setattr(self, "_shown_roles", None))
         s.item_loaded.connect(lambda _item: self.image_label.setText(s.missing_image_text() or ""))
+        s.item_loaded.connect(lambda _item: self.credit_label.setText(s.credit_text() or ""))
         s.item_opened.connect(self._item_opened)
         s.pair_opened.connect(lambda pair: (self.settings.set_state("pair", pair), self._undo_state(),
                                             self._hint_state()))

@@ -210,6 +210,11 @@ class Session:
         path = self.project.image_path(self.item.item)
         return f"image not found: {path}" if path is not None else "the item has no image"
 
+    def credit_text(self) -> str | None:
+        """The open item's photo credit (FlickrCI3D's ``license`` entry), shown wherever the photo is."""
+        license = self.item.item.extra.get("license") if self.item is not None else None
+        return photo_credit(license) if isinstance(license, dict) else None
+
     def open_pair(self, pair_id: int | None, _left: bool = False) -> None:
         if not _left:
             self.leaving.emit()
@@ -493,3 +498,15 @@ class Suggestions:
         if self.suggestions and self.session.pair_key != self._pair:
             self.suggestions = []
             self.changed.emit()
+
+
+def photo_credit(license: dict) -> str | None:
+    """"Photo: AUTHOR, CC BY 2.0, URL" from a FlickrCI3D ``license`` entry (None when it names nobody)."""
+    import re
+
+    author, url = license.get("original_user_nickname"), license.get("original_url")
+    match = re.search(r"creativecommons\.org/licenses/([a-z-]+)/([0-9.]+)", str(license.get("original_license_url", "")))
+    terms = f"CC {match.group(1).upper()} {match.group(2)}" if match else license.get(
+        "original_license_url")
+    parts = [str(p) for p in (author, terms, url) if p]
+    return "Photo: " + ", ".join(parts) if author or url else None
