@@ -76,7 +76,10 @@ def test_first_item_before_the_model_and_build_progress(qtbot, project, tmp_path
     timer.stop()
     assert window.model is not None
     assert all(line in messages for line in BUILD_LINES)
-    assert len(ticks) >= 15 and np.max(np.diff(ticks)) < 0.5  # the event loop kept running during the build
+    # The event loop kept running during the 1.5 s build: a build on the GUI thread
+    # would leave one gap of 1.5 s; 1 s of slack absorbs the window's own renders
+    # on a loaded machine.
+    assert len(ticks) >= 15 and np.max(np.diff(ticks)) < 1.0
     fitted = window.scene_view.body_vertices(0)
     assert not np.allclose(fitted, window.neutral - NEUTRAL_OFFSET, atol=1e-3)  # the stored fit, posed
     bodies = np.concatenate([window.scene_view.body_vertices(0), window.scene_view.body_vertices(1)])
