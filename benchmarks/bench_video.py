@@ -11,8 +11,9 @@ in a temporary folder:
 - memory: a ``--memory-frames``-frame video at ``--memory-size`` read through
   once with the frame source's cache; RSS before and after (flat: the cache
   holds at most 32 frames).
-- fit: a synthetic handshake sequence (``contactlab.synth.video``) of
-  ``--fit-frames`` frames fitted over its contact span with
+- fit: a synthetic handshake sequence (``contactlab.synth.video``) long
+  enough that its contact span has ``--fit-frames`` frames; that many frames
+  of the span (from its first) fitted with
   ``contactlab.fit.temporal.fit_span`` (one thread; the first frame cold,
   the others warm-started with ``fit.temporal.WARM_STEPS`` steps or
   ``--warm-steps``): wall and CPU seconds per warm-started frame (target
@@ -149,6 +150,21 @@ def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
     print(f"  RSS {before:.0f} MB before; {trail}")
 
 
+def sequence_for_span(model, scheme, frames: int):
+    """A synthetic handshake sequence whose contact span has at least ``frames`` frames (the span is
+    about 0.4 of the sequence: the hold and the ends of both ramps)."""
+    from contactlab.synth.scene import generate_scene
+    from contactlab.synth.video import generate_video_scene
+
+    scene = generate_scene(model, "handshake", 0, scheme=scheme, render=False)
+    count = max(3, int(2.6 * frames) + 3)
+    while True:
+        video = generate_video_scene(model, scene, count, scheme=scheme, render=False)
+        if video.span is None or video.span[1] - video.span[0] + 1 >= frames:
+            return video
+        count = int(count * 1.25) + 1
+
+
 def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     import torch
 
@@ -157,18 +173,15 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
     from contactlab.fit.temporal import WARM_STEPS, fit_span, joint_acceleration
-    from contactlab.synth.scene import generate_scene
-    from contactlab.synth.video import generate_video_scene
 
     torch.set_num_threads(1)
     model, scheme = load_body_model("anny"), load_region_scheme("anny")
-    video = generate_video_scene(model, generate_scene(model, "handshake", 0, scheme=scheme, render=False), count,
-                                 scheme=scheme, render=False)
+    video = sequence_for_span(model, scheme, count)
     if video.span is None:
         print("  fit: the sequence has no contact span")
         return
-    start, end = video.span
-    frames = range(count)  # the whole sequence: approach, touch, release
+    start = video.span[0]
+    frames = range(start, start + count)  # the first ``count`` frames of the contact span, as ``span fit``
     problems = [FitProblem(keypoints=list(video.keypoints[k]), camera=video.scene.camera, layout="body25",
                            region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
                            entry=f"frame {k}") for k in frames]
@@ -177,6 +190,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     def frame_done(_frame, _result) -> None:
         marks.append((time.perf_counter(), time.process_time()))
 
+    load = os.getloadavg()[0]
     began = (time.perf_counter(), time.process_time())
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, progress=frame_done)
     seconds = (marks[-1][0] - began[0]) / len(results)
@@ -193,20 +207,30 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
         if not len(pairs):
             continue
         hits += list(region_distances(vertices[0], vertices[1], pairs, regions) < 0.05)
+    with torch.no_grad():  # how the joints' motion from the span's first frame follows the ground truth's
+        fitted_joints = torch.stack([model.keypoints(model.forward(r.params), "body25") for r in results])
+        true_joints = torch.stack([model.keypoints(model.forward(video.params_at(k)), "body25") for k in frames])
+    motion = ((fitted_joints - fitted_joints[:1]) - (true_joints - true_joints[:1])).norm(dim=-1).mean(dim=(1, 2))
+    truth_motion = (true_joints - true_joints[:1]).norm(dim=-1).mean(dim=(1, 2))
     fitted = joint_acceleration(model, [r.params for r in results])
     truth = joint_acceleration(model, [video.params_at(k) for k in frames])
     ratio = fitted / truth if truth > 0 else float("inf")
     steps = [r.iterations for r in results]
-    print(f"fit: all {count} frames of a handshake (contact span {start}..{end}), "
-          f"warm-started frames: {'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
+    print(f"fit: frames {frames[0]}..{frames[-1]} ({count}) of the contact span {video.span[0]}..{video.span[1]} "
+          f"of a {len(video.offsets)}-frame handshake (load {load:.1f} at the start, {os.getloadavg()[0]:.1f} at "
+          f"the end), warm-started frames: "
+          f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
           f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
           f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
-    print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the contact frames "
+    print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the fitted frames "
           "(target >= 95)")
-    print(f"  joint acceleration {fitted * 1000:.2f} mm/frame^2, ground truth {truth * 1000:.2f} "
-          f"({ratio:.1f}x, target <= 2x)")
+    print(f"  joint acceleration {fitted * 1000:.4f} mm/frame^2, ground truth {truth * 1000:.4f} "
+          f"({ratio:.2f}x, target <= 2x)")
+    print(f"  joints' motion from frame {frames[0]}: {1000 * float(motion.mean()):.1f} mm off the ground truth's on "
+          f"average, {1000 * float(motion.max()):.1f} at worst (the ground truth moves {1000 * float(truth_motion.max()):.0f}"
+          f" mm at most)")
 
 
 def main() -> None:
@@ -214,7 +238,7 @@ def main() -> None:
     parser.add_argument("--rate-frames", type=int, default=120)
     parser.add_argument("--memory-frames", type=int, default=10000)
     parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
-    parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted sequence (0: skip)")
+    parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted contact span (0: skip)")
     parser.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
     args = parser.parse_args()

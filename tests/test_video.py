@@ -306,7 +306,17 @@ def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
         fit = project.current_fit(pair, 3)
         assert fit is not None and fit.metrics["frame"] == 3 and project.current_fit(pair) is None
         assert not np.allclose(session.bodies[1], reference[1])  # the scene shows frame 3's fit now
+        assert live.text == f"showing the stored fit {fit.id} of frame 3 (kept)"  # the frame's, not the pair's
+        bench.review.set_active(True)  # review mode: that frame's fit, keypoints and signature
+        assert bench.review.views["after"].label == f"fit {fit.id} (accepted)"
+        assert bench.review.views["before"].label == "start from keypoints"
         timeline.seek(4)
         assert project.current_fit(pair, 4) is None  # other frames keep their reference bodies
+        assert live.text == "showing the reference bodies of frame 4 (no fit yet)"
+        frame_4 = project.reference_fit(pair, 4)
+        assert bench.review.views["after"].label == f"reference bodies (fit {frame_4.id})"
+        shown_a = next(p for p in session.item.persons if p.idx == project.pair(pair).annotation.person_a)
+        assert np.allclose(bench.review.views["after"].keypoints[0][1], shown_a.keypoints)  # frame 4's keypoints
+        bench.review.set_active(False)
         assert bench.run("undo") and project.current_fit(pair, 3) is None
         live.shutdown()

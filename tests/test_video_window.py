@@ -112,3 +112,57 @@ def test_space_plays_and_pauses(qtbot, video_window):
     paused = timeline.frame
     qtbot.wait(200)
     assert timeline.frame == paused
+
+
+def test_picks_at_a_frame_edit_that_frames_signature(qtbot, video_window, anny):
+    """Clicks on the pick views at a frame inside a span add and delete region pairs of THAT frame's
+    signature (as ``contactlab span set``), shown in the table, undoable; copied forward and edited there;
+    outside every span they edit the pair's own correspondences and the status bar says so."""
+    from PySide6.QtCore import Qt
+
+    from contactlab.video.spans import pair_spans, signature_at
+    from tests.test_app_window import click_face, clickable, visible_belly_face, visible_chest_face
+
+    window, timeline, project = video_window, video_window.bench.timeline, video_window.project
+    pair, table = window.controller.pair_key, window.corr_panel.table
+    own = project.annotation(pair).correspondences
+    start, end = window.item.item.extra["synthetic"]["span"]
+    frame = start + 1
+    original = {k: signature_at(pair_spans(project.pair(pair)), k) for k in range(FRAMES)}
+    press(qtbot, window, Qt.Key.Key_Right, times=frame)
+    assert timeline.frame == frame and table.rowCount() == len(original[frame])
+    neutral = anny.neutral_vertices()
+    face_a = clickable(visible_chest_face(neutral, anny.faces), window.pick_a)
+    face_b = clickable(visible_belly_face(neutral, anny.faces), window.pick_b)
+    new = (int(window.scheme.face_region[face_a]), int(window.scheme.face_region[face_b]))
+    assert new not in original[frame]
+    click_face(qtbot, window.pick_a, face_a)
+    click_face(qtbot, window.pick_b, face_b)
+
+    def signatures():
+        spans = pair_spans(project.pair(pair))
+        return {k: signature_at(spans, k) for k in range(FRAMES)}
+
+    edited = original[frame] + (new,)
+    assert signatures() == original | {frame: edited}  # that frame only
+    assert project.annotation(pair).correspondences == own  # the pair's own correspondences stay
+    assert table.rowCount() == len(edited)
+    assert "at frame" in window.actions["undo"].text()
+    press(qtbot, window, Qt.Key.Key_Right, Qt.KeyboardModifier.ControlModifier)  # copy forward, go there
+    assert timeline.frame == frame + 1 and signatures()[frame + 1] == edited
+    window.controller.delete_correspondence(0)  # edited there: that frame only
+    assert signatures() == original | {frame: edited, frame + 1: edited[1:]}
+    assert table.rowCount() == len(edited) - 1
+    window.actions["undo"].trigger()
+    assert signatures()[frame + 1] == edited and table.rowCount() == len(edited)
+    window.actions["undo"].trigger()  # the copy
+    window.actions["undo"].trigger()  # the pick
+    assert signatures() == original
+    # outside every span: the pair's own correspondences, and the status bar says so
+    timeline.seek(0)
+    assert timeline.span_here() is None and table.rowCount() == len(own)
+    click_face(qtbot, window.pick_a, face_a)
+    assert "outside every contact span" in window.statusBar().currentMessage()
+    click_face(qtbot, window.pick_b, face_b)
+    assert len(project.annotation(pair).correspondences) == len(own) + 1
+    assert signatures() == original

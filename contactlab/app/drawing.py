@@ -369,8 +369,7 @@ class Drawing:
         if frame:
             self.scene_view.reset_camera()
         self._links_key = None
-        ann = self.session.editor.annotation
-        self.draw_links(ann.correspondences if ann else ())
+        self.draw_links(self.session.editor.correspondences)
         faces, now = self.session.overlay_faces, time.monotonic()
         if faces is None or now - self._running_overlay_at >= RUNNING_OVERLAY_INTERVAL_S:  # faces: a fit's step
             self._running_overlay_at = now if faces is not None else -np.inf
@@ -399,7 +398,7 @@ class Drawing:
         if self.painter is None:
             return
         editor = self.session.editor
-        corrs = editor.annotation.correspondences if editor.annotation else ()
+        corrs = editor.correspondences
         palette = None
         if self.compared is not None:  # the adjudication view: both annotators' marks, coloured by who
             corrs, palette = self.compared
@@ -510,11 +509,11 @@ class Drawing:
     # -- picking helpers -----------------------------------------------------------------
     def correspondence_at(self, side: str, face: int) -> int | None:
         """The newest correspondence whose mark on ``side`` covers ``face`` (Ctrl+click), or None."""
-        ann = self.session.editor.annotation
-        if ann is None or self.painter is None:
+        corrs = self.session.editor.correspondences
+        if self.painter is None:
             return None
-        for index in reversed(range(len(ann.correspondences))):
-            corr = ann.correspondences[index]
+        for index in reversed(range(len(corrs))):
+            corr = corrs[index]
             own_face, region = (corr.face_a, corr.region_a) if side == "a" else (corr.face_b, corr.region_b)
             if face in self.painter.patch(own_face, region):
                 return index

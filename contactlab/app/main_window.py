@@ -366,10 +366,10 @@ class MainWindow(QMainWindow):
     def _annotation_changed(self) -> None:
         """Refresh the panels that show the pair's annotation (the views redraw themselves)."""
         ann, c = self.controller.annotation, self.controller
-        shown = (c.pair_key, ann.correspondences if ann else (), c.selected, self.scheme is None)
+        shown = (c.pair_key, c.correspondences, c.selected, self.scheme is None)
         if shown != self._shown_corrs:  # a class or text edit leaves the list alone
             self._shown_corrs = shown
-            self.corr_panel.set_correspondences(ann.correspondences if ann else (), self._region_names(), c.selected)
+            self.corr_panel.set_correspondences(c.correspondences, self._region_names(), c.selected)
         self.description_panel.set_annotation(ann)
         roles = (id(self.item), c.pair_key, ann.person_a if ann else None, ann.person_b if ann else None)
         if self.item is not None and roles != self._shown_roles:  # pairs change with the pair or its roles
@@ -586,7 +586,7 @@ class MainWindow(QMainWindow):
         index = self.drawing.correspondence_at(side, face)
         if index is not None:
             self.controller.select(index)
-            self.corr_panel.set_correspondences(self.controller.annotation.correspondences, self._region_names(), index)
+            self.corr_panel.set_correspondences(self.controller.correspondences, self._region_names(), index)
 
     def _type_description(self) -> None:
         if not self.reviewing.active:

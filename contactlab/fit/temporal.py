@@ -146,4 +146,5 @@ def frame_job(project, item, pair, job, frame: int):
     return dataclasses.replace(job, entry=f"{job.entry} frame {frame}",
                                keypoints=[np.asarray(k).tolist() for k in problem.keypoints],
                                layouts=["body25", "body25"],
-                               region_pairs=[tuple(int(v) for v in p) for p in problem.region_pairs])
+                               region_pairs=[tuple(int(v) for v in p) for p in problem.region_pairs],
+                               facet_pairs=[])  # a frame's signature is region pairs only

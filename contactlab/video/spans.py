@@ -99,9 +99,13 @@ def resize_span(spans: list[Span], frame: int, start: int | None = None, end: in
 
 
 def set_frame_signature(spans: list[Span], frame: int, signature) -> list[Span]:
-    """Edit the signature at one frame of a span."""
+    """Edit the signature at one frame of a span (the span's own signature there: no entry)."""
     found = span_at(spans, frame, required=True)
-    changed = dataclasses.replace(found, frames=found.frames | {frame: _signature(signature)})
+    signature = _signature(signature)
+    frames = {f: sig for f, sig in found.frames.items() if f != frame}
+    if signature != found.signature:  # the span's own signature needs no entry of its own
+        frames[frame] = signature
+    changed = dataclasses.replace(found, frames=frames)
     return [changed if s is found else s for s in spans]
 
 

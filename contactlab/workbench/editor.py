@@ -9,6 +9,10 @@ nothing and undo works after a restart. A finished fit (the *candidate*) is
 shown until kept (an undoable step that stores it) or reverted (a step kept
 in memory).
 
+On a video item (:mod:`contactlab.workbench.timeline`, the ``frame_signature`` hook) the picks at a
+frame inside a contact span edit that frame's signature (region pairs, as ``contactlab span set``);
+:attr:`Editor.correspondences` is what the picks edit and the window shows.
+
 Undo and redo also reach the open item's own steps (persons, keypoints,
 pairs made or deleted: :mod:`contactlab.workbench.persons`), with or without
 a pair open; undoing one fires ``item_changed(entry)``.
@@ -78,6 +82,7 @@ class Editor:
         self.selected: int | None = None
         self.candidate = None
         self._kept: dict[int, object] = {}  # history id of a kept fit -> the candidate it stored
+        self.frame_signature = None  # a video's Timeline: frame_correspondences(), set_frame_signature(...)
         self.changed, self.pending_changed, self.mode_changed, self.fit_changed = Event(), Event(), Event(), Event()
         self.item_changed = Event()
 
@@ -124,12 +129,43 @@ class Editor:
         self.pending = {"a": a, "b": b}
         self.pending_changed.emit()
 
+    @property
+    def correspondences(self) -> tuple[Correspondence, ...]:
+        """What the picks edit and the window shows: the signature of the span at a video's current frame
+        (region pairs), else the pair's own correspondences."""
+        frame = self._frame_correspondences()
+        if frame is not None:
+            return frame
+        return self.annotation.correspondences if self.annotation is not None else ()
+
+    def _frame_correspondences(self) -> tuple[Correspondence, ...] | None:
+        hook = self.frame_signature
+        return None if hook is None or self.annotation is None else hook.frame_correspondences()
+
+    def frame_moved(self) -> None:
+        """A video's current frame or its spans changed: what the picks edit may have changed."""
+        if self.selected is not None and self.selected >= len(self.correspondences):
+            self.selected = None
+        self.changed.emit()
+        self.pending_changed.emit()
+
+    def _edit_correspondences(self, corrs: tuple[Correspondence, ...], text: str) -> None:
+        """Store edited correspondences: the frame's span signature on a video frame, else the pair's."""
+        if self._frame_correspondences() is not None:
+            self.frame_signature.set_frame_signature(tuple((c.region_a, c.region_b) for c in corrs), text)
+            if self.selected is not None and self.selected >= len(self.correspondences):
+                self.selected = None
+            return
+        self._edit(self.annotation.replace(correspondences=tuple(corrs)), text)
+
     # -- picks ---------------------------------------------------------------
     def pick(self, side: str, face: int, vertex: int, region: int) -> None:
         """A click on ``side``'s body: edits the selected correspondence, else pairs up picks."""
         if self.annotation is None or region < 0:
             return
         point = PickedPoint(region, face, vertex) if self.mode == "facet" else PickedPoint(region, None, None)
+        if self.frame_signature is not None:
+            self.frame_signature.picked()  # outside every span of a video: says what the picks edit
         if self.selected is not None:
             index, self.selected = self.selected, None
             self._replace_side(index, side, point)
@@ -143,23 +179,29 @@ class Editor:
         self.pending_changed.emit()
 
     def _replace_side(self, index: int, side: str, point: PickedPoint) -> None:
-        old = self.annotation.correspondences[index]
+        corrs = list(self.correspondences)
         fields = {f"region_{side}": point.region, f"face_{side}": point.face, f"vertex_{side}": point.vertex}
-        corrs = list(self.annotation.correspondences)
-        corrs[index] = dataclasses.replace(old, **fields)
-        self._edit(self.annotation.replace(correspondences=tuple(corrs)), f"edit correspondence {index + 1}")
+        corrs[index] = dataclasses.replace(corrs[index], **fields)
+        self._edit_correspondences(tuple(corrs), f"edit correspondence {index + 1}")
 
     # -- edits ---------------------------------------------------------------
     def add_correspondence(self, correspondence: Correspondence) -> None:
-        if self.annotation is not None:
+        if self._frame_correspondences() is not None:
+            corrs = self.correspondences
+            self._edit_correspondences((*corrs, correspondence), f"add correspondence {len(corrs) + 1}")
+        elif self.annotation is not None:
             self._edit(self.annotation.with_correspondence(correspondence),
                        f"add correspondence {len(self.annotation.correspondences) + 1}")
 
     def delete_correspondence(self, index: int | None = None) -> None:
         index = self.selected if index is None else index
-        if self.annotation is None or index is None or not 0 <= index < len(self.annotation.correspondences):
+        if self.annotation is None or index is None or not 0 <= index < len(self.correspondences):
             return
         self.selected = None
+        if self._frame_correspondences() is not None:
+            corrs = self.correspondences
+            self._edit_correspondences(corrs[:index] + corrs[index + 1:], f"delete correspondence {index + 1}")
+            return
         self._edit(self.annotation.without_correspondence(index), f"delete correspondence {index + 1}")
 
     def mirror(self) -> None:
@@ -270,7 +312,7 @@ class Editor:
         """Store the candidate fit (one undoable step); refuses one made for older correspondences. The
         image's other pairs fitted with it are stored too (one body per person; each pair undoes its own)."""
         c = self.candidate
-        if c is None or self.annotation is None or tuple(c.correspondences) != self.annotation.correspondences:
+        if c is None or self.annotation is None or tuple(c.correspondences) != self.correspondences:
             return False
         with self.project.edits():
             fit_id = self.project.add_fit(c.pair_key, c.params_by_person(), json_safe(c.metrics), kind="fit",

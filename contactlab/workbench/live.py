@@ -472,7 +472,7 @@ class LiveFitting:
         self.curves[pair_key] = []
         self.losses.emit(pair_key)
         self._running_pair = pair_key
-        generation = self.live_fit.start(pair_key, (ann.person_a, ann.person_b), problem, ann.correspondences, job,
+        generation = self.live_fit.start(pair_key, (ann.person_a, ann.person_b), problem, s.editor.correspondences, job,
                                          shown)
         self._show("fitting...")
         self.buttons.emit(True, False)
@@ -517,11 +517,11 @@ class LiveFitting:
     def _annotation_changed(self) -> None:
         s = self.session
         ann = s.editor.annotation
-        key = None if ann is None else (s.pair_key, ann.correspondences)
+        key = None if ann is None else (s.pair_key, s.frame, s.editor.correspondences)  # frame: a video's
         previous, self._seen = self._seen, key
         if self.running and self._running_pair != s.pair_key:
             self.cancel()  # another pair is open: its fit would never be shown
-        if key is None or previous is None or previous[0] != key[0]:
+        if key is None or previous is None or previous[:2] != key[:2]:
             self._waiting_for_model = False
             self.losses.emit(s.pair_key)  # the plot shows the open pair's curve
             self._show_state()
@@ -584,12 +584,14 @@ class LiveFitting:
         elif s.pair_key is None:
             self._show("no pair open")
         else:
-            fit = s.project.current_fit(s.pair_key)
+            fit = s.project.current_fit(s.pair_key, s.frame)  # s.frame: a video's current frame
+            at = "" if s.frame is None else f" of frame {s.frame}"
             if fit is None:
-                self._show("no fit yet: Refit to fit this pair" if s.project.reference_fit(s.pair_key) is None
-                           else "showing the reference bodies (no fit yet)")
+                self._show(f"no fit{at} yet: Refit to fit {'it' if at else 'this pair'}"
+                           if s.project.reference_fit(s.pair_key, s.frame) is None
+                           else f"showing the reference bodies{at} (no fit yet)")
             else:
-                self._show(f"showing the stored fit {fit.id}{' (kept)' if fit.accepted else ''}")
+                self._show(f"showing the stored fit {fit.id}{at}{' (kept)' if fit.accepted else ''}")
         self.buttons.emit(False, candidate is not None)
 
     def _show(self, text: str) -> None:

@@ -5,7 +5,9 @@ fit, else the fitter's start from the keypoints) :func:`review_fits` gives
 the posed vertices, the metrics of ``contactlab evaluate`` (PCC, residual per
 correspondence, interpenetration, reprojection), each vertex's penetration
 depth into the other body (the heat map) and the projected keypoints next to
-their targets (the reprojection errors drawn on the image).
+their targets (the reprojection errors drawn on the image). At a video's current
+frame (``session.frame``) both are that frame's (its current fit by
+``Project.current_fit(pair, frame)``, its keypoints and span signature).
 
 :class:`Review` is review mode's state: the open pair's views (computed in
 the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
@@ -60,17 +62,24 @@ def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, n
     return out
 
 
-def review_fits(project: Project, model, scheme, proxy, pair_id: int) -> dict[str, FitView]:
-    """``{"after": FitView, "before": FitView}`` of ``pair_id`` (empty when the pair cannot be fitted)."""
+def review_fits(project: Project, model, scheme, proxy, pair_id: int, frame: int | None = None) -> dict[str, FitView]:
+    """``{"after": FitView, "before": FitView}`` of ``pair_id`` (empty when the pair cannot be fitted); at a
+    video's ``frame``: that frame's fits, keypoints, signature and reference (``Project.current_fit(pair, frame)``)."""
     from contactlab.fit.init import initial_params
     from contactlab.fit.jobs import job_problem, pair_job
+    from contactlab.fit.temporal import frame_job
+    from contactlab.io.store import fit_frame
 
     pair = project.pair(pair_id)
-    job = pair_job(project, project.item(pair.item_id), pair)
+    item = project.item(pair.item_id)
+    job = pair_job(project, item, pair)
+    if frame is not None:
+        job = frame_job(project, item, pair, job, frame)
     problem = job_problem(job, model).checked(scheme.num_regions, len(model.faces))
-    after_fit = shown_fit(project, pair_id)
-    own = [f for f in project.fits(pair_id, "fit") if after_fit is None or f.id != after_fit.id]
-    reference = project.reference_fit(pair_id)
+    after_fit = shown_fit(project, pair_id, frame)
+    own = [f for f in project.fits(pair_id, "fit")
+           if fit_frame(f) == frame and (after_fit is None or f.id != after_fit.id)]
+    reference = project.reference_fit(pair_id, frame)
     views = {}
     if after_fit is not None:
         views["after"] = _view(model, scheme, proxy, job, problem, after_fit, _label(after_fit),
@@ -88,8 +97,9 @@ def review_fits(project: Project, model, scheme, proxy, pair_id: int) -> dict[st
 REVIEW_CACHE_VERSION = 1
 
 
-def review_key(project: Project, pair_id: int, model_name: str) -> str:
-    """What a pair's review views depend on (its fits, annotation, persons, body model), hashed."""
+def review_key(project: Project, pair_id: int, model_name: str, frame: int | None = None) -> str:
+    """What a pair's review views depend on (its fits, annotation, persons, body model; a video's frame and
+    the spans' signatures), hashed."""
     import hashlib
     import json
 
@@ -97,6 +107,8 @@ def review_key(project: Project, pair_id: int, model_name: str) -> str:
     fits = [(f.id, f.kind, f.accepted, f.updated) for f in project.fits(pair_id)]
     persons = [(p.idx, p.keypoints, p.box) for p in project.persons(pair.item_id)]
     state = [REVIEW_CACHE_VERSION, str(project.folder), pair_id, model_name, fits, pair.annotation.to_dict(), persons]
+    if frame is not None:
+        state += [frame, (pair.extra or {}).get("spans")]
     return hashlib.sha1(json.dumps(state, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -175,16 +187,17 @@ def prune_review_cache(folder, max_bytes: int = REVIEW_CACHE_MAX_BYTES, max_age_
     return removed
 
 
-def kept_review_fits(project: Project, model, scheme, proxy, pair_id: int, key: str | None = None) -> dict[str, FitView]:
+def kept_review_fits(project: Project, model, scheme, proxy, pair_id: int, key: str | None = None,
+                     frame: int | None = None) -> dict[str, FitView]:
     """:func:`review_fits`, computed once per state of the pair (its fits, annotation, persons) and kept
     on disk (``<cache>/review/``), so a fit is measured once however often it is reviewed. The folder is
     bounded (:func:`prune_review_cache`, after each write): least recently used views go first."""
     import os
 
-    path = _cache_file(project, key or review_key(project, pair_id, model.name))
+    path = _cache_file(project, key or review_key(project, pair_id, model.name, frame))
     views = load_views(path) if path.is_file() else None
     if views is None:
-        views = review_fits(project, model, scheme, proxy, pair_id)
+        views = review_fits(project, model, scheme, proxy, pair_id, frame)
         save_views(path, views)
         prune_review_cache(path.parent)
     else:
@@ -298,7 +311,7 @@ class Review:
             self.session.show_stored()
 
     def _cache_key(self, pair_key: int) -> str:
-        return review_key(self.session.project, pair_key, self.session.model.name)
+        return review_key(self.session.project, pair_key, self.session.model.name, self.session.frame)
 
     def refresh(self) -> None:
         """Compute the open pair's before/after views (in the background, unless kept), then draw them."""
@@ -315,12 +328,12 @@ class Review:
             self._computed(self.generation, key, self._cache[key])
             return
         self.source.emit("computing the metrics...")
-        generation, model, scheme, project = self.generation, s.model, s.scheme, s.project
+        generation, model, scheme, project, frame = self.generation, s.model, s.scheme, s.project, s.frame
 
         def compute():
             from contactlab.body.proxy import load_proxy
 
-            return kept_review_fits(project, model, scheme, load_proxy(model), pair_key, key)
+            return kept_review_fits(project, model, scheme, load_proxy(model), pair_key, key, frame)
 
         self.runner.run(compute, lambda views: self._computed(generation, key, views),
                         lambda message: self._failed(generation, message))
@@ -448,7 +461,7 @@ class Review:
     def _changed(self) -> None:
         s = self.session
         ann = s.editor.annotation
-        key = (s.pair_key, None if ann is None else (ann.person_a, ann.person_b))
-        if self.active and key != self._key:
+        key = (s.pair_key, s.frame, None if ann is None else (ann.person_a, ann.person_b))  # frame: a video's
+        if self.active and key != self._key and not s.playing:
             self._key = key
             self.refresh()

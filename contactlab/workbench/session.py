@@ -131,6 +131,7 @@ class Session:
         self.scheme = None
         self.item: ItemData | None = None
         self.frame: int | None = None  # the video frame shown (None: a still image); see workbench.timeline
+        self.playing = False  # the video plays (workbench.timeline): review mode measures the frame at the pause
         self._posed: dict[int, dict[int, np.ndarray]] = {}  # fit id -> posed bodies (playback poses each once)
         self._posed_lock = threading.Lock()  # the timeline poses a video's fits ahead in a thread
         self.bodies: dict[int, np.ndarray] = {}  # posed shown fit of the open pair, camera frame

@@ -7,7 +7,10 @@ the session's item then holds the current frame's image and its persons with tha
 keypoints, and ``session.frame`` makes the scene and the image overlay show that frame's fit
 (:meth:`Project.current_fit` of the frame, else the frame's reference bodies). Each span edit is a
 pure edit of :mod:`contactlab.video.spans` stored as one annotator step (undo and redo in the
-pair's history, as every edit of the window). A refit of the open pair fits the current frame
+pair's history, as every edit of the window). At a frame inside a span the picks edit that frame's
+signature (the editor's ``frame_signature`` hook: :meth:`Timeline.frame_correspondences`,
+:meth:`Timeline.set_frame_signature`, as ``contactlab span set``); outside every span they edit the
+pair's own correspondences (the signature a new span starts with), and the status bar says so. A refit of the open pair fits the current frame
 (its keypoints and signature, warm-started from its fit or the previous frame's) through the
 live-fit path; the fit kept is that frame's.
 
@@ -77,6 +80,7 @@ class Timeline:
         session.pair_opened.connect(lambda _pair: (self._reload_spans(), self._pose_ahead()))
         session.model_loaded.connect(lambda _model: self._pose_ahead())
         session.history.changed.connect(self._reload_spans)
+        session.editor.frame_signature = self
         if live is not None:
             self.attach_live(live)
 
@@ -184,6 +188,7 @@ class Timeline:
             return False
         self.session.set_frame(frame)
         self.frame_changed.emit(frame)
+        self.session.editor.frame_moved()
         return True
 
     def step(self, frames: int) -> bool:
@@ -199,13 +204,16 @@ class Timeline:
                 self.seek(0)
             self.playback = PlaybackClock(self.fps, self.clock)
             self.playback.start(self.frame)
+            self.session.playing = True
             self.playing_changed.emit(True)
         return self.playing
 
     def pause(self) -> None:
         if self.playing:
             self.playback.stop()
+            self.session.playing = False
             self.playing_changed.emit(False)
+            self.session.editor.frame_moved()  # review mode measures the frame played to
 
     def tick(self) -> int:
         """While playing: show the frame that is due (stop at the last); returns the current frame."""
@@ -225,6 +233,7 @@ class Timeline:
         if spans != self.spans:
             self.spans = spans
             self.changed.emit()
+            self.session.editor.frame_moved()
 
     def signature_here(self) -> tuple[tuple[int, int], ...]:
         """The contact signature at the current frame (empty outside every span)."""
@@ -236,6 +245,39 @@ class Timeline:
         from contactlab.video.spans import span_at
 
         return span_at(self.spans, self.frame)
+
+    def frame_correspondences(self):
+        """The current frame's span signature as region-only correspondences (what picks edit there), or
+        None: no video open, or the frame is outside every span."""
+        from contactlab.annotate.signature import Correspondence
+
+        span = self.span_here() if self.active else None
+        if span is None:
+            return None
+        return tuple(Correspondence(a, b) for a, b in span.signature_at(self.frame))
+
+    def set_frame_signature(self, signature, text: str) -> bool:
+        """Store ``signature`` as the current frame's (one undoable step ``text at frame F``)."""
+        from contactlab.video.spans import set_frame_signature
+
+        frame = self.frame
+        if tuple(signature) == self.signature_here():
+            return False
+        return self._edit(lambda spans: set_frame_signature(spans, frame, signature), f"{text} at frame {frame}")
+
+    def outside_text(self) -> str | None:
+        """What the status says when the current frame of a video is outside every span (None: inside, or
+        not a video)."""
+        if not self.active or self.span_here() is not None:
+            return None
+        return (f"frame {self.frame} is outside every contact span: picks edit the pair's own correspondences "
+                "(new spans start with them); I and O set a span")
+
+    def picked(self) -> None:
+        """A pick on the pick views: outside every span of a video, the status says what it edits."""
+        text = self.outside_text()
+        if text is not None:
+            self.session.message.emit(text, 6000)
 
     def _edit(self, edit: Callable[[list], list], text: str) -> bool:
         """Store ``edit(spans)`` as the annotator's step ``text``; a refused edit is said, nothing stored."""
