@@ -175,6 +175,39 @@ def test_chi3d_bodies_become_reference_fits_and_the_video_the_item_video(tmp_pat
     for key, value in bodies.items():
         assert np.asarray(back[key]).shape == np.asarray(value).shape, key
         assert np.allclose(np.asarray(back[key]), np.asarray(value), atol=1e-9), key
+    copied = tmp_path / "out" / "s04" / "videos" / "50591643" / "Hug 3.mp4"
+    assert copied.read_bytes() == video.read_bytes() and not copied.is_symlink()
+
+
+def test_chi3d_export_copies_or_links_the_videos_and_the_round_trip_keeps_them(tmp_path, monkeypatch, capsys):
+    """The exported folder imports again with the same video (relative import paths too); ``--link-videos``
+    links instead of copying; a video gone since the import is one error naming it, nothing written."""
+    _, video = write_bodies_and_video(tmp_path / "in")
+    project_dir = tmp_path / "proj"
+    Project.create(project_dir, body_model="smplx").close()
+    monkeypatch.chdir(tmp_path)
+    assert main(["import", "proj", "in", "--format", "chi3d"]) == 0  # relative to the working folder
+    assert main(["export", "proj", "out", "--format", "chi3d", "--link-videos"]) == 0
+    linked = tmp_path / "out" / "s04" / "videos" / "50591643" / "Hug 3.mp4"
+    assert linked.is_symlink() and linked.resolve() == video.resolve()
+    assert main(["export", "proj", "copy", "--format", "chi3d"]) == 0
+    copied = tmp_path / "copy" / "s04" / "videos" / "50591643" / "Hug 3.mp4"
+    assert copied.read_bytes() == video.read_bytes() and not copied.is_symlink()
+    again = tmp_path / "again"
+    Project.create(again, body_model="smplx").close()
+    assert main(["import", str(again), str(tmp_path / "copy"), "--format", "chi3d"]) == 0
+    with Project.open(project_dir) as first, Project.open(again) as second:
+        one, two = first.item_by_name("s04_Hug 3"), second.item_by_name("s04_Hug 3")
+        assert two.extra["chi3d"]["videos"] == {"50591643": str(copied)}
+        assert {k: v for k, v in two.extra["video"].items() if k != "source"} == \
+            {k: v for k, v in one.extra["video"].items() if k != "source"}
+        assert (two.width, two.height) == (one.width, one.height)
+    video.unlink()
+    capsys.readouterr()
+    assert main(["export", "proj", "gone", "--format", "chi3d"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and str(video) in err
+    assert not (tmp_path / "gone").exists() or not any((tmp_path / "gone").rglob("*.json"))
 
 
 def test_chi3d_bodies_in_an_anny_project_are_kept_but_never_posed(tmp_path):

@@ -46,6 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help=f"one or more of {', '.join(exports)}, comma-separated (listed below)")
     exp.add_argument("--mesh-format", default="ply", choices=MESH_FORMATS, help="file type of meshes (default ply)")
     exp.add_argument("--model-path", help="folder of the SMPL-X model files (for smplx fits)")
+    exp.add_argument("--link-videos", action="store_true",
+                     help="chi3d: symbolic links to the imported videos instead of copies")
     add_trust_option(exp)
     exp.set_defaults(func=run_export)
 
@@ -194,7 +196,8 @@ def run_export(args: argparse.Namespace) -> int:
     bars = _Bars()
     with open_project(args.project) as project:
         written = export_project(project, args.out, formats, progress=bars,
-                                 mesh_format=args.mesh_format, model_path=args.model_path)
+                                 mesh_format=args.mesh_format, model_path=args.model_path,
+                                 videos="link" if args.link_videos else "copy")
     bars.close()
     print(f"exported {', '.join(formats)} of {args.project} to {args.out}: {len(written)} file(s)")
     return 0

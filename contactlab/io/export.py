@@ -28,15 +28,16 @@ def parse_formats(text: str) -> list[str]:
 
 
 def export_project(project: Project, out: str | Path, formats: Iterable[str], *, progress: Progress | None = None,
-                   mesh_format: str = "ply", model_path: str | None = None) -> list[Path]:
-    """Write the chosen ``formats`` of ``project`` into ``out``; returns the files written."""
+                   mesh_format: str = "ply", model_path: str | None = None, videos: str = "copy") -> list[Path]:
+    """Write the chosen ``formats`` of ``project`` into ``out``; returns the files written. ``videos``:
+    "copy" or "link" (symbolic links) the videos a format writes back (chi3d)."""
     known = export_formats()
     formats = list(formats)
     for name in formats:
         if name not in known:
             raise ContactLabError(f"unknown export format {name!r}", field="--format")
     out = Path(out)
-    options = ExportOptions(mesh_format=mesh_format, model_path=model_path)
+    options = ExportOptions(mesh_format=mesh_format, model_path=model_path, videos=videos)
     snapshot = project.snapshot()
     progress = progress or (lambda label, total: (lambda n: None))
     written: list[Path] = []

@@ -27,7 +27,10 @@ eyes, expression) are kept in ``extra["chi3d"]["smplx_keys"]``.
 ``extra["video"]`` as a video item has it, see docs/video.md) and
 ``extra["chi3d"]["videos"]``; each is opened and its last frame decoded here
 (a truncated file, a frame count other than the body parameters', a span
-past the end: one error naming the file).
+past the end: one error naming the file). Export copies them back to
+``videos/<camera>/<action>.mp4`` (``--link-videos``: symbolic links to them);
+a video gone since the import is one error naming it, before anything is
+written.
 """
 
 from __future__ import annotations
@@ -172,7 +175,7 @@ def _read_videos(subject: Path, action: str, count: int | None, end_fr: int) -> 
             if end_fr >= frames:
                 check.fail(f"the contact span ends at frame {end_fr}, past the video (frames 0..{frames - 1})",
                            field="end_fr")
-            videos[path.parent.name] = {"source": str(path), "frames": frames,
+            videos[path.parent.name] = {"source": os.path.abspath(path), "frames": frames,  # any working folder
                                         "fps": float(capture.get(cv2.CAP_PROP_FPS)) or 25.0,
                                         "width": int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
                                         "height": int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))}
@@ -239,13 +242,15 @@ register(ImportFormat(
 
 
 def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions) -> list[Path]:
-    """``OUT/<subject>/interaction_contact_signature.json`` and ``camera_parameters/`` for every CHI3D item."""
+    """``OUT/<subject>/interaction_contact_signature.json``, ``camera_parameters/``, ``smplx/`` and
+    ``videos/`` for every CHI3D item."""
     from contactlab.atomic import write_json_atomic
 
     subjects: dict[str, dict] = {}
     cameras: list[tuple[str, str, str, dict]] = []
     written = []
     items = [item for item in snapshot.items if isinstance(item.extra.get("chi3d"), dict)]
+    videos = _export_videos(snapshot, out, items)  # checked before anything is written
     advance = progress("chi3d", len(items))
     for item in items:
         advance(1)
@@ -269,7 +274,51 @@ def export_chi3d(snapshot, out: Path, progress: Progress, options: ExportOptions
         path = inside(out, out / subject / CAMERA_FOLDER / camera / f"{action}.json")
         write_json_atomic(path, data)
         written.append(path)
+    for source, target in videos:
+        _place_video(source, target, options.videos)
+        written.append(target)
     return written
+
+
+def _export_videos(snapshot, out: Path, items) -> list[tuple[Path, Path]]:
+    """(imported video, its place in the export) of every camera of every action; a video that is gone
+    is one error naming it."""
+    from contactlab.errors import ContactLabError
+
+    pairs = []
+    for item in items:
+        meta = item.extra["chi3d"]
+        for camera, source in sorted((meta.get("videos") or {}).items()):
+            source = Path(os.path.normpath(Path(snapshot.folder) / source))  # stored absolute, or project-relative
+            if not source.is_file():
+                raise ContactLabError("the imported video is gone (nothing exported)", file=str(source),
+                                      entry=item.name, field="videos")
+            pairs.append((source, inside(out, out / meta["subject"] / VIDEO_FOLDER / camera / f"{meta['action']}.mp4")))
+    return pairs
+
+
+def _place_video(source: Path, target: Path, how: str) -> None:
+    """Copy ``source`` to ``target`` atomically, or put a symbolic link to it there (``how`` "link")."""
+    import shutil
+
+    from contactlab.atomic import atomic_path, os_errors
+    from contactlab.errors import ContactLabError
+
+    if target.exists() and os.path.samefile(source, target):
+        return  # exported over the imported folder: the video is there already
+    if how == "link":
+        with os_errors(target):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            temporary = target.with_name(f".{target.name}.{os.getpid()}.link.tmp")
+            temporary.unlink(missing_ok=True)
+            os.symlink(source.resolve(), temporary)
+            os.replace(temporary, target)
+        return
+    with atomic_path(target) as temporary:
+        try:
+            shutil.copyfile(source, temporary)
+        except OSError as exc:
+            raise ContactLabError(f"cannot copy the video ({exc.strerror or exc})", file=str(source)) from None
 
 
 def _bodies_entry(meta: dict, references: list) -> dict | None:

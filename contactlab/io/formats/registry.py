@@ -41,6 +41,7 @@ class ExportOptions:
 
     mesh_format: str = "ply"
     model_path: str | None = None
+    videos: str = "copy"  # chi3d: "copy" the videos into the export, or "link" them (symbolic links)
 
 
 @dataclasses.dataclass(frozen=True)
