@@ -463,7 +463,7 @@ class Suggestions:
             return 0
         self._pair = s.pair_key
         self.suggestions = suggest_contacts(posed[0], posed[1], s.model.faces, s.scheme.vertex_region,
-                                            s.scheme.face_region, self.threshold, ann.correspondences)
+                                            s.scheme.face_region, self.threshold, s.editor.correspondences)
         self._show()
         return len(self.suggestions)
 
