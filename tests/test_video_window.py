@@ -145,6 +145,9 @@ def test_picks_at_a_frame_edit_that_frames_signature(qtbot, video_window, anny):
 
     edited = original[frame] + (new,)
     assert signatures() == original | {frame: edited}  # that frame only
+    click_face(qtbot, window.pick_a, face_a)
+    click_face(qtbot, window.pick_b, face_b)  # the same region pair again: said, nothing stored
+    assert signatures() == original | {frame: edited} and "already" in window.statusBar().currentMessage()
     assert project.annotation(pair).correspondences == own  # the pair's own correspondences stay
     assert table.rowCount() == len(edited)
     assert "at frame" in window.actions["undo"].text()

@@ -261,7 +261,9 @@ class Timeline:
         from contactlab.video.spans import set_frame_signature
 
         frame = self.frame
-        if tuple(signature) == self.signature_here():
+        signature = tuple(dict.fromkeys(tuple(p) for p in signature))  # a region pair counts once
+        if signature == self.signature_here():
+            self.session.message.emit(f"{text}: frame {frame}'s signature has that region pair already", 5000)
             return False
         return self._edit(lambda spans: set_frame_signature(spans, frame, signature), f"{text} at frame {frame}")
 
