@@ -833,6 +833,7 @@ class MainWindow(QMainWindow):
         self.settings.set_geometry(self.saveGeometry())
         self.settings.set_window_state(self._layout_before_review or self.saveState(LAYOUT_VERSION))
         self.cameras.save_all()
+        self.settings.sync()  # the view state waits in memory for a moment (see AppSettings.set_state)
         self.close_views()
         super().closeEvent(event)
 

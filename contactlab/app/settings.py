@@ -5,6 +5,11 @@ Everything the app remembers goes through :class:`AppSettings`:
 (the exact camera of each 3D view) per project folder, ``window/geometry``, ``window/state``
 (the dock layout), ``shortcuts/<action>``, ``review/reviewer``, ``team/annotator`` (Edit > Annotator
 name...) and ``recent/project``.
+
+The per-project view state (:meth:`AppSettings.set_state`, written on every item or pair switch) is held
+in memory and written to disk at most every :data:`STATE_SYNC_MS` and when the window closes (a write
+to disk takes about 16 ms); a crash loses at most that last moment of view state. Everything else (the
+annotator's name, shortcuts, the window's layout) is written at once.
 """
 
 from __future__ import annotations
@@ -13,8 +18,10 @@ import hashlib
 import os
 from pathlib import Path
 
-from PySide6.QtCore import QSettings
+from PySide6.QtCore import QCoreApplication, QSettings, QTimer
 
+STATE_SYNC_MS = 1000  # the view state reaches the disk at most this long after it changed
+_REMOVED = object()  # a pending removal
 
 def project_key(folder) -> str:
     from contactlab.io.store.postgres import is_url
@@ -29,17 +36,31 @@ class AppSettings:
     def __init__(self, qsettings: QSettings | None = None, project_folder=None) -> None:
         self.qsettings = qsettings if qsettings is not None else QSettings("ContactLab", "ContactLab")
         self.prefix = project_key(project_folder) if project_folder is not None else None
+        self._pending: dict[str, object] = {}  # view state not yet handed to QSettings
+        self._timer: QTimer | None = None
 
     # -- per project -------------------------------------------------------------
     def state(self, key: str, default=None):
-        return self.qsettings.value(f"{self.prefix}/{key}", default)
+        value = self._pending.get(f"{self.prefix}/{key}")
+        if value is _REMOVED:
+            return default
+        return value if value is not None else self.qsettings.value(f"{self.prefix}/{key}", default)
 
     def set_state(self, key: str, value) -> None:
-        if value is None:
-            self.qsettings.remove(f"{self.prefix}/{key}")
-        else:
-            self.qsettings.setValue(f"{self.prefix}/{key}", value)
-        self.qsettings.sync()
+        """Remember ``value`` (None: forget it); written to disk within :data:`STATE_SYNC_MS`, see
+        :meth:`sync`. (QSettings itself writes the file at the next event-loop turn after any change,
+        so changes are kept here until then.)"""
+        self._pending[f"{self.prefix}/{key}"] = _REMOVED if value is None else value
+        app = QCoreApplication.instance()
+        if app is None:
+            self.sync()
+            return
+        if self._timer is None:
+            self._timer = QTimer(singleShot=True, interval=STATE_SYNC_MS)
+            self._timer.timeout.connect(self.sync)
+            app.aboutToQuit.connect(self.sync)
+        if not self._timer.isActive():
+            self._timer.start()
 
     def camera(self, view: str) -> list[float] | None:
         text = self.state(f"camera/{view}")
@@ -57,7 +78,7 @@ class AppSettings:
 
     def set_geometry(self, geometry) -> None:
         self.qsettings.setValue("window/geometry", geometry)
-        self.qsettings.sync()
+        self.sync()
 
     def window_state(self):
         """The dock layout as ``QMainWindow.saveState`` wrote it, or None."""
@@ -65,7 +86,7 @@ class AppSettings:
 
     def set_window_state(self, state) -> None:
         self.qsettings.setValue("window/state", state)
-        self.qsettings.sync()
+        self.sync()
 
     def shortcut(self, action: str, default: str) -> str:
         return str(self.qsettings.value(f"shortcuts/{action}", default))
@@ -75,9 +96,18 @@ class AppSettings:
 
     def reset_shortcuts(self) -> None:
         self.qsettings.remove("shortcuts")
-        self.qsettings.sync()
+        self.sync()
 
     def sync(self) -> None:
+        """Write everything to disk now (the pending view state too)."""
+        pending, self._pending = self._pending, {}
+        for key, value in pending.items():
+            if value is _REMOVED:
+                self.qsettings.remove(key)
+            else:
+                self.qsettings.setValue(key, value)
+        if self._timer is not None:
+            self._timer.stop()
         self.qsettings.sync()
 
     def reviewer(self, annotator: str | None = None) -> str:
@@ -99,7 +129,7 @@ class AppSettings:
 
     def set_annotator(self, name: str) -> None:
         self.qsettings.setValue("team/annotator", name)
-        self.qsettings.sync()
+        self.sync()
 
     def recent_project(self) -> Path | str | None:
         """The last project opened: a folder that still exists, or a server URL."""

@@ -17,7 +17,7 @@ import numpy as np
 import pyvista as pv
 import vtk
 from pyvistaqt import QtInteractor
-from PySide6.QtCore import QPoint, QTimer
+from PySide6.QtCore import QPoint, Qt, QTimer
 from PySide6.QtGui import QCloseEvent
 from PySide6.QtWidgets import QHBoxLayout, QMenu, QToolButton, QVBoxLayout, QWidget
 
@@ -200,6 +200,11 @@ class MeshView(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.plotter = QtInteractor(self, auto_update=False, multi_samples=0, lighting="none")
+        # A window of its own: an OpenGL widget makes Qt compose its whole native window with OpenGL on every
+        # flush (software GL here), so in the main window's any label change cost a composition of the
+        # whole window (about 14 ms CPU) and each render composed the whole window, not this view.
+        self.plotter.setAttribute(Qt.WidgetAttribute.WA_DontCreateNativeAncestors, True)
+        self.plotter.setAttribute(Qt.WidgetAttribute.WA_NativeWindow, True)
         self.plotter.add_light(pv.Light(light_type="headlight"))  # one light: cheaper in software GL
         self.plotter.set_background(BACKGROUND)
         self._render_timer = QTimer(self, singleShot=True, interval=0)
