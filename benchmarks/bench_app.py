@@ -111,11 +111,11 @@ def timed(app, action, repeat: int = 1) -> float:
     return (time.perf_counter() - start) * 1000 / repeat
 
 
-def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[float]], dict[str, int]]:
-    """Reaction times of the edits the annotator makes most, each until the views are redrawn, and how many
+def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[tuple[float, float]]], dict[str, int]]:
+    """Reaction times (wall, CPU ms) of the edits the annotator makes most, each until the views are redrawn, and how many
     3D views each redraws (the software-GL renders: the part of a reaction that does not depend on load)."""
     a = window.actions
-    out: dict[str, list[float]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
+    out: dict[str, list[tuple[float, float]]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
     renders: dict[str, list[int]] = {name: [] for name in out}
     drawn = []
     for view in window.drawing.views:  # count each view's frames
@@ -125,7 +125,7 @@ def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[float
     for k in range(rounds):
         for name, action in steps:
             drawn.clear()
-            out[name].append(timed(app, action(k).trigger))
+            out[name].append(timed_cpu(app, action(k).trigger))
             renders[name].append(len(drawn))
     for view in window.drawing.views:
         del view.render
@@ -310,8 +310,8 @@ def main() -> int:
               f"over {len(picks)} clicks (target < 50 ms)")
         reactions, renders = bench_reactions(window, app)
         print("reaction until every view is redrawn (target <= 50 ms): " + ", ".join(
-            f"{name} median {statistics.median(t):.0f} ms (max {max(t):.0f}, {renders[name]} 3D views redrawn)"
-            for name, t in reactions.items())
+            f"{name} median {statistics.median(w for w, _c in t):.0f} ms ({statistics.median(c for _w, c in t):.0f} "
+            f"CPU, max {max(w for w, _c in t):.0f}, {renders[name]} 3D views redrawn)" for name, t in reactions.items())
             + f"; {len(window.controller.annotation.correspondences)} correspondences, load average "
               f"{os.getloadavg()[0]:.1f}")
         if not quick:

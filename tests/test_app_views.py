@@ -124,3 +124,35 @@ def test_image_view_box_click_selects_person(qtbot):
     with qtbot.waitSignal(view.person_clicked, timeout=1000) as blocker:
         qtbot.mouseClick(view.viewport(), Qt.MouseButton.LeftButton, pos=view.scene_to_widget(220, 100))
     assert blocker.args == [1]
+
+
+def test_image_view_redraws_only_the_persons_whose_look_changed(qtbot):
+    from contactlab.app.views import ImageView, PersonOverlay
+
+    view = ImageView()
+    qtbot.addWidget(view)
+    view.set_image(np.zeros((200, 400, 3), dtype=np.uint8))
+    keypoints = np.array([[20.0 + 5 * j, 30.0 + 4 * j, 0.9] for j in range(17)])
+    boxes = [(10, 10, 120, 190), (140, 10, 250, 190), (270, 10, 390, 190)]
+
+    def persons(roles):
+        return [PersonOverlay(box, keypoints + [130 * k, 0, 0], "coco17", color, role, k, dimmed=not role)
+                for k, (box, role, color) in enumerate(zip(boxes, roles, ((255, 0, 0), (0, 0, 255), (200, 200, 200))))]
+
+    view.set_persons(persons(["A", "B", ""]))
+    before = [list(view._items_of[k]) for k in range(3)]
+    count = len(view._person_items)
+    view.set_persons(persons(["", "A", "B"]))  # another pair of the same persons
+    assert not any(item in view._person_items for item in before[0])  # person 0 was redrawn (now dimmed)
+    assert len(view._person_items) == count and len(view.scene().items()) > 0
+    assert view._rects[0].opacity() < 1 and view._rects[2].opacity() == 1
+    assert view._rects[2].pen().widthF() > view._rects[0].pen().widthF()  # B is bold now, #0 faint
+    unchanged = persons(["", "A", "B"])
+    kept = [list(view._items_of[k]) for k in range(3)]
+    view.set_persons(unchanged)
+    assert [list(view._items_of[k]) for k in range(3)] == kept  # nothing changed: nothing redrawn
+    moved = persons(["", "A", "B"])
+    moved[1].keypoints[0, 0] += 3  # another frame or an edit: everything drawn anew
+    view.set_persons(moved)
+    assert all(item not in view._person_items for item in kept[2])
+    assert view._points[1][0, 0] == moved[1].keypoints[0, 0]

@@ -65,10 +65,12 @@ class CorrespondencesPanel(QGroupBox):
         added = len(correspondences) > len(self._rows[0]) if self._rows else bool(correspondences)
         self.table.blockSignals(True)
         if rows != self._rows:
+            shown = self._rows[0] if self._rows and self._rows[1] == rows[1] else ()
             self._rows = rows
             self.table.setRowCount(len(correspondences))
             for index, corr in enumerate(correspondences):
-                self._fill_row(index, corr, names)
+                if index >= len(shown) or shown[index] != corr:  # rows already showing their text stay
+                    self._fill_row(index, corr, names)
         self.table.clearSelection()
         if selected is not None and 0 <= selected < self.table.rowCount():
             self.table.selectRow(selected)
@@ -78,16 +80,23 @@ class CorrespondencesPanel(QGroupBox):
         self.table.blockSignals(False)
 
     def _fill_row(self, index: int, corr: Correspondence, names: list[str]) -> None:
-        color = correspondence_color(index)
-        number = QTableWidgetItem(str(index + 1))
-        number.setTextAlignment(Qt.AlignmentFlag.AlignCenter)
-        number.setBackground(QColor(*color))
-        number.setForeground(QColor(*marker_text_color(color)))
-        cells = (number, QTableWidgetItem(names[corr.region_a]), QTableWidgetItem(names[corr.region_b]),
-                 QTableWidgetItem(facets_text(corr)))
-        for column, cell in enumerate(cells):
-            cell.setToolTip(cell.text())
-            self.table.setItem(index, column, cell)
+        """Row ``index`` shows ``corr``: its cells' texts are rewritten (the cells made once per row)."""
+        if self.table.item(index, 0) is None:
+            color = correspondence_color(index)
+            number = QTableWidgetItem(str(index + 1))
+            number.setTextAlignment(Qt.AlignmentFlag.AlignCenter)
+            number.setBackground(QColor(*color))
+            number.setForeground(QColor(*marker_text_color(color)))
+            number.setToolTip(number.text())
+            self.table.setItem(index, 0, number)
+        for column, text in enumerate((names[corr.region_a], names[corr.region_b], facets_text(corr)), start=1):
+            cell = self.table.item(index, column)
+            if cell is None:
+                cell = QTableWidgetItem()
+                self.table.setItem(index, column, cell)
+            if cell.text() != text:
+                cell.setText(text)
+                cell.setToolTip(text)
 
     def _selection_changed(self) -> None:
         rows = self.table.selectionModel().selectedRows()

@@ -123,6 +123,7 @@ class ImageView(QGraphicsView):
         self._skeletons: dict[int, list] = {}  # person -> its path items (bones, dots, rings), redrawn on a drag
         self._rects: dict[int, QGraphicsRectItem] = {}
         self._handles: list = []
+        self._items_of: dict[int, list] = {}  # person -> every item drawn for it
         self._press = None
         self._drag: tuple | None = None
         self._rubber: QGraphicsRectItem | None = None
@@ -136,6 +137,7 @@ class ImageView(QGraphicsView):
         self.scene().clear()
         self._overlay_item, self._person_items, self._boxes, self._error_items = None, [], [], []
         self._persons, self._points, self._grabbable, self._skeletons, self._rects, self._handles = [], [], {}, {}, {}, []
+        self._items_of = {}
         self._drag = self._rubber = None
         self.message = None  # the text shown instead of a missing image
         if image is None:
@@ -200,20 +202,40 @@ class ImageView(QGraphicsView):
                        Qt.AspectRatioMode.KeepAspectRatio)
 
     def set_persons(self, persons: list[PersonOverlay]) -> None:
-        """Draw every person's box, label and skeleton; the pair's (A, B) bold, the others faint."""
+        """Draw every person's box, label and skeleton; the pair's (A, B) bold, the others faint. The same
+        persons again (another pair of the photo, a swap) redraw only those whose look changed."""
+        if len(persons) == len(self._persons) and all(map(_same_person, self._persons, persons)):
+            for index, (old, new) in enumerate(zip(self._persons, persons)):
+                if not _same_look(old, new):
+                    self._redraw_person(index, new)
+            return
         scene = self.scene()
         for item in self._person_items:
             scene.removeItem(item)
         self._person_items, self._boxes, self._persons, self._points = [], [], list(persons), []
-        self._grabbable, self._skeletons, self._rects, self._handles = {}, {}, {}, []
+        self._grabbable, self._skeletons, self._rects, self._handles, self._items_of = {}, {}, {}, [], {}
         for index, person in enumerate(persons):
             self._draw_person(index, person)
 
+    def _redraw_person(self, index: int, person: PersonOverlay) -> None:
+        """Draw person ``index`` anew (its items replaced, the others left alone)."""
+        old = self._items_of.pop(index, [])
+        for item in old:
+            self.scene().removeItem(item)
+        gone = {id(item) for item in old}
+        self._person_items = [item for item in self._person_items if id(item) not in gone]
+        self._handles = [item for item in self._handles if id(item) not in gone]
+        self._persons[index] = person
+        self._skeletons.pop(index, None)
+        self._grabbable.pop(index, None)
+        self._draw_person(index, person)
+
     def _draw_person(self, index: int, person: PersonOverlay) -> None:
+        first = len(self._person_items)
         color = QColor(*person.color)
         x0, y0, x1, y1 = person.box
         rect = QRectF(QPointF(x0, y0), QPointF(x1, y1)).normalized()
-        self._boxes.append(rect)
+        _put(self._boxes, index, rect)
         focus = bool(person.role) or person.selected
         pen = QPen(QColor("#ffffff") if person.selected and not person.role else color, 3.5 if focus else 1.2)
         pen.setCosmetic(True)
@@ -225,11 +247,12 @@ class ImageView(QGraphicsView):
         tag = f"{person.role} #{person.idx}" if person.role else f"#{person.idx}"
         self._label(tag, color, QPointF(x0, y0), "pair" if focus else "other", person)
         keypoints = None if person.keypoints is None else np.array(person.keypoints, dtype=float)
-        self._points.append(keypoints)
+        _put(self._points, index, keypoints)
         if keypoints is not None:
             self._draw_skeleton(index, keypoints, person, color)
         if person.selected:
             self._draw_handles(index)
+        self._items_of[index] = self._person_items[first:]
 
     def _label(self, text: str, color: QColor, at: QPointF, size: str, person: PersonOverlay) -> None:
         """A label of constant screen size on a dark plate, at the box's top-left corner."""
@@ -490,6 +513,28 @@ def keypoint_visible(keypoints: np.ndarray) -> np.ndarray:
     if keypoints.shape[1] > 2:
         return keypoints[:, 2] > KEYPOINT_MIN_CONFIDENCE
     return np.ones(len(keypoints), bool)
+
+
+def _same_person(old: PersonOverlay, new: PersonOverlay) -> bool:
+    """The same person drawn at the same place (box, keypoints, layout)."""
+    if (old.idx, old.layout, tuple(old.box)) != (new.idx, new.layout, tuple(new.box)):
+        return False
+    if old.keypoints is None or new.keypoints is None:
+        return old.keypoints is None and new.keypoints is None
+    return np.array_equal(old.keypoints, new.keypoints)
+
+
+def _same_look(old: PersonOverlay, new: PersonOverlay) -> bool:
+    return (tuple(old.color), old.role, old.dimmed, old.selected) == (tuple(new.color), new.role, new.dimmed,
+                                                                       new.selected)
+
+
+def _put(values: list, index: int, value) -> None:
+    """``values[index] = value``, appending when ``index`` is the next one."""
+    if index < len(values):
+        values[index] = value
+    else:
+        values.append(value)
 
 
 def _round_pen(color: QColor, width: float) -> QPen:
