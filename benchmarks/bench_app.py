@@ -77,8 +77,8 @@ def visible_faces(window, count: int) -> list[int]:
     return [int(f) for f in front[np.linspace(0, len(front) - 1, count).astype(int)]]
 
 
-def bench_pick(window, app, clicks: int = 30) -> list[float]:
-    """Click alternately on A and B; time each click until its highlight is rendered."""
+def bench_pick(window, app, clicks: int = 30) -> list[tuple[float, float]]:
+    """Click alternately on A and B; time each click (wall, CPU ms) until its highlight is rendered."""
     from PySide6.QtCore import Qt
     from PySide6.QtTest import QTest
 
@@ -87,9 +87,9 @@ def bench_pick(window, app, clicks: int = 30) -> list[float]:
     for k, face in enumerate(faces):
         view = window.pick_a if k % 2 == 0 else window.pick_b
         pos = view.widget_position_of_face(face)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pos)
-        times.append((time.perf_counter() - start) * 1000)
+        times.append(((time.perf_counter() - start) * 1000, (time.process_time() - cpu) * 1000))
         app.processEvents()
     return times
 
@@ -306,8 +306,9 @@ def main() -> int:
             app.processEvents()
         window.set_camera_preset("front")
         picks = bench_pick(window, app)
-        print(f"pick to highlight: median {statistics.median(picks):.1f} ms, max {max(picks):.1f} ms "
-              f"over {len(picks)} clicks (target < 50 ms)")
+        walls = [wall for wall, _cpu in picks]
+        print(f"pick to highlight: median {statistics.median(walls):.1f} ms ({statistics.median(c for _w, c in picks):.1f}"
+              f" CPU), max {max(walls):.1f} ms over {len(picks)} clicks (target < 50 ms)")
         reactions, renders = bench_reactions(window, app)
         print("reaction until every view is redrawn (target <= 50 ms): " + ", ".join(
             f"{name} median {statistics.median(w for w, _c in t):.0f} ms ({statistics.median(c for _w, c in t):.0f} "

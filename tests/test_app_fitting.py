@@ -161,3 +161,18 @@ def test_suggestions_are_accepted_and_dismissed_with_one_key(qtbot, window, proj
     assert project.annotation(pair).correspondences == (second.correspondence,)
     assert len(window.suggestions.suggestions) == count - 2
     assert first.correspondence not in project.annotation(pair).correspondences
+
+
+def test_a_kept_fit_is_measured_at_once_and_review_mode_shows_it_from_memory(qtbot, window, project):
+    from contactlab.workbench.review import review_key
+
+    pair = window.controller.pair_key
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
+        window.fitting.refit()
+    window.actions["keep_fit"].trigger()
+    key = review_key(project, pair, window.model.name)
+    qtbot.waitUntil(lambda: key in window.reviewing._cache, timeout=FIT_TIMEOUT_MS)  # measured in the background
+    (fit,) = project.fits(pair, "fit")
+    assert window.reviewing._cache[key]["after"].label.startswith(f"fit {fit.id}")
+    window.actions["review_mode"].trigger()
+    assert window.reviewing.views["after"] is window.reviewing._cache[key]["after"]  # no new measurement

@@ -226,6 +226,7 @@ class Drawing:
         self._scene_posed: tuple | None = None  # the posed (A, B) arrays the scene shows
         self.shown_persons: list[int] = []  # the item's persons drawn on the image, in the image view's order
         self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
+        self._canvases: list[tuple] = []  # (masks A and B, overlay drawn from them), the last two
         self._running_overlay_at = -np.inf  # when a running fit's step last redrew the overlay
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
@@ -463,9 +464,13 @@ class Drawing:
             return
         faces = s.model.faces if faces is None else faces
         size = s.item.image.shape[:2]
-        canvas = np.zeros((*size, 4), dtype=np.uint8)
-        for vertices, role in zip(posed, "AB"):  # B over A, as one rasterization would draw them
-            canvas[self._mask(vertices, faces, intrinsics, size)] = (*ROLE_COLORS[role], 255)
+        masks = [self._mask(vertices, faces, intrinsics, size) for vertices in posed]
+        canvas = next((c for shown, c in self._canvases if all(map(lambda a, b: a is b, shown, masks))), None)
+        if canvas is None:  # (a swap, its undo and redo go back and forth between two canvases)
+            canvas = np.zeros((*size, 4), dtype=np.uint8)
+            for mask, role in zip(masks, "AB"):  # B over A, as one rasterization would draw them
+                canvas[mask] = (*ROLE_COLORS[role], 255)
+            self._canvases = [(masks, canvas)] + self._canvases[:1]
         self.image_view.set_overlay(canvas)
 
     def _mask(self, vertices: np.ndarray, faces: np.ndarray, intrinsics: np.ndarray, size) -> np.ndarray:

@@ -9,7 +9,7 @@ their targets (the reprojection errors drawn on the image).
 
 :class:`Review` is review mode's state: the open pair's views (computed in
 the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
-fit and kept), which of them is shown, and the decisions, stored with the
+fit and kept; a fit kept in the window is measured as soon as it is kept), which of them is shown, and the decisions, stored with the
 reviewer's name, after which the next pair waiting for review opens (the
 open item's next one first). Which pairs and items wait is the one rule of
 :mod:`contactlab.annotate.review`, which ``contactlab status`` and the
@@ -283,7 +283,9 @@ class Review:
         self._cache: dict = {}  # review_key -> views (also kept on disk: kept_review_fits)
         self.ready, self.shown, self.metrics, self.source = Event(), Event(), Event(), Event()
         self.reviews, self.active_changed, self.counts = Event(), Event(), Event()
+        self.measure_kept = True  # a fit kept in the window is measured then, not when review mode opens
         session.editor.changed.connect(self._changed)
+        session.editor.fit_changed.connect(self._fit_changed)
         session.model_loaded.connect(lambda _model: self.refresh() if self.active else None)
 
     def set_active(self, on: bool) -> None:
@@ -430,7 +432,12 @@ class Review:
         target = self._next_target(project_review(s.project))
         if target is None or s.model is None:
             return
-        project, model, scheme, pair_id = s.project, s.model, s.scheme, target[1]
+        self._measure(target[1])
+
+    def _measure(self, pair_id: int) -> None:
+        """Compute ``pair_id``'s views in the background into the cache (nothing when they are there)."""
+        s = self.session
+        project, model, scheme = s.project, s.model, s.scheme
         key = review_key(project, pair_id, model.name)
         if key in self._cache:
             return
@@ -441,6 +448,15 @@ class Review:
             return kept_review_fits(project, model, scheme, load_proxy(model), pair_id, key)
 
         self.runner.run(compute, lambda views: self._cache.setdefault(key, views), lambda _message: None)
+
+    def _fit_changed(self) -> None:
+        """A fit was kept (or one undone, reverted): measure the open pair's views now, in the background,
+        so that review mode shows them at once (once per state of the pair: kept in memory and on disk)."""
+        s = self.session
+        if self.active or not self.measure_kept or s.editor.candidate is not None or s.pair_key is None \
+                or s.model is None or not s.project.fits(s.pair_key):
+            return  # (review mode measures what it shows itself)
+        self._measure(s.pair_key)
 
     def next_item(self) -> None:
         self.next_pair()
