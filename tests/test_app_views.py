@@ -151,6 +151,10 @@ def test_image_view_redraws_only_the_persons_whose_look_changed(qtbot):
     kept = [list(view._items_of[k]) for k in range(3)]
     view.set_persons(unchanged)
     assert [list(view._items_of[k]) for k in range(3)] == kept  # nothing changed: nothing redrawn
+    view._points[1][0, 0] += 5  # a drag not stored (refused): the stored persons again redraw it
+    view.set_persons(persons(["", "A", "B"]))
+    assert view._points[1][0, 0] == keypoints[0, 0] + 130
+    kept = [list(view._items_of[k]) for k in range(3)]
     moved = persons(["", "A", "B"])
     moved[1].keypoints[0, 0] += 3  # another frame or an edit: everything drawn anew
     view.set_persons(moved)

@@ -204,7 +204,8 @@ class ImageView(QGraphicsView):
     def set_persons(self, persons: list[PersonOverlay]) -> None:
         """Draw every person's box, label and skeleton; the pair's (A, B) bold, the others faint. The same
         persons again (another pair of the photo, a swap) redraw only those whose look changed."""
-        if len(persons) == len(self._persons) and all(map(_same_person, self._persons, persons)):
+        if len(persons) == len(self._persons) and all(map(_same_person, self._persons, self._points, persons)) \
+                and all(rect.rect() == self._boxes[k] for k, rect in self._rects.items()):  # no box left dragged
             for index, (old, new) in enumerate(zip(self._persons, persons)):
                 if not _same_look(old, new):
                     self._redraw_person(index, new)
@@ -515,13 +516,13 @@ def keypoint_visible(keypoints: np.ndarray) -> np.ndarray:
     return np.ones(len(keypoints), bool)
 
 
-def _same_person(old: PersonOverlay, new: PersonOverlay) -> bool:
-    """The same person drawn at the same place (box, keypoints, layout)."""
+def _same_person(old: PersonOverlay, drawn: np.ndarray | None, new: PersonOverlay) -> bool:
+    """The same person drawn at the same place (box, layout, and keypoints as drawn: a drag moves them)."""
     if (old.idx, old.layout, tuple(old.box)) != (new.idx, new.layout, tuple(new.box)):
         return False
-    if old.keypoints is None or new.keypoints is None:
-        return old.keypoints is None and new.keypoints is None
-    return np.array_equal(old.keypoints, new.keypoints)
+    if drawn is None or new.keypoints is None:
+        return drawn is None and new.keypoints is None
+    return np.array_equal(drawn, np.asarray(new.keypoints, dtype=float))
 
 
 def _same_look(old: PersonOverlay, new: PersonOverlay) -> bool:
