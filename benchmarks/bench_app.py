@@ -77,8 +77,8 @@ def visible_faces(window, count: int) -> list[int]:
     return [int(f) for f in front[np.linspace(0, len(front) - 1, count).astype(int)]]
 
 
-def bench_pick(window, app, clicks: int = 30) -> list[float]:
-    """Click alternately on A and B; time each click until its highlight is rendered."""
+def bench_pick(window, app, clicks: int = 30) -> list[tuple[float, float]]:
+    """Click alternately on A and B; time each click (wall, CPU ms) until its highlight is rendered."""
     from PySide6.QtCore import Qt
     from PySide6.QtTest import QTest
 
@@ -87,9 +87,9 @@ def bench_pick(window, app, clicks: int = 30) -> list[float]:
     for k, face in enumerate(faces):
         view = window.pick_a if k % 2 == 0 else window.pick_b
         pos = view.widget_position_of_face(face)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pos)
-        times.append((time.perf_counter() - start) * 1000)
+        times.append(((time.perf_counter() - start) * 1000, (time.process_time() - cpu) * 1000))
         app.processEvents()
     return times
 
@@ -111,11 +111,11 @@ def timed(app, action, repeat: int = 1) -> float:
     return (time.perf_counter() - start) * 1000 / repeat
 
 
-def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[float]], dict[str, int]]:
-    """Reaction times of the edits the annotator makes most, each until the views are redrawn, and how many
+def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[tuple[float, float]]], dict[str, int]]:
+    """Reaction times (wall, CPU ms) of the edits the annotator makes most, each until the views are redrawn, and how many
     3D views each redraws (the software-GL renders: the part of a reaction that does not depend on load)."""
     a = window.actions
-    out: dict[str, list[float]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
+    out: dict[str, list[tuple[float, float]]] = {name: [] for name in ("class", "mirror", "swap", "undo", "redo")}
     renders: dict[str, list[int]] = {name: [] for name in out}
     drawn = []
     for view in window.drawing.views:  # count each view's frames
@@ -125,7 +125,7 @@ def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[float
     for k in range(rounds):
         for name, action in steps:
             drawn.clear()
-            out[name].append(timed(app, action(k).trigger))
+            out[name].append(timed_cpu(app, action(k).trigger))
             renders[name].append(len(drawn))
     for view in window.drawing.views:
         del view.render
@@ -306,12 +306,13 @@ def main() -> int:
             app.processEvents()
         window.set_camera_preset("front")
         picks = bench_pick(window, app)
-        print(f"pick to highlight: median {statistics.median(picks):.1f} ms, max {max(picks):.1f} ms "
-              f"over {len(picks)} clicks (target < 50 ms)")
+        walls = [wall for wall, _cpu in picks]
+        print(f"pick to highlight: median {statistics.median(walls):.1f} ms ({statistics.median(c for _w, c in picks):.1f}"
+              f" CPU), max {max(walls):.1f} ms over {len(picks)} clicks (target < 50 ms)")
         reactions, renders = bench_reactions(window, app)
         print("reaction until every view is redrawn (target <= 50 ms): " + ", ".join(
-            f"{name} median {statistics.median(t):.0f} ms (max {max(t):.0f}, {renders[name]} 3D views redrawn)"
-            for name, t in reactions.items())
+            f"{name} median {statistics.median(w for w, _c in t):.0f} ms ({statistics.median(c for _w, c in t):.0f} "
+            f"CPU, max {max(w for w, _c in t):.0f}, {renders[name]} 3D views redrawn)" for name, t in reactions.items())
             + f"; {len(window.controller.annotation.correspondences)} correspondences, load average "
               f"{os.getloadavg()[0]:.1f}")
         if not quick:
