@@ -144,7 +144,8 @@ def print_rows(label: str, rows: dict, wall: float) -> None:
           f"deepest max {max(r['deepest_cm'] for r in rows.values()):.2f} cm; "
           f"reprojection mean {np.mean([r['reproj_pct'] for r in rows.values()]):.2f} % (max {max(r['reproj_pct'] for r in rows.values()):.2f}); "
           f"{np.nanmean([r['seconds'] for r in rows.values()]):.2f} s per pair (fit command wall {wall:.1f} s, "
-          f"CPU {next(iter(rows.values()))['cpu']:.1f} s for {len(rows)} pairs, model load included; load average {os.getloadavg()[0]:.1f})")
+          f"CPU {next(iter(rows.values()))['cpu']:.1f} s for {len(rows)} pairs = {next(iter(rows.values()))['cpu'] / len(rows):.1f} "
+          f"CPU s per pair, model load included; load average {os.getloadavg()[0]:.1f})")
 
 
 def bench_real(keypoints: str, noise_runs: int, model, scheme, render: tuple[str, Path] | None = None) -> None:
@@ -163,8 +164,10 @@ def bench_real(keypoints: str, noise_runs: int, model, scheme, render: tuple[str
             add_noise(noisy, 0.5, seed)
             noisy_rows, _ = fit_and_evaluate(noisy, model, scheme)
             scores.append(pooled_pcc5(noisy_rows))
+            cpu = next(iter(noisy_rows.values()))["cpu"]
             print(f"  noise seed {seed}: pooled PCC@5 {scores[-1]:.1f} %, per pair "
-                  + " / ".join(f"{100 * (r['distances'] < 0.05).mean():.0f}" for r in noisy_rows.values()))
+                  + " / ".join(f"{100 * (r['distances'] < 0.05).mean():.0f}" for r in noisy_rows.values())
+                  + f"; fit CPU {cpu:.1f} s ({cpu / len(noisy_rows):.1f} per pair, load average {os.getloadavg()[0]:.1f})")
         if scores:
             print(f"  {noise_runs} runs with 0.5 px noise: PCC@5 {min(scores):.1f} .. {max(scores):.1f} "
                   f"(spread {max(scores) - min(scores):.1f} points; clean {pooled_pcc5(rows):.1f})")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from contactlab.fit.camera import Camera
@@ -66,3 +68,72 @@ def test_every_start_of_every_group_reports_its_persons_and_a_raise_stops_the_fi
 
     with pytest.raises(Stop):  # the window's cancel: raising from the callback stops the fit at once
         fit_from_best_start(anny, problem, short_config(2, 1), callback=stop)
+
+
+def test_start_survivors_are_the_starts_within_the_margin_of_the_best():
+    from contactlab.fit.fitter import start_survivors
+
+    assert start_survivors([0.2, 0.25, 0.29, 0.31, float("nan")], 0.5) == [0, 1, 2]
+    assert start_survivors([0.4, 0.2], 0.0) == [1]
+    assert start_survivors([float("inf"), float("nan")], 0.5) == [0, 1]  # nothing to compare: all go on
+
+
+def _scene_problem(anny):
+    from fit_scene import make_scene, stand_in_regions
+
+    regions, vertex_region = stand_in_regions(anny)
+    scene = make_scene(anny, regions, vertex_region, seed=1)
+    problem = FitProblem(keypoints=scene.keypoints, camera=scene.camera, region_pairs=scene.region_pairs,
+                         facet_pairs=scene.facet_pairs)  # no start: the plausible starts are tried
+    return problem, regions
+
+
+def test_advancing_then_running_is_the_same_fit_as_one_run(anny):
+    import torch
+
+    from fit_scene import short_config
+
+    problem, regions = _scene_problem(anny)
+    straight = Fitter(anny, problem, short_config(10, 6), region_vertices=regions)
+    straight.run()
+    paused = Fitter(anny, problem, short_config(10, 6), region_vertices=regions)
+    assert not paused.advance(7)
+    assert paused.iteration == 7 and not paused.done
+    paused.run()
+    assert paused.iteration == straight.iteration and paused.final_criterion == straight.final_criterion
+    for name in ("transl", "body_pose", "shape", "global_orient"):
+        assert torch.equal(getattr(paused.params, name), getattr(straight.params, name))
+
+
+def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses(anny):
+    import torch
+
+    from contactlab.fit.fitter import StartPruning, fit_from_best_start
+    from fit_scene import short_config
+
+    problem, regions = _scene_problem(anny)
+    config, after = short_config(10, 6), 8
+    starts = plausible_starts(anny, problem)
+    assert len(starts) >= 2
+    fitters = [Fitter(anny, dataclasses.replace(problem, flip_facing=f, depth_order=o), config, region_vertices=regions)
+               for f, o in starts]
+    for fitter in fitters:
+        fitter.run()
+    early = [min(h["criterion"] for h in fitter.history[:after]) for fitter in fitters]
+    ratios = np.asarray(early) / min(early)
+    winner = int(np.argmin([fitter.final_criterion for fitter in fitters]))
+    assert ratios[winner] < ratios.max()  # decidable here: some start is further behind than the winner
+    margin = (ratios[winner] + ratios.max()) / 2 - 1.0
+
+    def counted(events):
+        return lambda event: events.append(event)
+
+    full_events, pruned_events = [], []
+    full = fit_from_best_start(anny, problem, config, region_vertices=regions, pruning=None,
+                               callback=counted(full_events))
+    pruned = fit_from_best_start(anny, problem, config, region_vertices=regions, callback=counted(pruned_events),
+                                 pruning=StartPruning(after=after, since=0, margin=margin))
+    assert len(pruned_events) < len(full_events)  # the start far behind stopped after `after` steps
+    for name in ("transl", "body_pose", "shape", "global_orient"):
+        assert torch.equal(getattr(pruned.params, name), getattr(full.params, name))
+        assert torch.equal(getattr(full.params, name), getattr(fitters[winner].params, name))

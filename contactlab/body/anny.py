@@ -131,6 +131,7 @@ def _load_anny(progress: ProgressCallback | None):
         logger.addHandler(relay)
         previous_level = logger.level
         logger.setLevel(logging.INFO)
+    _cache_skinning_kernel()
     try:
         model = anny.Anny()
     finally:
@@ -140,6 +141,22 @@ def _load_anny(progress: ProgressCallback | None):
     if building:
         _prune_cache()
     return anny, model
+
+
+def _cache_skinning_kernel() -> None:
+    """Build Anny's warp skinning kernel once per dtype instead of on every forward and backward.
+
+    ``anny.skinning.warp_skinning.get_kernel`` re-runs warp's code generation
+    (about 0.5 ms of a 14 ms body forward + backward, more under load) for the
+    same kernel each call; the cached kernel is the same object, so the
+    vertices are bit-for-bit the same.
+    """
+    import functools
+
+    from anny.skinning import warp_skinning
+
+    if not hasattr(warp_skinning.get_kernel, "cache_info"):
+        warp_skinning.get_kernel = functools.lru_cache(maxsize=None)(warp_skinning.get_kernel)
 
 
 class _RestModelCache:

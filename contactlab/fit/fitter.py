@@ -16,6 +16,7 @@ store.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -120,6 +121,11 @@ class Fitter:
         """The criterion of the best iterate of the last stage (inf before it has one)."""
         return self._best[0] if self._best is not None else np.inf
 
+    def lowest_criterion(self, since: int = 0) -> float:
+        """The lowest criterion of the steps made after the first ``since`` (of all steps when none is)."""
+        values = [h["criterion"] for h in self.history[since:]] or [h["criterion"] for h in self.history]
+        return float(np.min(values)) if values else np.inf
+
     def cancel(self) -> None:
         """Stop the running fit before its next step (thread-safe)."""
         self._cancel.set()
@@ -168,19 +174,34 @@ class Fitter:
         """Step until done, calling ``callback`` on the first step, then every
         ``every_n`` steps (and no more often than ``min_interval`` seconds), and
         on the last step."""
+        with self._threads():
+            self._run(callback, every_n, min_interval)
+        return self.result()
+
+    def advance(self, until: int | None = None, callback: ProgressCallback | None = None) -> bool:
+        """Step until ``until`` steps are made (None: until done), with ``callback`` as :meth:`run`
+        (every step); True when done. :meth:`run` afterwards goes on from there (the same fit as one
+        run); unlike :meth:`run` it computes no :class:`FitResult`.
+        """
+        with self._threads():
+            self._run(callback, 1, 0.0, until)
+        return self.done
+
+    @contextlib.contextmanager
+    def _threads(self):
         saved_threads = torch.get_num_threads()
         if self.config.threads is not None:
             torch.set_num_threads(self.config.threads)
         try:
-            return self._run(callback, every_n, min_interval)
+            yield
         finally:
             torch.set_num_threads(saved_threads)
 
-    def _run(self, callback: ProgressCallback | None, every_n: int, min_interval: float) -> FitResult:
+    def _run(self, callback: ProgressCallback | None, every_n: int, min_interval: float, until: int | None = None) -> None:
         last_emit = -np.inf
         last_event = None
         steps_here = 0
-        while True:
+        while until is None or self.iteration < until:
             event = self.step()
             if event is None:
                 break
@@ -193,9 +214,8 @@ class Fitter:
                 last_emit = now
             if event.done:
                 break
-        if callback is not None and last_event is not None and not last_event.done:
+        if callback is not None and last_event is not None and not last_event.done and until is None:
             callback(self._final_event())
-        return self.result()
 
     def result(self) -> FitResult:
         from contactlab.fit.metrics import fit_summary
@@ -473,8 +493,31 @@ def _flat(losses: list[float], window: int, rel_tol: float) -> bool:
     return abs(slope) * window <= rel_tol * max(abs(recent.mean()), 1e-8)
 
 
+@dataclasses.dataclass(frozen=True)
+class StartPruning:
+    """When the starts of a group are compared before their end, and how far apart they must be.
+
+    Every start makes ``after`` steps; its score is its lowest criterion from
+    step ``since`` on (the penetration ramp is over: the criterion is the
+    final one); a start scoring above ``(1 + margin)`` x the best score
+    stops there, the others run to their end and the lowest final criterion
+    is kept as before. Measured on the real sample (both keypoint sets,
+    clean and 3 noise seeds, 40 groups, docs/fitting.md "Speed"): at step 80
+    the start that ends lowest scored at most 1.35 x the best, so 0.5 keeps
+    it with room; at step 60 it scored up to 1.9 x.
+    """
+
+    after: int = 80
+    since: int = 40
+    margin: float = 0.5
+
+
+PRUNING = StartPruning()
+
+
 def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = None, *, trial_steps: int | None = None,
-                        region_vertices=None, callback: ProgressCallback | None = None) -> FitResult:
+                        region_vertices=None, callback: ProgressCallback | None = None,
+                        pruning: StartPruning | None = PRUNING) -> FitResult:
     """Fit ``problem``, trying the plausible starts where the keypoints leave depth order or facing open.
 
     The persons fall into groups linked by correspondences (:func:`person_groups`);
@@ -485,7 +528,9 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     :func:`ambiguous_facing` turned round (identical starts once). Every start
     runs to the end and the one with the lowest final criterion (the final
     weights: keypoints, contact, penetration, priors) is kept: a short trial
-    did not predict which minimum a start reaches (docs/fitting.md). With
+    did not predict which minimum a start reaches (docs/fitting.md); only a
+    start already far behind the best after ``pruning.after`` steps stops
+    there (:class:`StartPruning`; None runs every start to its end). With
     ``trial_steps`` the starts run that many steps and only the best goes on
     (cheaper, the former behaviour). ``callback`` gets the progress of every
     start of every group (each event's ``persons`` says whose bodies it holds);
@@ -496,16 +541,17 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
         region_vertices = model_regions(model)
     groups = person_groups(problem)
     if len(groups) == 1:
-        result = _fit_group(model, problem, config, trial_steps, region_vertices, callback)
+        result = _fit_group(model, problem, config, trial_steps, region_vertices, callback, pruning)
     else:
         parts = [(group, _fit_group(model, group_problem(problem, group), config, trial_steps, region_vertices,
-                                    _tagged(callback, group))) for group in groups]
+                                    _tagged(callback, group), pruning)) for group in groups]
         result = _merged(model, problem, parts, region_vertices)
     result.seconds = time.monotonic() - started  # every start and group included
     return result
 
 
-def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices, callback) -> FitResult:
+def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices, callback,
+               pruning: StartPruning | None = None) -> FitResult:
     """The best of the plausible starts of one group of persons (see :func:`fit_from_best_start`)."""
     fitters = []
     for flip, order in plausible_starts(model, problem):
@@ -522,8 +568,27 @@ def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices,
                 if fitter.step() is None:
                     break
         fitters = [min(fitters, key=lambda f: f.history[-1]["criterion"] if f.history else np.inf)]
-    results = [(fitter.run(callback), fitter) for fitter in fitters]
-    return min(results, key=lambda r: r[1].final_criterion)[0]
+    elif pruning is not None:
+        fitters = _pruned(fitters, pruning, callback)
+    for fitter in fitters:
+        fitter.advance(None, callback)
+    return min(fitters, key=lambda f: f.final_criterion).result()  # the metrics of the kept start only
+
+
+def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:
+    """The starts still close to the best after ``pruning.after`` steps each (see :class:`StartPruning`)."""
+    for fitter in fitters:
+        fitter.advance(pruning.after, callback)
+    return [fitters[n] for n in start_survivors([f.lowest_criterion(pruning.since) for f in fitters], pruning.margin)]
+
+
+def start_survivors(scores: Sequence[float], margin: float) -> list[int]:
+    """Indices of the scores within ``(1 + margin)`` x the lowest (a score that is not finite counts as inf)."""
+    scores = [float(s) if np.isfinite(s) else np.inf for s in scores]
+    best = min(scores)
+    if not np.isfinite(best):
+        return list(range(len(scores)))
+    return [n for n, score in enumerate(scores) if score <= best * (1.0 + margin)]
 
 
 def _tagged(callback: ProgressCallback | None, persons: list[int]) -> ProgressCallback | None:
