@@ -67,6 +67,24 @@ def fit_item(project, index: int) -> None:
     print(f"stored fit of the item: {time.perf_counter() - started:.1f} s (contactlab fit's job, one thread)")
 
 
+def fitted_copy(folder: Path, args):
+    """The project to fit in; ``--fitted DIR`` keeps its fitted state for the next run."""
+    from contactlab.io.store import DB_NAME, Project
+
+    kept = Path(args.fitted) / ("cold" if args.cold else f"item{args.item}") if args.fitted else None
+    if kept is not None and (kept / DB_NAME).is_file():
+        shutil.copytree(kept, folder)
+        return Project.open(folder)
+    project = project_copy(folder)
+    if not args.cold:
+        fit_item(project, args.item)
+    if kept is not None:
+        project.close()
+        shutil.copytree(folder, kept)
+        project = Project.open(folder)
+    return project
+
+
 class Probe:
     """Counts scene renders and fit updates and the event loop's longest gap."""
 
@@ -123,6 +141,9 @@ def main() -> int:
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--thread", action="store_true", help="fit in a thread of the window's process (as before)")
     parser.add_argument("--cold", action="store_true", help="no stored fit first: Live starts from the keypoints")
+    parser.add_argument("--fitted", metavar="DIR", help="keep the fitted project in DIR and start from it next time"
+                        " (the stored fit takes minutes)")
+    parser.add_argument("--profile", metavar="OUT.prof", help="cProfile the window's process during the fit")
     args = parser.parse_args()
     busy = None
     if args.busy:
@@ -146,9 +167,7 @@ def run(args) -> int:
 
     app = QApplication.instance() or QApplication([])
     with tempfile.TemporaryDirectory() as tmp:
-        project = project_copy(Path(tmp) / "project")
-        if not args.cold:
-            fit_item(project, args.item)
+        project = fitted_copy(Path(tmp) / "project", args)
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.Format.IniFormat)
         if args.thread:
             import contactlab.workbench.live as live
@@ -175,7 +194,12 @@ def run(args) -> int:
         probe = Probe(window)
         finished: list = []
         window.fitting.live_fit.finished.connect(finished.append)
-        clicked = None
+        profiler = None
+        if args.profile:
+            import cProfile
+
+            profiler = cProfile.Profile(time.process_time)  # CPU time: the load does not inflate it
+            profiler.enable()
         # The second click adds the correspondence; Live restarts the fit from the stored fit.
         clicked = click_correspondence(app, window)
         start = time.perf_counter()
@@ -186,6 +210,9 @@ def run(args) -> int:
                 window.screenshot().save(args.screenshot, "PNG")
                 saved = True
         end = time.perf_counter()
+        if profiler is not None:
+            profiler.disable()
+            profiler.dump_stats(args.profile)
         report(probe, clicked, end, finished)
         window.close()
         project.close()

@@ -81,6 +81,14 @@ class ProxyMesh:
         """(B, N) bool: points inside the body posed as full ``vertices`` (B, V, 3)."""
         return inside(points, self.posed(vertices), self.faces_tensor(points.device))
 
+    def parent_faces(self, faces: np.ndarray) -> np.ndarray:
+        """(G,) int64: for each proxy face, a full-mesh face (of the model's (F, 3) ``faces``) at its first
+        corner, so that a face colouring of the body colours the proxy too."""
+        faces = np.asarray(faces, dtype=np.int64)
+        face_at = np.empty(int(faces.max()) + 1, dtype=np.int64)
+        face_at[faces.ravel()] = np.repeat(np.arange(len(faces), dtype=np.int64), 3)
+        return face_at[self.vertex_index[self.faces[:, 0]]]
+
 
 # -- building ------------------------------------------------------------
 def build_proxy(model, target_faces: int = DEFAULT_TARGET_FACES) -> ProxyMesh:

@@ -42,6 +42,7 @@ from contactlab.errors import ContactLabError
 from contactlab.workbench.events import Event
 
 MAX_RATE_HZ = 20.0
+STATUS_INTERVAL_S = 0.25  # a running fit's status line is rewritten at most this often (a repaint of the window)
 FIT_IN_PROCESS = True  # LiveFitting's default: the fit in a worker process (False: a thread, as before)
 
 
@@ -390,7 +391,10 @@ class LiveFitting:
 
     Events: ``status(text)``, ``buttons(running, candidate)``, ``losses(pair_id)`` (the pair's
     loss curve changed; :attr:`curves` holds them), ``updated(iteration)`` after each shown step,
-    ``live_changed(on)``, ``started(generation)``, ``finished(candidate)``, ``cancelled()``.
+    ``live_changed(on)``, ``started(generation)``, ``finished(candidate)``, ``cancelled()``,
+    ``preview(proxy)``: the scene may draw the steps that follow on the bodies' proxy
+    (``(vertex_index, faces, parent_faces)``, before the first step is shown), or ``preview(None)``
+    (before the result, the stored fit after a cancel or a failure is shown): the full bodies again.
     """
 
     def __init__(self, session, notify: Callable[[], None] | None = None, config=None,
@@ -409,9 +413,12 @@ class LiveFitting:
         self._seen: tuple | None = None
         self._running_pair: int | None = None
         self._proxy_faces: np.ndarray | None = None
+        self._scene_proxy: tuple | None = None
+        self._status_at = -np.inf  # when a running fit's step last rewrote the status line
         self.problem_for: Callable | None = None  # pair id -> FitProblem instead of the pair's own (a video frame)
         self.status, self.buttons, self.losses, self.updated = Event(), Event(), Event(), Event()
         self.live_changed, self.started, self.finished, self.cancelled = Event(), Event(), Event(), Event()
+        self.preview = Event()
         editor = session.editor
         editor.changed.connect(self._annotation_changed)
         editor.fit_changed.connect(self._fit_changed)
@@ -468,7 +475,7 @@ class LiveFitting:
             self._show(f"cannot fit: {exc}")
             return False
         s.editor.drop_candidate()  # a newer fit replaces the proposal
-        self.updates, self.first_update_latency = 0, None
+        self.updates, self.first_update_latency, self._status_at = 0, None, -np.inf
         self.curves[pair_key] = []
         self.losses.emit(pair_key)
         self._running_pair = pair_key
@@ -530,14 +537,32 @@ class LiveFitting:
             self.refit()
 
     def _progress(self, progress: FitProgress) -> None:
+        now = time.monotonic()
         if self.first_update_latency is None:
-            self.first_update_latency = time.monotonic() - self.live_fit.started_at
+            self.first_update_latency = now - self.live_fit.started_at
+        if self.updates == 0:
+            self.preview.emit(self._preview_proxy())
         self.session.show_vertices(progress.vertices, self._overlay_faces(), frame=self.updates == 0)
         self.curves.setdefault(self._running_pair, []).append((progress.iteration, progress.losses))
         self.losses.emit(self._running_pair)
         self.updates += 1
-        self._show(f"fitting: step {progress.iteration} ({progress.stage}), total {progress.losses.get('total', 0):.4g}")
+        text = f"fitting: step {progress.iteration} ({progress.stage}), total {progress.losses.get('total', 0):.4g}"
+        if now - self._status_at >= STATUS_INTERVAL_S:
+            self._status_at = now
+            self._show(text)
+        else:
+            self.text = text  # said with the next step due (or the result)
         self.updated.emit(progress.iteration)
+
+    def _preview_proxy(self) -> tuple:
+        """The proxy the scene draws a running fit's steps on: (vertex_index, faces, parent_faces)."""
+        if self._scene_proxy is None:
+            from contactlab.body.proxy import load_proxy
+
+            model = self.session.model
+            proxy = load_proxy(model)
+            self._scene_proxy = (proxy.vertex_index, proxy.faces, proxy.parent_faces(model.faces))
+        return self._scene_proxy
 
     def _overlay_faces(self) -> np.ndarray:
         """The proxy mesh's faces over full-mesh vertices: a 14x cheaper silhouette while a fit runs."""
@@ -549,16 +574,19 @@ class LiveFitting:
         return self._proxy_faces
 
     def _finished(self, candidate: FitCandidate) -> None:
+        self.preview.emit(None)
         self.session.editor.offer_fit(candidate)
         self.finished.emit(candidate)
 
     def _stopped(self) -> None:
+        self.preview.emit(None)
         self.session.show_stored()
         self._show("fit cancelled")
         self.buttons.emit(False, self.session.editor.candidate is not None)
         self.cancelled.emit()
 
     def _failed(self, message: str) -> None:
+        self.preview.emit(None)
         self.session.show_stored()
         self._show(f"fit failed: {message}")
         self.buttons.emit(False, False)

@@ -3,6 +3,12 @@
 Each body is added once; later poses and colours are written into the same
 arrays (points, face colours), and lines are one poly-data replaced per edit;
 the correspondences' numbers are markers at both ends of each line.
+
+While a fit runs the scene draws its steps on a *preview*: each body's
+low-resolution proxy (about 2,000 faces, a few ms a frame in software GL
+instead of about 10 for the full mesh), coloured as the body. The full
+vertices of every step are kept, and the full bodies come back, posed as the
+last vertices given, when the preview ends (:meth:`SceneView.set_preview`).
 """
 
 from __future__ import annotations
@@ -27,6 +33,10 @@ class SceneView(MeshView):
         self._lines: pv.PolyData | None = None
         self._link_key = None
         self.markers = MarkerLayer(self.plotter.renderer, occlude=False)
+        self._preview = None  # (proxy vertex index, proxy faces, parent face of each) while a fit runs
+        self._proxy_of = None  # the preview the proxy bodies were made for (kept for the next fit)
+        self._proxies: list[ColoredBody | None] = [None, None]
+        self._pending: list[np.ndarray | None] = [None, None]  # full vertices not yet written (preview)
 
     @property
     def _meshes(self) -> list[pv.PolyData | None]:
@@ -36,33 +46,103 @@ class SceneView(MeshView):
         """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies)."""
         self.plotter.clear_actors()
         self._lines_actor, self._link_key = None, None
-        self._bodies = [None, None]
+        self._bodies, self._proxies, self._pending = [None, None], [None, None], [None, None]
         for index, (vertices, faces, colors) in enumerate(bodies[:2]):
             self._bodies[index] = ColoredBody(self.plotter, vertices, faces, colors)
             self._bodies[index].set_opacity(self._opacity[index])
+        if self._preview is not None:
+            self._show_preview()
         self.set_camera_preset(self.preset)
+
+    @property
+    def previewing(self) -> bool:
+        return self._preview is not None
+
+    def set_preview(self, proxy: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+        """Draw the bodies as their proxy (``(vertex_index, faces, parent_faces)``, see
+        :class:`~contactlab.body.proxy.ProxyMesh`) from now on (a fit runs), or the full bodies again
+        (None), posed as the newest vertices given."""
+        if proxy is None:
+            if self._preview is not None:
+                self._preview = None
+                self._show_full()
+            return
+        if self._preview is not None:
+            return
+        if self._proxy_of is None or self._proxy_of[0] is not proxy[0]:  # another model's proxy
+            for body in self._proxies:
+                if body is not None:
+                    self.plotter.remove_actor([body.actor, body.patch_actor], render=False)
+            self._proxies = [None, None]
+        self._preview = self._proxy_of = tuple(proxy)
+        self._show_preview()
+
+    def _show_preview(self) -> None:
+        index_map, faces, parents = self._preview
+        for index, body in enumerate(self._bodies):
+            if body is None:
+                continue
+            proxy = self._proxies[index]
+            if proxy is None:
+                proxy = ColoredBody(self.plotter, np.asarray(body.mesh.points)[index_map], faces, body.colors[parents])
+                self._proxies[index] = proxy
+            else:
+                proxy.mesh.points[:] = np.asarray(body.mesh.points)[index_map]
+                proxy.mesh.GetPoints().Modified()
+                proxy.set_colors(body.colors[parents])
+            proxy.set_opacity(self._opacity[index])
+            _set_visible(proxy, True)
+            _set_visible(body, False)
+        self.request_render()
+
+    def _show_full(self) -> None:
+        for index, body in enumerate(self._bodies):
+            if body is None:
+                continue
+            if self._pending[index] is not None:
+                body.mesh.points[:] = self._pending[index]
+                body.mesh.GetPoints().Modified()
+                self._pending[index] = None
+            _set_visible(body, True)
+            if self._proxies[index] is not None:
+                _set_visible(self._proxies[index], False)
+        self.request_render()
 
     def set_face_colors(self, index: int, colors: np.ndarray) -> None:
         body = self._bodies[index]
         if body is not None and body.set_colors(colors):
+            proxy = self._proxies[index]
+            if proxy is not None and self._preview is not None:  # else recoloured when the next preview starts
+                proxy.set_colors(body.colors[self._preview[2]])
             self.request_render()
 
     def swap_bodies(self) -> None:
         """Body 0 becomes body 1 and back (persons A and B swapped): nothing moves on the screen, so
         nothing is redrawn unless the two opacities differ."""
         self._bodies.reverse()
+        self._proxies.reverse()
+        self._pending.reverse()
         for index, body in enumerate(self._bodies):
             if body is not None and body.actor.GetProperty().GetOpacity() != self._opacity[index]:
                 body.set_opacity(self._opacity[index])
                 self.request_render()
+            if self._proxies[index] is not None:
+                self._proxies[index].set_opacity(self._opacity[index])
 
     def set_vertices(self, index: int, vertices: np.ndarray) -> None:
-        """Move body ``index`` to new vertex positions (a re-fit), in place."""
+        """Move body ``index`` to new (full) vertex positions (a re-fit), in place; in a preview only its
+        proxy moves (the full body takes them when the preview ends)."""
         mesh = self._meshes[index]
         if mesh is None:
             return
-        mesh.points[:] = vertices
-        mesh.GetPoints().Modified()
+        proxy = self._proxies[index] if self._preview is not None else None
+        if proxy is None:
+            mesh.points[:] = vertices
+            mesh.GetPoints().Modified()
+        else:
+            self._pending[index] = vertices
+            proxy.mesh.points[:] = np.asarray(vertices)[self._preview[0]]
+            proxy.mesh.GetPoints().Modified()
         self.request_render()
 
     def set_opacity(self, index: int, opacity: float) -> None:
@@ -70,11 +150,17 @@ class SceneView(MeshView):
         body = self._bodies[index]
         if body is not None:
             body.set_opacity(opacity)
+            if self._proxies[index] is not None:
+                self._proxies[index].set_opacity(opacity)
             self.request_render()
 
     def body_vertices(self, index: int) -> np.ndarray | None:
+        """The (full) vertices body ``index`` is posed as (in a preview: the newest given)."""
         mesh = self._meshes[index]
-        return None if mesh is None else np.asarray(mesh.points)
+        if mesh is None:
+            return None
+        pending = self._pending[index] if self._preview is not None else None
+        return np.asarray(mesh.points) if pending is None else np.asarray(pending, dtype=np.float32)
 
     def set_links(self, starts: np.ndarray, ends: np.ndarray, colors: np.ndarray) -> None:
         """Lines from ``starts[i]`` to ``ends[i]`` (N, 3), coloured ``colors`` (N, 3) uint8; the same lines
@@ -109,3 +195,8 @@ class SceneView(MeshView):
         """Numbered markers at ``points`` (the line ends); redrawn only when they changed."""
         if self.markers.set_markers(points, None, labels, colors, text_colors, selected):
             self.request_render()
+
+
+def _set_visible(body: ColoredBody, on: bool) -> None:
+    body.actor.SetVisibility(on)
+    body.patch_actor.SetVisibility(on)
