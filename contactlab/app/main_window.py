@@ -77,6 +77,7 @@ class MainWindow(QMainWindow):
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
         self.session, self.live, self.reviewing = self.bench.session, self.bench.live, self.bench.review
+        self.live.warm_on_load = not quiet  # the first fit pays no process start (tests, screenshots: when they fit)
         self.suggestions, self.controller = self.bench.suggestions, self.bench.editor
         self.session.set_user(self.settings.annotator(user))  # --user, else CONTACTLAB_USER, else Settings, else login
         self.reviewing.reviewer = self.settings.reviewer(self.session.user)

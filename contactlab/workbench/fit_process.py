@@ -5,7 +5,10 @@ and runs one in a ``spawn``-ed process (one torch thread) on that process's
 own body model; requests and cancels go down a pipe, progress and outcomes
 come back up it, into the same one-slot mailbox and outbox, and ``notify()``
 wakes the owner as the thread worker does. The process starts with the first
-request, or when Live is switched on (:meth:`ProcessFitWorker.warm`).
+request, or earlier by :meth:`ProcessFitWorker.warm`: when Live is switched
+on, and in the app as soon as the body model has loaded
+(``LiveFitting.warm_on_load``), so that the first fit pays no process start,
+import or model load; it then waits idle and serves every later fit.
 """
 
 from __future__ import annotations
@@ -75,7 +78,8 @@ class ProcessFitWorker(Mailbox):
         self._submitted = -1  # the newest generation sent: a process that dies fails it
 
     def start(self) -> None:
-        """Nothing yet: the process starts with the first request or :meth:`warm` (most sessions never fit)."""
+        """Nothing yet: the process starts with the first request or :meth:`warm` (a headless session that
+        never fits never starts it)."""
 
     def warm(self) -> None:
         """Start the process now (it loads its body model: a few seconds, once)."""

@@ -405,6 +405,7 @@ class LiveFitting:
         self.process = FIT_IN_PROCESS if process is None else process  # else a thread of this process
         self.live_fit: LiveFit | None = None
         self.live = False
+        self.warm_on_load = False  # start the fit worker (process) once the model has loaded, not at the first fit
         self.updates = 0
         self.first_update_latency: float | None = None
         self.curves: dict[int, list[tuple[int, dict]]] = {}  # pair id -> (iteration, losses) of its last fit
@@ -431,7 +432,7 @@ class LiveFitting:
         self.live_fit.finished.connect(self._finished)
         self.live_fit.cancelled.connect(self._stopped)
         self.live_fit.failed.connect(self._failed)
-        if self.live:
+        if self.live or self.warm_on_load:
             self.warm()
         if self._waiting_for_model:
             self._waiting_for_model = False
