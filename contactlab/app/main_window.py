@@ -77,6 +77,7 @@ class MainWindow(QMainWindow):
         self.bench = Workbench.create(project, self.runner, self.settings.reviewer(),
                                       notify=GuiCall(lambda: self.live.poll(), self))
         self.session, self.live, self.reviewing = self.bench.session, self.bench.live, self.bench.review
+        self.live.warm_on_load = not quiet  # the first fit pays no process start (tests, screenshots: when they fit)
         self.suggestions, self.controller = self.bench.suggestions, self.bench.editor
         self.session.set_user(self.settings.annotator(user))  # --user, else CONTACTLAB_USER, else Settings, else login
         self.reviewing.reviewer = self.settings.reviewer(self.session.user)
@@ -281,6 +282,7 @@ class MainWindow(QMainWindow):
         s.leaving.connect(self.description_panel.commit_text)
         self.reviewing.active_changed.connect(self._review_toggled)
         self.live.live_changed.connect(lambda on: self.actions["live_fit"].setChecked(on))
+        self.live.preview.connect(self.scene_view.set_preview)  # a running fit's steps drawn on the proxy
         for side, view in (("a", self.pick_a), ("b", self.pick_b)):
             view.picked.connect(lambda f, v, r, sd=side: c.pick(sd, f, v, r))
             view.ctrl_clicked.connect(lambda f, sd=side: self.select_at(sd, f))
