@@ -137,3 +137,20 @@ def test_problem_of_several_people_checks_person_indices():
         FitProblem(**base, region_people=[(0, 0), (1, 2)]).checked(75, 100)
     with pytest.raises(ContactLabError, match="one per pair"):
         FitProblem(**base, region_people=[(0, 1)]).checked(75, 100)
+
+
+@pytest.mark.parametrize("missing", ["left_shoulder", "right_shoulder"])
+def test_profile_start_keeps_its_turn_when_a_shoulder_is_missing(anny, missing):
+    # a person seen in profile with one shoulder undetected: the hips give the turn
+    # (it used to be taken for a frontal view, 70-90 degrees off)
+    camera = Camera.default(800, 800)
+    truth = anny.neutral_params(1)
+    truth.global_orient[:] = orientation_from_yaw(np.radians(80.0)).float()
+    truth.transl[0, 2] = 4.0
+    with torch.no_grad():
+        kp = camera.project(anny.keypoints(anny.forward(truth).vertices, "body25"))[0].numpy()
+    kp = np.concatenate([kp, np.ones((25, 1))], 1)
+    kp[I[missing]] = 0
+    start = initial_params(anny, [kp], ["body25"], camera)
+    relative = roma.rotvec_to_rotmat(truth.global_orient[0].double()).T @ roma.rotvec_to_rotmat(start.global_orient[0].double())
+    assert np.degrees(float(roma.rotmat_to_rotvec(relative).norm())) < 25.0

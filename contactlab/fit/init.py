@@ -86,11 +86,10 @@ def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camer
     params = model.neutral_params(len(keypoints))
     with torch.no_grad():
         rest = model.keypoints(model.forward(model.neutral_params(1)).vertices, "body25")[0].double().numpy()
-    torso_3d = np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]])
-    shoulders_3d = np.linalg.norm(rest[_I["left_shoulder"]] - rest[_I["right_shoulder"]])
+    torso_3d, widths_3d = _rest_lengths(rest)
     focal = (camera.fx + camera.fy) / 2
     body25 = [to_body25(np.asarray(raw, dtype=np.float64), layout) for raw, layout in zip(keypoints, layouts)]
-    guesses = [_depth(kp, torso_3d, shoulders_3d, focal) for kp in body25]
+    guesses = [_depth(kp, torso_3d, widths_3d, focal) for kp in body25]
     depths = _ordered([g[0] for g in guesses], depth_order)
     for person, kp in enumerate(body25):
         yaw = _facing_yaw(kp, guesses[person][1]) + (math.pi if person in flip_facing else 0.0)
@@ -108,13 +107,12 @@ def ambiguous_facing(model, keypoints: list[np.ndarray], layouts: list[str], cam
     """Persons whose facing the keypoints leave open: turned sideways (narrow shoulders) or no nose."""
     with torch.no_grad():
         rest = model.keypoints(model.forward(model.neutral_params(1)).vertices, "body25")[0].double().numpy()
-    torso_3d = np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]])
-    shoulders_3d = np.linalg.norm(rest[_I["left_shoulder"]] - rest[_I["right_shoulder"]])
+    torso_3d, widths_3d = _rest_lengths(rest)
     focal = (camera.fx + camera.fy) / 2
     out = []
     for person, (raw, layout) in enumerate(zip(keypoints, layouts)):
         kp = to_body25(np.asarray(raw, dtype=np.float64), layout)
-        _, ratio = _depth(kp, torso_3d, shoulders_3d, focal)
+        _, ratio = _depth(kp, torso_3d, widths_3d, focal)
         if ratio is None or ratio < AMBIGUOUS_WIDTH or _point(kp, "nose") is None:
             out.append(person)
     return out
@@ -130,8 +128,24 @@ def _ordered(depths: list[float], depth_order: tuple[tuple[int, int], ...]) -> l
     return depths
 
 
-def _depth(kp: np.ndarray, torso_3d: float, shoulders_3d: float, focal: float) -> tuple[float, float | None]:
-    """Depth from the 2D torso length (or the keypoints' extent), and shoulder width ratio."""
+# Width of the body seen frontally: the shoulders, else the hips (a shoulder hidden or missed).
+_WIDTHS = (("left_shoulder", "right_shoulder"), ("left_hip", "right_hip"))
+
+
+def _rest_lengths(rest: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """The rest body's torso length and its widths of :data:`_WIDTHS` (m)."""
+    torso = float(np.linalg.norm((rest[_I["left_shoulder"]] + rest[_I["right_shoulder"]]) / 2 - rest[_I["mid_hip"]]))
+    return torso, tuple(float(np.linalg.norm(rest[_I[a]] - rest[_I[b]])) for a, b in _WIDTHS)
+
+
+def _depth(kp: np.ndarray, torso_3d: float, widths_3d: tuple[float, ...], focal: float) -> tuple[float, float | None]:
+    """Depth from the 2D torso length (or the keypoints' extent), and the width ratio.
+
+    The ratio is the 2D shoulder width against a frontal view's at that depth;
+    with a shoulder missing, the hips' (without either, None: the facing is a
+    guess). Treating a missing width as a frontal view turned people seen in
+    profile by 70-90 degrees at the start (synthetic hand on shoulder).
+    """
     neck, mid_hip = _point(kp, "neck"), _point(kp, "mid_hip")
     if neck is not None and mid_hip is not None:
         torso_2d = float(np.linalg.norm(neck - mid_hip))
@@ -142,9 +156,11 @@ def _depth(kp: np.ndarray, torso_3d: float, shoulders_3d: float, focal: float) -
     if torso_2d <= 1.0:
         torso_2d = 100.0
     depth = focal * torso_3d / torso_2d
-    shoulders_2d = _length(kp, "left_shoulder", "right_shoulder")
-    ratio = None if shoulders_2d is None else shoulders_2d / (focal * shoulders_3d / depth)
-    return depth, ratio
+    for (a, b), width_3d in zip(_WIDTHS, widths_3d):
+        width_2d = _length(kp, a, b)
+        if width_2d is not None:
+            return depth, width_2d / (focal * width_3d / depth)
+    return depth, None
 
 
 def _translation(kp: np.ndarray, rotated_rest: np.ndarray, depth: float, camera: Camera) -> np.ndarray:
