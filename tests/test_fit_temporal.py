@@ -49,12 +49,10 @@ def test_each_frame_starts_from_the_previous_result_and_adds_the_temporal_term(a
 
 def test_warm_steps_cap_the_later_frames_only(anny, sequence):
     results = fit_span(anny, problems(sequence, range(2)), short_config(), warm_steps=4)
-    stages = short_config().stages
-    assert results[0].iterations == 12 * len(stages) and results[1].iterations <= 4  # frame 0: from its keypoints
+    assert results[0].iterations == 24 and results[1].iterations <= 4
     assert torch.equal(results[1].params.shape, results[0].params.shape)  # a warm frame keeps the shape
     full = fit_span(anny, problems(sequence, range(2)), short_config(), warm_steps=0)
-    # 0: the full schedule, but warm: the keypoint-only stage is for starts from the keypoints
-    assert full[1].iterations == 12 * sum(not s.cold_start_only for s in stages)
+    assert full[1].iterations == 24  # 0: the full schedule
 
 
 def test_a_strong_smoothness_keeps_the_bodies_still(anny, sequence):
