@@ -113,12 +113,11 @@ def perturbed_problem(scene: Scene, model, seed: int = 0, layout: str = "body25"
 
 
 def short_config(stage1: int = 12, stage2: int = 6):
-    """The default FitConfig with its two contact stages cut to ``stage1`` and ``stage2`` steps and
-    the keypoint-only stage left out (fast tests of the plumbing)."""
+    """The default FitConfig with its two stages cut to ``stage1`` and ``stage2`` steps (fast tests)."""
     from contactlab.fit.config import FitConfig
 
     config = FitConfig()
-    first, second = config.stages[-2:]
+    first, second = config.stages
     config.stages = [dataclasses.replace(first, max_steps=stage1, min_steps=stage1),
                      dataclasses.replace(second, max_steps=stage2, min_steps=stage2)]
     return config

@@ -154,12 +154,3 @@ def _reprojection(anny, params, scene) -> float:
     with torch.no_grad():
         projected = scene.camera.project(anny.keypoints(anny.forward(params).vertices, "body25"))
     return float(np.mean([np.nanmean(metrics.reprojection_errors(projected[p], scene.keypoints[p])) for p in range(2)]))
-
-
-def test_fit_from_keypoints_places_the_bodies_before_the_contact_pulls(anny, scene, regions):
-    cold = perturbed_problem(scene, anny)
-    cold.init_params = None
-    event = Fitter(anny, cold, region_vertices=regions[0]).step()
-    assert event.stage == "stage0" and "contact" not in event.losses and "keypoints" in event.losses
-    warm = Fitter(anny, perturbed_problem(scene, anny), region_vertices=regions[0]).step()  # given start: no stage0
-    assert warm.stage == "stage1" and "contact" in warm.losses

@@ -9,10 +9,8 @@ step, bounded (an excess depth summed per vertex, in units of
 steps; one Adam optimizer runs through both stages (the stage change only
 freezes the shape and lowers the learning rate); contact is summed over the
 correspondences; the fit returns its best iterate by the final weights.
-Global orientation is optimised in both stages, learning rates are 0.015 /
-0.01 instead of 0.01 / 0.001. A fit from the keypoints (no given or warm
-start) first runs ``stage0``: keypoints and priors only, so the contact
-pull does not drag limbs off keypoints not yet reached (docs/fitting.md).
+Global orientation is optimised in both stages, learning rates are 0.03 /
+0.01 instead of 0.01 / 0.001.
 """
 
 from __future__ import annotations
@@ -32,31 +30,17 @@ class StageConfig:
     max_steps: int
     min_steps: int
     weights: dict[str, float]
-    # run only when the bodies start from the keypoints (skipped from given or warm-start parameters)
-    cold_start_only: bool = False
-
-
-KEYPOINT_STAGE_STEPS = 25
 
 
 def default_stages() -> list[StageConfig]:
     return [
-        # keypoints and priors only: the contact pull, on from the first step, dragged limbs away from
-        # their keypoints before they were placed, and the robust keypoint term then let them go
         StageConfig(
-            "stage0", ("global_orient", "transl", "body_pose"), lr=0.015, max_steps=KEYPOINT_STAGE_STEPS,
-            min_steps=KEYPOINT_STAGE_STEPS,
-            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 0.0,
-                     "facets": 0.0, "penetration": 0.0, "ground": 1.0, "upright": 0.05},
-            cold_start_only=True,
-        ),
-        StageConfig(
-            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.015, max_steps=80, min_steps=40,
+            "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=80, min_steps=40,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 0.3,
                      "facets": 0.3, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
         ),
         StageConfig(
-            "stage2", ("global_orient", "transl", "body_pose"), lr=0.01, max_steps=80, min_steps=30,
+            "stage2", ("global_orient", "transl", "body_pose"), lr=0.02, max_steps=80, min_steps=30,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 0.3,
                      "facets": 0.3, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
         ),

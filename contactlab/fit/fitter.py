@@ -267,8 +267,7 @@ class Fitter:
         self._last_losses: dict[str, float] = {}
         self._best: tuple[float, BodyParams] | None = None
         self._optimizer = torch.optim.Adam([{"params": [self._tensors[n]], "name": n, "lr": 0.0} for n in FIELDS])
-        given = problem.init_params is not None or warm is not None
-        self._enter_stage(next(i for i, s in enumerate(self.config.stages) if not (given and s.cold_start_only)))
+        self._enter_stage(0)
 
     def _prepare_targets(self, problem: FitProblem) -> None:
         kw = dict(device=self.model.device, dtype=self.model.dtype)
