@@ -19,10 +19,12 @@ in a temporary folder:
   ``--warm-steps``): wall and CPU seconds per warm-started frame (target
   <= 0.5 on one core), PCC at 5 cm over the span's frames
   (target >= 95 %), joint acceleration against the ground truth's (target
-  <= 2x).
+  <= 2x), the joints' motion against the truth's, how many warm frames
+  return their start unchanged, the reprojection error (``--per-frame``:
+  each frame's).
 
     .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--memory-frames 10000] [--memory-size 640x360]
-        [--fit-frames 12]
+        [--fit-frames 12] [--whole] [--per-frame] [--warm-lr-scale S] [--carry-state]
 """
 
 from __future__ import annotations
@@ -165,23 +167,32 @@ def sequence_for_span(model, scheme, frames: int):
         count = int(count * 1.25) + 1
 
 
-def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
+def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool = False,
+              per_frame: bool = False, warm_lr_scale: float | None = None, carry_state: bool = False) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.body import load_body_model
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
-    from contactlab.fit.temporal import WARM_STEPS, fit_span, joint_acceleration
+    from contactlab.fit.temporal import WARM_LR_SCALE, WARM_STEPS, fit_span, joint_acceleration, unchanged_frames
 
     torch.set_num_threads(1)
     model, scheme = load_body_model("anny"), load_region_scheme("anny")
-    video = sequence_for_span(model, scheme, count)
-    if video.span is None:
-        print("  fit: the sequence has no contact span")
-        return
-    start = video.span[0]
-    frames = range(start, start + count)  # the first ``count`` frames of the contact span, as ``span fit``
+    if whole:  # the whole approach-touch-release sequence of ``count`` frames
+        from contactlab.synth.scene import generate_scene
+        from contactlab.synth.video import generate_video_scene
+
+        scene = generate_scene(model, "handshake", 0, scheme=scheme, render=False)
+        video = generate_video_scene(model, scene, count, scheme=scheme, render=False)
+        frames = range(count)
+    else:
+        video = sequence_for_span(model, scheme, count)
+        if video.span is None:
+            print("  fit: the sequence has no contact span")
+            return
+        start = video.span[0]
+        frames = range(start, start + count)  # the first ``count`` frames of the contact span, as ``span fit``
     problems = [FitProblem(keypoints=list(video.keypoints[k]), camera=video.scene.camera, layout="body25",
                            region_pairs=np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2),
                            entry=f"frame {k}") for k in frames]
@@ -192,7 +203,9 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
 
     load = os.getloadavg()[0]
     began = (time.perf_counter(), time.process_time())
-    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, progress=frame_done)
+    warm_lr_scale = WARM_LR_SCALE if warm_lr_scale is None else warm_lr_scale
+    results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
+                       carry_state=carry_state, progress=frame_done)
     seconds = (marks[-1][0] - began[0]) / len(results)
     warm = len(results) - 1
     warm_wall = (marks[-1][0] - marks[0][0]) / max(warm, 1)
@@ -216,10 +229,12 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     truth = joint_acceleration(model, [video.params_at(k) for k in frames])
     ratio = fitted / truth if truth > 0 else float("inf")
     steps = [r.iterations for r in results]
-    print(f"fit: frames {frames[0]}..{frames[-1]} ({count}) of the contact span {video.span[0]}..{video.span[1]} "
+    where = "the whole sequence" if whole else f"the contact span {video.span[0]}..{video.span[1]}"
+    print(f"fit: frames {frames[0]}..{frames[-1]} ({count}) of {where} "
           f"of a {len(video.offsets)}-frame handshake (load {load:.1f} at the start, {os.getloadavg()[0]:.1f} at "
           f"the end), warm-started frames: "
           f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
+          f" at {warm_lr_scale:g}x the rate, {'the Adam state carried' if carry_state else 'a fresh optimizer'}"
           f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
@@ -231,15 +246,36 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float) -> None:
     print(f"  joints' motion from frame {frames[0]}: {1000 * float(motion.mean()):.1f} mm off the ground truth's on "
           f"average, {1000 * float(motion.max()):.1f} at worst (the ground truth moves {1000 * float(truth_motion.max()):.0f}"
           f" mm at most)")
+    truth_steps = (true_joints[1:] - true_joints[:-1]).norm(dim=-1).mean(dim=(1, 2))
+    fitted_steps = (fitted_joints[1:] - fitted_joints[:-1]).norm(dim=-1).mean(dim=(1, 2))
+    unchanged = unchanged_frames(results)
+    moving = [bool(t > 1e-4) for t in truth_steps]
+    reprojection = [float(np.mean(r.metrics["reprojection_px"])) for r in results]
+    print(f"  warm frames returning their start unchanged: {sum(unchanged)} of {warm} "
+          f"({sum(u and m for u, m in zip(unchanged, moving))} of the {sum(moving)} where the ground truth moves); "
+          f"reprojection {np.mean(reprojection[1:]):.1f} px mean over warm frames (first frame {reprojection[0]:.1f})")
+    if per_frame:
+        for i, k in enumerate(frames):
+            moved = "" if i == 0 else (f"joints moved {1000 * float(fitted_steps[i - 1]):5.1f} mm (truth "
+                                       f"{1000 * float(truth_steps[i - 1]):5.1f}){'  unchanged' if unchanged[i - 1] else ''}")
+            print(f"    frame {k:4d}: reprojection {reprojection[i]:5.1f} px, motion off the truth's "
+                  f"{1000 * float(motion[i]):5.1f} mm, {steps[i]} steps  {moved}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rate-frames", type=int, default=120)
+    parser.add_argument("--rate-frames", type=int, default=120, help="frames of the 1080p video (0: skip)")
     parser.add_argument("--memory-frames", type=int, default=10000)
     parser.add_argument("--memory-size", default="640x360", help="WIDTHxHEIGHT of the memory video")
     parser.add_argument("--fit-frames", type=int, default=12, help="frames of the fitted contact span (0: skip)")
     parser.add_argument("--smoothness", type=float, default=None, help="weight of the temporal term")
+    parser.add_argument("--whole", action="store_true",
+                        help="fit the whole approach-touch-release sequence of --fit-frames frames, not a span's first")
+    parser.add_argument("--warm-lr-scale", type=float, default=None,
+                        help="warm frames' learning rate, x the last stage's (default fit.temporal.WARM_LR_SCALE)")
+    parser.add_argument("--carry-state", action="store_true",
+                        help="warm frames go on with the previous frame's Adam state, not a fresh optimizer")
+    parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
     args = parser.parse_args()
     import cv2
@@ -248,13 +284,15 @@ def main() -> None:
     print(f"OpenCV {cv2.__version__}, one thread, load average {os.getloadavg()[0]:.1f}")
     width, height = (int(v) for v in args.memory_size.lower().split("x"))
     with tempfile.TemporaryDirectory(prefix="bench_video.") as tmp:
-        bench_rate(Path(tmp), args.rate_frames)
+        if args.rate_frames:
+            bench_rate(Path(tmp), args.rate_frames)
         if args.memory_frames:
             bench_memory(Path(tmp), args.memory_frames, width, height)
     if args.fit_frames:
         from contactlab.fit.temporal import DEFAULT_SMOOTHNESS
 
-        bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness)
+        bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
+                  args.whole, args.per_frame, args.warm_lr_scale, args.carry_state)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,14 @@ A warm-started frame starts next to its answer, so it gets a short schedule
 (:func:`warm_config`): the last stage only (the shape stays the first
 frame's), at most :data:`WARM_STEPS` steps, stopped earlier once the loss
 is flat over a short window; no search over starts (the previous frame
-fixes depth order and facing).
+fixes depth order and facing). Each frame has a fresh Adam optimizer, whose
+first step moves every parameter by about the learning rate whatever its
+gradient: near an answer that pushes the hands into each other, no later
+step of the short schedule beats the start and the frame returns its start
+unchanged (held frames of a span, docs/video.md "Warm frames that return
+their start"). ``carry_state`` (the previous frame's Adam state) and
+``warm_lr_scale`` change that and are measured there; they are off by
+default because on a held span they let the bodies drift in depth.
 """
 
 from __future__ import annotations
@@ -35,6 +42,10 @@ DEFAULT_SMOOTHNESS = 10.0
 SUBSET_VERTICES = 500  # vertices per person the temporal term follows
 WARM_STEPS = 8  # steps of a warm-started frame (bench_video: see docs/video.md)
 WARM_WINDOW = 4  # losses the converged stop of a warm-started frame looks at
+# warm frames' learning rate (x the last stage's). bench_video, carried Adam state at 0.5: whole 24-frame
+# sequence 4 of 23 frames unchanged, motion off by 56 mm (1.0, fresh: 13, 117 mm), but a held 100-frame span
+# drifts (134 mm, 476x the truth's acceleration; fresh at 1.0: 9 mm, 0x): see docs/video.md
+WARM_LR_SCALE = 1.0
 
 
 def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Callable:
@@ -48,43 +59,64 @@ def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Calla
     return term
 
 
-def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS) -> FitConfig:
-    """The schedule of a warm-started frame: ``config``'s last stage only (shape fixed), at most
-    ``max_steps`` steps, a converged stop over :data:`WARM_WINDOW` losses, no penetration ramp."""
+def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale: float = WARM_LR_SCALE) -> FitConfig:
+    """The schedule of a warm-started frame: ``config``'s last stage only (shape fixed) at ``lr_scale`` of its
+    learning rate, at most ``max_steps`` steps, a converged stop over :data:`WARM_WINDOW` losses, no
+    penetration ramp."""
     config = config or FitConfig()
     last = config.stages[-1]
     stage = dataclasses.replace(last, params=tuple(p for p in last.params if p != "shape"), max_steps=max_steps,
-                                min_steps=min(last.min_steps, WARM_WINDOW, max_steps))
+                                min_steps=min(last.min_steps, WARM_WINDOW, max_steps), lr=last.lr * lr_scale)
     return dataclasses.replace(config, stages=[stage], penetration_ramp=0, window=min(config.window, WARM_WINDOW))
 
 
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
              smoothness: float = DEFAULT_SMOOTHNESS, warm_steps: int | None = None,
+             warm_lr_scale: float = WARM_LR_SCALE, carry_state: bool = False,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
     ``warm_steps`` caps the warm-started frames' schedule (:func:`warm_config`; None: :data:`WARM_STEPS`;
-    0: they keep ``config``, as the first frame does)."""
+    0: they keep ``config``, as the first frame does); ``carry_state``: each warm frame goes on with the
+    previous frame's Adam state instead of a fresh optimizer (bench_video --carry-state)."""
     warm_steps = WARM_STEPS if warm_steps is None else warm_steps
-    later = warm_config(config, warm_steps) if warm_steps > 0 else config
+    later = warm_config(config, warm_steps, warm_lr_scale) if warm_steps > 0 else config
     with torch.no_grad():
         count = model.forward(model.neutral_params(1)).vertices.shape[1]
     subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))
     results: list[FitResult] = []
     previous: list[torch.Tensor] = []
+    state = None
     for frame, problem in enumerate(problems):
         extra = {}
         if results:
             problem = dataclasses.replace(problem, init_params=results[-1].params)
             if smoothness > 0:
                 extra["temporal"] = (smoothness, smoothness_term(previous[-2:], subset))
-        result = Fitter(model, problem, later if results else config, extra_terms=extra).run()
+        fitter = Fitter(model, problem, later if results else config, extra_terms=extra)
+        if carry_state and state is not None:
+            carry_optimizer_state(fitter, state)
+        result = fitter.run()
+        state = optimizer_state(fitter)
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
         if progress is not None:
             progress(frame, result)
     return results
+
+
+# The Fitter has no hook for its optimizer's state yet (fitter.py belongs to other lanes now); these two reach
+# into its one Adam optimizer. Wanted there: Fitter(..., optimizer_state=...) and Fitter.optimizer_state().
+def optimizer_state(fitter: Fitter) -> dict:
+    """The state of ``fitter``'s Adam optimizer (moments and step count per parameter group)."""
+    return fitter._optimizer.state_dict()
+
+
+def carry_optimizer_state(fitter: Fitter, state: dict) -> None:
+    """Start ``fitter`` (before its first step) with ``state``, keeping its own stage's learning rates."""
+    fitter._optimizer.load_state_dict(state)  # this also restores the old groups' learning rates...
+    fitter._enter_stage(0)  # ...which entering the first stage sets again
 
 
 def joint_acceleration(model, params_per_frame) -> float:
@@ -94,6 +126,14 @@ def joint_acceleration(model, params_per_frame) -> float:
     if len(joints) < 3:
         return 0.0
     return float((joints[2:] - 2 * joints[1:-1] + joints[:-2]).norm(dim=-1).mean())
+
+
+def unchanged_frames(results: list[FitResult]) -> list[bool]:
+    """Per warm-started frame (the second result on): did it return its start, the previous frame's
+    pose and placement, exactly (no step beat the start, so the Fitter's best iterate is the start)?"""
+    fields = ("global_orient", "transl", "body_pose")
+    return [all(torch.equal(getattr(a.params, n), getattr(b.params, n)) for n in fields)
+            for a, b in zip(results, results[1:])]
 
 
 def span_problems(project, item, pair, start: int, end: int) -> list[FitProblem]:
