@@ -97,7 +97,7 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
         if carry_state and state is not None:
             carry_optimizer_state(fitter, state)
         result = fitter.run()
-        state = optimizer_state(fitter)
+        state = optimizer_state(fitter) if carry_state else None
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
