@@ -10,8 +10,7 @@ import torch
 
 from contactlab.fit.fitter import Fitter
 from contactlab.fit.problem import FitProblem
-from contactlab.fit.temporal import (carry_optimizer_state, fit_span, optimizer_state, unchanged_frames,
-                                     warm_config)
+from contactlab.fit.temporal import fit_span, unchanged_frames, warm_config
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +48,7 @@ def test_a_warm_frame_goes_on_with_the_previous_frames_optimizer(anny, sequence)
     start = previous.params
     fresh = first_step(Fitter(anny, problem(sequence, 2, start), config))
     carried = Fitter(anny, problem(sequence, 2, start), config)
-    carry_optimizer_state(carried, optimizer_state(previous))
+    carried.load_optimizer_state(previous.optimizer_state())
     step = first_step(carried)
     moved = fresh > 1e-7
     # a fresh Adam: the parameters with a gradient move by about the learning rate

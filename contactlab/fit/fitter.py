@@ -187,6 +187,16 @@ class Fitter:
             self._run(callback, 1, 0.0, until)
         return self.done
 
+    def optimizer_state(self) -> dict:
+        """The Adam optimizer's state (moments and step count per parameter), to go on in another fit."""
+        return self._optimizer.state_dict()
+
+    def load_optimizer_state(self, state: dict) -> None:
+        """Go on with ``state`` (from :meth:`optimizer_state`) before the first step, at this fit's own
+        learning rates (loading a state also restores the learning rates it was saved with)."""
+        self._optimizer.load_state_dict(state)
+        self._set_learning_rates(self.config.stages[self._stage_index])
+
     @contextlib.contextmanager
     def _threads(self):
         saved_threads = torch.get_num_threads()
@@ -311,10 +321,13 @@ class Fitter:
         self._weights, self._final_weights = self._weights | extra, self._final_weights | extra
         for name, tensor in self._tensors.items():
             tensor.requires_grad_(name in stage.params)
-        for group in self._optimizer.param_groups:
-            group["lr"] = stage.lr if group["name"] in stage.params else 0.0
+        self._set_learning_rates(stage)
         if index > 0:
             self._init_pose = self._tensors["body_pose"].detach().clone()  # stage 2 keeps the pose stage 1 found
+
+    def _set_learning_rates(self, stage) -> None:
+        for group in self._optimizer.param_groups:
+            group["lr"] = stage.lr if group["name"] in stage.params else 0.0
 
     def _apply_pending(self) -> None:
         with self._lock:

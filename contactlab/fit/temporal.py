@@ -95,28 +95,15 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
                 extra["temporal"] = (smoothness, smoothness_term(previous[-2:], subset))
         fitter = Fitter(model, problem, later if results else config, extra_terms=extra)
         if carry_state and state is not None:
-            carry_optimizer_state(fitter, state)
+            fitter.load_optimizer_state(state)
         result = fitter.run()
-        state = optimizer_state(fitter) if carry_state else None
+        state = fitter.optimizer_state() if carry_state else None
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
         if progress is not None:
             progress(frame, result)
     return results
-
-
-# The Fitter has no hook for its optimizer's state yet (fitter.py belongs to other lanes now); these two reach
-# into its one Adam optimizer. Wanted there: Fitter(..., optimizer_state=...) and Fitter.optimizer_state().
-def optimizer_state(fitter: Fitter) -> dict:
-    """The state of ``fitter``'s Adam optimizer (moments and step count per parameter group)."""
-    return fitter._optimizer.state_dict()
-
-
-def carry_optimizer_state(fitter: Fitter, state: dict) -> None:
-    """Start ``fitter`` (before its first step) with ``state``, keeping its own stage's learning rates."""
-    fitter._optimizer.load_state_dict(state)  # this also restores the old groups' learning rates...
-    fitter._enter_stage(0)  # ...which entering the first stage sets again
 
 
 def joint_acceleration(model, params_per_frame) -> float:
