@@ -67,3 +67,23 @@ def test_steps_on_the_proxy_and_the_result_on_the_full_bodies(qtbot, project, tm
     np.testing.assert_allclose(np.asarray(view._meshes[0].points), candidate.vertices[0] * CAMERA_TO_VIEW,
                                atol=1e-4)
     np.testing.assert_allclose(view.body_vertices(1), candidate.vertices[1] * CAMERA_TO_VIEW, atol=1e-4)
+
+
+@pytest.mark.gui
+def test_warming_makes_the_proxy_bodies_before_the_first_fit(qtbot, project, tmp_path):
+    """Warmed (as Live on or a user's window does), the scene has the proxy bodies, hidden, and the
+    fit's steps are drawn on those very bodies."""
+    window = open_window(qtbot, project, tmp_path / "settings.ini")
+    window.fitting.live_fit.worker.config = short_config()
+    view = window.scene_view
+    assert view._proxies == [None, None]
+    window.live.warm()
+    made = list(view._proxies)
+    assert all(proxy is not None and not proxy.actor.GetVisibility() for proxy in made)
+    assert not view.previewing and view._bodies[0].actor.GetVisibility()
+    drawn_on = []
+    window.fitting.updated.connect(lambda _i: drawn_on.append((view._proxies[0], view._proxies[0].actor.GetVisibility())))
+    with qtbot.waitSignal(window.fitting.finished, timeout=FIT_TIMEOUT_MS):
+        window.actions["refit"].trigger()
+    assert drawn_on and all(proxy is made[0] and visible for proxy, visible in drawn_on)
+    assert view._proxies == made and not made[0].actor.GetVisibility()

@@ -253,8 +253,13 @@ class FitWorker(Mailbox):
                                        time.monotonic()))
 
     def prepare(self) -> None:
-        """Load what every fit needs (region vertices, proxy mesh) once, before the first request."""
+        """Load what every fit needs (its modules, region vertices, proxy mesh) once, before the first request
+        (a worker process: when it is warmed)."""
         if self._region_vertices is None:
+            import scipy.spatial  # noqa: F401  the contact terms import it at the first step: 0.7 s CPU
+
+            import contactlab.fit.fitter  # noqa: F401
+            import contactlab.fit.jobs  # noqa: F401
             from contactlab.annotate.regions import NUM_REGIONS, load_region_scheme
             from contactlab.body.proxy import load_proxy
 
@@ -394,7 +399,8 @@ class LiveFitting:
     ``live_changed(on)``, ``started(generation)``, ``finished(candidate)``, ``cancelled()``,
     ``preview(proxy)``: the scene may draw the steps that follow on the bodies' proxy
     (``(vertex_index, faces, parent_faces)``, before the first step is shown), or ``preview(None)``
-    (before the result, the stored fit after a cancel or a failure is shown): the full bodies again.
+    (before the result, the stored fit after a cancel or a failure is shown): the full bodies again;
+    ``preview_ready(proxy)`` when the worker is warmed: the scene may make that proxy's bodies now.
     """
 
     def __init__(self, session, notify: Callable[[], None] | None = None, config=None,
@@ -419,7 +425,7 @@ class LiveFitting:
         self.problem_for: Callable | None = None  # pair id -> FitProblem instead of the pair's own (a video frame)
         self.status, self.buttons, self.losses, self.updated = Event(), Event(), Event(), Event()
         self.live_changed, self.started, self.finished, self.cancelled = Event(), Event(), Event(), Event()
-        self.preview = Event()
+        self.preview, self.preview_ready = Event(), Event()
         editor = session.editor
         editor.changed.connect(self._annotation_changed)
         editor.fit_changed.connect(self._fit_changed)
@@ -450,10 +456,13 @@ class LiveFitting:
             self.warm()
 
     def warm(self) -> None:
-        """Have the fit worker ready before the first fit (a worker process loads its model once)."""
+        """Have the fit worker ready before the first fit (a worker process loads its model once), and
+        the scene its preview bodies (``preview_ready``)."""
         warm = getattr(self.live_fit.worker, "warm", None) if self.live_fit is not None else None
         if warm is not None:
             warm()
+        if self.live_fit is not None:
+            self.preview_ready.emit(self._preview_proxy())
 
     @property
     def running(self) -> bool:

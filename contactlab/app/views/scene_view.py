@@ -52,6 +52,8 @@ class SceneView(MeshView):
             self._bodies[index].set_opacity(self._opacity[index])
         if self._preview is not None:
             self._show_preview()
+        elif self._proxy_of is not None:
+            self._build_proxies()
         self.set_camera_preset(self.preset)
 
     @property
@@ -70,26 +72,43 @@ class SceneView(MeshView):
         if self._preview is not None:
             return
         if self._proxy_of is None or self._proxy_of[0] is not proxy[0]:  # another model's proxy
-            for body in self._proxies:
-                if body is not None:
-                    self.plotter.remove_actor([body.actor, body.patch_actor], render=False)
-            self._proxies = [None, None]
+            self._drop_proxies()
         self._preview = self._proxy_of = tuple(proxy)
         self._show_preview()
 
+    def prepare_preview(self, proxy: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Make the proxy bodies of a coming preview now, hidden (``set_preview``'s ``proxy``): adding their
+        actors takes about 130 ms CPU, which the first fit's first update then does not wait for."""
+        if self._preview is None and (self._proxy_of is None or self._proxy_of[0] is not proxy[0]):
+            self._drop_proxies()
+            self._proxy_of = tuple(proxy)
+            self._build_proxies()
+
+    def _drop_proxies(self) -> None:
+        for body in self._proxies:
+            if body is not None:
+                self.plotter.remove_actor([body.actor, body.patch_actor], render=False)
+        self._proxies = [None, None]
+
+    def _build_proxies(self) -> None:
+        """The proxy body of each body that has none yet (hidden), from ``_proxy_of``."""
+        index_map, faces, parents = self._proxy_of
+        for index, body in enumerate(self._bodies):
+            if body is not None and self._proxies[index] is None:
+                proxy = ColoredBody(self.plotter, np.asarray(body.mesh.points)[index_map], faces, body.colors[parents])
+                _set_visible(proxy, False)
+                self._proxies[index] = proxy
+
     def _show_preview(self) -> None:
         index_map, faces, parents = self._preview
+        self._build_proxies()
         for index, body in enumerate(self._bodies):
             if body is None:
                 continue
             proxy = self._proxies[index]
-            if proxy is None:
-                proxy = ColoredBody(self.plotter, np.asarray(body.mesh.points)[index_map], faces, body.colors[parents])
-                self._proxies[index] = proxy
-            else:
-                proxy.mesh.points[:] = np.asarray(body.mesh.points)[index_map]
-                proxy.mesh.GetPoints().Modified()
-                proxy.set_colors(body.colors[parents])
+            proxy.mesh.points[:] = np.asarray(body.mesh.points)[index_map]
+            proxy.mesh.GetPoints().Modified()
+            proxy.set_colors(body.colors[parents])
             proxy.set_opacity(self._opacity[index])
             _set_visible(proxy, True)
             _set_visible(body, False)
