@@ -79,3 +79,15 @@ def scene(anny):
     from contactlab.synth.scene import generate_scene
 
     return generate_scene(anny, "handshake", 1)
+
+
+@pytest.fixture
+def scene_project(tmp_path, scene):
+    """A fresh project (SQLite) holding the synthetic handshake :func:`scene`."""
+    from contactlab.io.store import Project
+    from contactlab.synth.project import write_scene
+
+    project = Project.create(tmp_path / "scene")
+    write_scene(project, scene)
+    yield project
+    project.close()

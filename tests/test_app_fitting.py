@@ -20,14 +20,9 @@ FIT_TIMEOUT_MS = 120_000
 
 
 @pytest.fixture
-def project(tmp_path, scene):
-    from contactlab.io.store import Project
-    from contactlab.synth.project import write_scene
-
-    project = Project.create(tmp_path / "project")
-    write_scene(project, scene)
-    yield project
-    project.close()
+def project(scene_project):
+    """The synthetic handshake's project (conftest ``scene_project``)."""
+    return scene_project
 
 
 @pytest.fixture

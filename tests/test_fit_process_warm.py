@@ -7,18 +7,7 @@ import pytest
 
 from fit_scene import short_config
 
-from contactlab.io.store import Project
 from contactlab.workbench.session import Session
-
-
-@pytest.fixture
-def scene_project(tmp_path, scene):
-    from contactlab.synth.project import write_scene
-
-    project = Project.create(tmp_path / "scene")
-    write_scene(project, scene)
-    yield project
-    project.close()
 
 
 def test_warm_on_load_starts_the_process_before_the_first_fit(scene_project, anny):

@@ -32,14 +32,9 @@ def test_parent_faces_touch_their_proxy_face(anny):
 
 
 @pytest.fixture
-def project(tmp_path, scene):
-    from contactlab.io.store import Project
-    from contactlab.synth.project import write_scene
-
-    project = Project.create(tmp_path / "project")
-    write_scene(project, scene)
-    yield project
-    project.close()
+def project(scene_project):
+    """The synthetic handshake's project (conftest ``scene_project``)."""
+    return scene_project
 
 
 @pytest.mark.gui

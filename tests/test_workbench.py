@@ -123,16 +123,6 @@ def test_undo_is_per_pair(project):
     assert project.annotation(project.pairs(first)[0].id).contact_class == 0
 
 
-@pytest.fixture
-def scene_project(tmp_path, scene):
-    from contactlab.synth.project import write_scene
-
-    project = Project.create(tmp_path / "scene")
-    write_scene(project, scene)
-    yield project
-    project.close()
-
-
 def test_live_fit_keep_undo_redo_and_revert(scene_project, anny):
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.workbench.live import LiveFitting
