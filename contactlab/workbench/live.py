@@ -577,10 +577,8 @@ class LiveFitting:
     def _overlay_faces(self) -> np.ndarray:
         """The proxy mesh's faces over full-mesh vertices: a 14x cheaper silhouette while a fit runs."""
         if self._proxy_faces is None:
-            from contactlab.body.proxy import load_proxy
-
-            proxy = load_proxy(self.session.model)
-            self._proxy_faces = np.asarray(proxy.vertex_index)[np.asarray(proxy.faces)]
+            vertex_index, faces, _parents = self._preview_proxy()
+            self._proxy_faces = np.asarray(vertex_index)[np.asarray(faces)]
         return self._proxy_faces
 
     def _finished(self, candidate: FitCandidate) -> None:

@@ -11,9 +11,10 @@ frame (``session.frame``) both are that frame's (its current fit by
 
 :class:`Review` is review mode's state: the open pair's views (computed in
 the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
-fit and kept; a fit kept in the window is measured as soon as it is kept), which of them is shown, and the decisions, stored with the
-reviewer's name, after which the next pair waiting for review opens (the
-open item's next one first). Which pairs and items wait is the one rule of
+fit and kept; a fit kept in the window is measured as soon as it is kept),
+which of them is shown, and the decisions, stored with the reviewer's name,
+after which the next pair waiting for review opens (the open item's next one
+first). Which pairs and items wait is the one rule of
 :mod:`contactlab.annotate.review`, which ``contactlab status`` and the
 summary export read too.
 """
