@@ -24,7 +24,7 @@ in a temporary folder:
   each frame's).
 
     .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--memory-frames 10000] [--memory-size 640x360]
-        [--fit-frames 12] [--whole] [--per-frame] [--warm-lr-scale S] [--carry-state]
+        [--fit-frames 12] [--whole] [--per-frame] [--warm-lr-scale S] [--carry none|state|scale] [--pose-anchor W]
 """
 
 from __future__ import annotations
@@ -70,11 +70,12 @@ def scrub_plan(rng: random.Random, count: int) -> list[int]:
     return plan
 
 
-def rate(frames, indices) -> float:
-    start = time.perf_counter()
+def rate(frames, indices) -> tuple[float, float]:
+    """(frames per second of wall time, CPU milliseconds per frame)."""
+    start, cpu = time.perf_counter(), time.process_time()
     for index in indices:
         frames.frame(index)
-    return len(indices) / (time.perf_counter() - start)
+    return len(indices) / (time.perf_counter() - start), 1000 * (time.process_time() - cpu) / len(indices)
 
 
 def bench_rate(folder: Path, count: int) -> None:
@@ -92,17 +93,19 @@ def bench_rate(folder: Path, count: int) -> None:
     }
     for label, indices in plans.items():
         with open_frames(path) as frames:  # a fresh source: only what the plan itself caches
-            fps = rate(frames, indices)
+            fps, cpu_ms = rate(frames, indices)
         verdict = "ok" if fps >= RATE_TARGET else "BELOW"
-        print(f"  {label:20s} {fps:7.1f} frames/s decoded  (target >= {RATE_TARGET:.0f}: {verdict})")
+        print(f"  {label:20s} {fps:7.1f} frames/s decoded, {cpu_ms:5.1f} CPU ms per frame  "
+              f"(target >= {RATE_TARGET:.0f}: {verdict}; load {os.getloadavg()[0]:.1f})")
     for label in ("scrub (jumps of 1..8)", "random frames"):
         with open_frames(path) as frames:
-            fps = shown_rate(frames, plans[label])
+            fps, cpu_ms = shown_rate(frames, plans[label])
         verdict = "ok" if fps >= RATE_TARGET else "BELOW"
-        print(f"  {label:20s} {fps:7.1f} frames/s shown by the window's views  (target >= {RATE_TARGET:.0f}: {verdict})")
+        print(f"  {label:20s} {fps:7.1f} frames/s shown by the window's views, {cpu_ms:5.1f} CPU ms per frame  "
+              f"(target >= {RATE_TARGET:.0f}: {verdict}; load {os.getloadavg()[0]:.1f})")
 
 
-def shown_rate(frames, indices) -> float:
+def shown_rate(frames, indices) -> tuple[float, float]:
     """Frames per second shown: decoded, put in the image view (ImageView.show_frame) and painted with the
     timeline (offscreen Qt, one 1100x700 image view over the timeline, as in the window)."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
@@ -122,14 +125,15 @@ def shown_rate(frames, indices) -> float:
     timeline.set_state(frames.count, indices[0], [(10, 30, [])])
     app.processEvents()
     painted = timeline.shown
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for index in indices:  # as the window does: new pixels, the cursor moved, one paint of both
         image_view.show_frame(frames.frame(index))
         timeline.set_frame(index)
         app.processEvents()
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     box.close()
-    return (timeline.shown - painted) / seconds  # frames actually painted
+    shown = timeline.shown - painted  # frames actually painted
+    return shown / seconds, 1000 * cpu / max(shown, 1)
 
 
 def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
@@ -168,14 +172,17 @@ def sequence_for_span(model, scheme, frames: int):
 
 
 def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool = False,
-              per_frame: bool = False, warm_lr_scale: float | None = None, carry_state: bool = False) -> None:
+              per_frame: bool = False, warm_lr_scale: float | None = None, carry: str | None = None,
+              pose_anchor: float | None = None) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.body import load_body_model
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
-    from contactlab.fit.temporal import WARM_LR_SCALE, WARM_STEPS, fit_span, joint_acceleration, unchanged_frames
+    from contactlab.fit.temporal import (
+        WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span, joint_acceleration, unchanged_frames,
+    )
 
     torch.set_num_threads(1)
     model, scheme = load_body_model("anny"), load_region_scheme("anny")
@@ -204,8 +211,10 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     load = os.getloadavg()[0]
     began = (time.perf_counter(), time.process_time())
     warm_lr_scale = WARM_LR_SCALE if warm_lr_scale is None else warm_lr_scale
+    carry = carry or WARM_CARRY
+    pose_anchor = WARM_POSE_ANCHOR if pose_anchor is None else pose_anchor
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
-                       carry_state=carry_state, progress=frame_done)
+                       carry=carry, pose_anchor=pose_anchor, progress=frame_done)
     seconds = (marks[-1][0] - began[0]) / len(results)
     warm = len(results) - 1
     warm_wall = (marks[-1][0] - marks[0][0]) / max(warm, 1)
@@ -234,7 +243,8 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
           f"of a {len(video.offsets)}-frame handshake (load {load:.1f} at the start, {os.getloadavg()[0]:.1f} at "
           f"the end), warm-started frames: "
           f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
-          f" at {warm_lr_scale:g}x the rate, {'the Adam state carried' if carry_state else 'a fresh optimizer'}"
+          f" at {warm_lr_scale:g}x the rate, Adam state carried: {carry}, pose anchor "
+          f"{'the stage' + chr(39) + 's' if pose_anchor is None else f'{pose_anchor:g}'}"
           f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
@@ -273,8 +283,12 @@ def main() -> None:
                         help="fit the whole approach-touch-release sequence of --fit-frames frames, not a span's first")
     parser.add_argument("--warm-lr-scale", type=float, default=None,
                         help="warm frames' learning rate, x the last stage's (default fit.temporal.WARM_LR_SCALE)")
-    parser.add_argument("--carry-state", action="store_true",
-                        help="warm frames go on with the previous frame's Adam state, not a fresh optimizer")
+    parser.add_argument("--carry", choices=("none", "state", "scale"), default=None,
+                        help="what a warm frame's Adam optimizer takes from the previous frame's (fit_span's carry; "
+                             "default fit.temporal.WARM_CARRY)")
+    parser.add_argument("--pose-anchor", type=float, default=None,
+                        help="weight of warm frames' pull to the previous frame's pose (default "
+                             "fit.temporal.WARM_POSE_ANCHOR)")
     parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
     args = parser.parse_args()
@@ -292,7 +306,7 @@ def main() -> None:
         from contactlab.fit.temporal import DEFAULT_SMOOTHNESS
 
         bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
-                  args.whole, args.per_frame, args.warm_lr_scale, args.carry_state)
+                  args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor)
 
 
 if __name__ == "__main__":

@@ -81,6 +81,34 @@ def test_jumps_seek_to_the_keyframe_before_and_give_the_frames_of_a_sequential_r
         assert frames.cached() <= 4
 
 
+@pytest.mark.parametrize("decoded_size", [0, 5])
+def test_frames_decoded_on_the_way_to_a_jump_serve_the_steps_back_without_a_seek(tmp_path, decoded_size):
+    import random
+
+    from contactlab.video.frames import VideoFile
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(60), fps=25)
+    with open_frames(path, cache_size=60) as frames:
+        sequential = [frames.frame(k).copy() for k in range(60)]
+    with VideoFile(path, cache_size=2, decoded_size=decoded_size) as frames:
+        seeks = []
+        seek = frames._seek
+        frames._seek = lambda key: (seeks.append(key), seek(key))
+        keys = frames._keys + [frames.count]
+        key = next(k for k, after in zip(keys, keys[1:]) if after - k > 3)  # a group of pictures of 4 or more
+        target = key + 3
+        assert np.array_equal(frames.frame(target), sequential[target])
+        seeks.clear()
+        back = list(range(target - 1, max(key, target - 1 - decoded_size) - 1, -1))
+        assert all(np.array_equal(frames.frame(k), sequential[k]) for k in back)
+        assert (seeks == []) == (decoded_size >= len(back) > 0)  # kept decoded: no seek; none kept: seeks
+        assert frames.decoded() <= decoded_size and frames.cached() <= 2
+        order = random.Random(2).sample(range(60), 60)
+        assert all(np.array_equal(frames.frame(k), sequential[k]) for k in order)
+        assert frames.decoded() <= decoded_size
+
+
 def test_frame_folder_reads_frames_in_name_order(tmp_path):
     import cv2
 

@@ -25,7 +25,7 @@ from contactlab.errors import ContactLabError
 from contactlab.io.formats.common import IMAGE_SUFFIXES
 
 DEFAULT_CACHE = 32
-WINDOW = 16  # frames decoded through (ahead) or kept (behind) instead of a seek
+DECODED = 48  # decoded frames kept unconverted (YUV: half an RGB frame's bytes); bench_video, docs/video.md
 
 
 class FrameSource:
@@ -92,14 +92,17 @@ class VideoFile(FrameSource):
     time of every frame and which frames are keyframes, so a jump seeks straight to the keyframe
     at or before the frame and decodes only from there (OpenCV's ``CAP_PROP_POS_FRAMES`` seeks 16
     frames further back and decodes all of them). A jump ahead decodes through when that is
-    cheaper than the seek (no keyframe in between); a step back decodes the frames from the
-    keyframe on into the cache, so the next steps back are cache hits.
+    cheaper than the seek (no keyframe in between). The frames decoded on the way to a frame are
+    kept decoded (YUV, not converted to RGB; ``decoded_size`` at most, least recently used out), so
+    a step back or a scrub near a jump costs one RGB conversion, no seek and no decoding.
     """
 
-    def __init__(self, path: str | os.PathLike, cache_size: int = DEFAULT_CACHE) -> None:
+    def __init__(self, path: str | os.PathLike, cache_size: int = DEFAULT_CACHE, decoded_size: int = DECODED) -> None:
         import av
 
         super().__init__(cache_size)
+        self._decoded: collections.OrderedDict[int, object] = collections.OrderedDict()  # frame -> av.VideoFrame
+        self._decoded_size = max(0, decoded_size)
         self.path = Path(path)
         if not self.path.is_file():
             raise ContactLabError("video file not found", file=self.path)
@@ -154,24 +157,18 @@ class VideoFile(FrameSource):
         return self._keys[bisect.bisect_right(self._keys, index) - 1]
 
     def _decode(self, index: int) -> np.ndarray:
+        kept = self._decoded.get(index)
+        if kept is not None:  # decoded on the way to another frame: only the conversion is left
+            self._decoded.move_to_end(index)
+            return kept.to_ndarray(format="rgb24")
         key = self.keyframe_before(index)
         if index < self._next or self._next < key or self._frames is None:
-            if index < self._next and self._cache_size > 1:
-                return self._decode_back(key, index)
             self._seek(key)
         return self._decode_to(index)
 
-    def _decode_back(self, key: int, index: int) -> np.ndarray:
-        """A step back: decode from the keyframe and keep the frames just before ``index`` too."""
-        first = max(key, index - min(WINDOW, self._cache_size - 1) + 1)
-        self._seek(key)
-        for k in range(key, index):
-            frame = self._next_frame(k)
-            if k >= first and k not in self._cache:
-                self._cache[k] = frame.to_ndarray(format="rgb24")
-                if len(self._cache) > self._cache_size - 1:  # keep room for ``index`` itself
-                    self._cache.popitem(last=False)
-        return self._next_frame(index).to_ndarray(format="rgb24")
+    def decoded(self) -> int:
+        """How many decoded frames (not yet converted to RGB) are kept."""
+        return len(self._decoded)
 
     def _seek(self, key: int) -> None:
         import av
@@ -184,11 +181,19 @@ class VideoFile(FrameSource):
         self._next = key
 
     def _decode_to(self, index: int) -> np.ndarray:
-        """Decode on to ``index`` (the frames before are decoded, not converted) and return it as RGB."""
+        """Decode on to ``index`` and return it as RGB; the frames before are kept decoded (not converted,
+        :data:`DECODED` at most): the next request of one of them (a step back, a scrub near the jump) only
+        converts it."""
         while True:
+            k = self._next
             frame = self._next_frame(index)
             if self._next > index:
                 return frame.to_ndarray(format="rgb24")
+            if self._decoded_size:
+                self._decoded[k] = frame
+                self._decoded.move_to_end(k)
+                if len(self._decoded) > self._decoded_size:
+                    self._decoded.popitem(last=False)
 
     def _next_frame(self, wanted: int):
         """The decoder's next frame (it must be frame ``self._next``; a seek that landed early decodes on)."""
@@ -215,6 +220,7 @@ class VideoFile(FrameSource):
 
     def close(self) -> None:
         super().close()
+        self._decoded.clear()
         self._container.close()
 
 
