@@ -253,6 +253,16 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
           "(target >= 95)")
     print(f"  joint acceleration {fitted * 1000:.4f} mm/frame^2, ground truth {truth * 1000:.4f} "
           f"({ratio:.2f}x, target <= 2x)")
+    def second_difference(joints):  # (T - 2,) mean norm per frame
+        return (joints[2:] - 2 * joints[1:-1] + joints[:-2]).norm(dim=-1).mean(dim=(1, 2))
+
+    hips_f, hips_t = fitted_joints[:, :, 8:9], true_joints[:, :, 8:9]  # BODY_25 mid-hip: the placement
+    print(f"  of which the placement (mid-hip) {1000 * float(second_difference(hips_f).mean()):.4f} (truth "
+          f"{1000 * float(second_difference(hips_t).mean()):.4f}), the pose (joints from the mid-hip) "
+          f"{1000 * float(second_difference(fitted_joints - hips_f).mean()):.4f} (truth "
+          f"{1000 * float(second_difference(true_joints - hips_t).mean()):.4f}) mm/frame^2")
+    frame_acceleration = [None, None] + [float(a) for a in second_difference(fitted_joints)]
+    truth_acceleration = [None, None] + [float(a) for a in second_difference(true_joints)]
     print(f"  joints' motion from frame {frames[0]}: {1000 * float(motion.mean()):.1f} mm off the ground truth's on "
           f"average, {1000 * float(motion.max()):.1f} at worst (the ground truth moves {1000 * float(truth_motion.max()):.0f}"
           f" mm at most)")
@@ -268,8 +278,10 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
         for i, k in enumerate(frames):
             moved = "" if i == 0 else (f"joints moved {1000 * float(fitted_steps[i - 1]):5.1f} mm (truth "
                                        f"{1000 * float(truth_steps[i - 1]):5.1f}){'  unchanged' if unchanged[i - 1] else ''}")
+            accel = "" if i < 2 else (f", acceleration {1000 * frame_acceleration[i]:6.2f} (truth "
+                                      f"{1000 * truth_acceleration[i]:5.2f})")
             print(f"    frame {k:4d}: reprojection {reprojection[i]:5.1f} px, motion off the truth's "
-                  f"{1000 * float(motion[i]):5.1f} mm, {steps[i]} steps  {moved}")
+                  f"{1000 * float(motion[i]):5.1f} mm, {steps[i]} steps{accel}  {moved}")
 
 
 def main() -> None:

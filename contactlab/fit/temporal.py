@@ -19,9 +19,13 @@ first step moves every parameter by about the learning rate whatever its
 gradient: near an answer that pushes the hands into each other, no later
 step of the short schedule beats the start and the frame returns its start
 unchanged (held frames of a span, docs/video.md "Warm frames that return
-their start"). ``carry_state`` (the previous frame's Adam state) and
-``warm_lr_scale`` change that and are measured there; they are off by
-default because on a held span they let the bodies drift in depth.
+their start"). ``carry`` (what the optimizer takes from the previous frame's:
+its whole state, or only its gradient scale), ``pose_anchor`` (the pull to
+the previous frame's pose) and ``warm_lr_scale`` change that and are
+measured there ("Where the acceleration comes from"); they are off by
+default: the frames they set moving follow the keypoints' noise (many times
+the truth's acceleration on a held span), and no setting tried meets the
+targets on every bench sequence.
 """
 
 from __future__ import annotations
@@ -46,6 +50,13 @@ WARM_WINDOW = 4  # losses the converged stop of a warm-started frame looks at
 # sequence 4 of 23 frames unchanged, motion off by 56 mm (1.0, fresh: 13, 117 mm), but a held 100-frame span
 # drifts (134 mm, 476x the truth's acceleration; fresh at 1.0: 9 mm, 0x): see docs/video.md
 WARM_LR_SCALE = 1.0
+# what a warm frame's optimizer takes from the previous frame's (fit_span's ``carry``), and the weight of its
+# pull to the previous frame's pose (None: the stage's init_pose). bench_video, docs/video.md "Where the
+# acceleration comes from": "scale" with anchor 0.05 leaves no held frame unchanged but follows the noise (12
+# frames of a span: 21.7x the truth's acceleration); anchor 0.05 alone: 1.60x on the 24-frame whole sequence,
+# 4.25x and PCC 0 % on the 30-frame one
+WARM_CARRY = "none"
+WARM_POSE_ANCHOR = None
 
 
 def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Callable:
@@ -59,28 +70,42 @@ def smoothness_term(previous: list[torch.Tensor], subset: torch.Tensor) -> Calla
     return term
 
 
-def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale: float = WARM_LR_SCALE) -> FitConfig:
+def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale: float = WARM_LR_SCALE,
+                pose_anchor: float | None = None) -> FitConfig:
     """The schedule of a warm-started frame: ``config``'s last stage only (shape fixed) at ``lr_scale`` of its
     learning rate, at most ``max_steps`` steps, a converged stop over :data:`WARM_WINDOW` losses, no
-    penetration ramp."""
+    penetration ramp; ``pose_anchor``: the weight of the pull to the start's pose (the stage's ``init_pose``,
+    the previous frame's pose here; None keeps the stage's)."""
     config = config or FitConfig()
     last = config.stages[-1]
     stage = dataclasses.replace(last, params=tuple(p for p in last.params if p != "shape"), max_steps=max_steps,
                                 min_steps=min(last.min_steps, WARM_WINDOW, max_steps), lr=last.lr * lr_scale)
+    if pose_anchor is not None:
+        stage.weights = dict(stage.weights, init_pose=pose_anchor)
     return dataclasses.replace(config, stages=[stage], penetration_ramp=0, window=min(config.window, WARM_WINDOW))
+
+
+CARRIES = ("none", "state", "scale")
 
 
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
              smoothness: float = DEFAULT_SMOOTHNESS, warm_steps: int | None = None,
-             warm_lr_scale: float = WARM_LR_SCALE, carry_state: bool = False,
+             warm_lr_scale: float = WARM_LR_SCALE, carry: str | None = None,
+             pose_anchor: float | None = WARM_POSE_ANCHOR,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
     ``warm_steps`` caps the warm-started frames' schedule (:func:`warm_config`; None: :data:`WARM_STEPS`;
-    0: they keep ``config``, as the first frame does); ``carry_state``: each warm frame goes on with the
-    previous frame's Adam state instead of a fresh optimizer (bench_video --carry-state)."""
+    0: they keep ``config``, as the first frame does). ``carry``: what a warm frame's Adam optimizer takes
+    from the previous frame's: ``"none"`` (a fresh optimizer), ``"state"`` (moments and step count: it goes
+    on), ``"scale"`` (the second moments and step count, the first moments zeroed: each parameter's step
+    follows its gradient's scale, no momentum carried over); None: :data:`WARM_CARRY` (bench_video
+    --carry). ``pose_anchor``: :func:`warm_config`."""
     warm_steps = WARM_STEPS if warm_steps is None else warm_steps
-    later = warm_config(config, warm_steps, warm_lr_scale) if warm_steps > 0 else config
+    carry = carry or WARM_CARRY
+    if carry not in CARRIES:
+        raise ValueError(f"carry must be one of {CARRIES}, got {carry!r}")
+    later = warm_config(config, warm_steps, warm_lr_scale, pose_anchor) if warm_steps > 0 else config
     with torch.no_grad():
         count = model.forward(model.neutral_params(1)).vertices.shape[1]
     subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))
@@ -94,16 +119,26 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
             if smoothness > 0:
                 extra["temporal"] = (smoothness, smoothness_term(previous[-2:], subset))
         fitter = Fitter(model, problem, later if results else config, extra_terms=extra)
-        if carry_state and state is not None:
+        if state is not None:
             fitter.load_optimizer_state(state)
         result = fitter.run()
-        state = fitter.optimizer_state() if carry_state else None
+        state = carried_state(fitter.optimizer_state(), carry)
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
         if progress is not None:
             progress(frame, result)
     return results
+
+
+def carried_state(state: dict, carry: str) -> dict | None:
+    """What the next frame's optimizer starts from (see :func:`fit_span`'s ``carry``)."""
+    if carry == "none":
+        return None
+    if carry == "scale":
+        for entry in state["state"].values():
+            entry["exp_avg"].zero_()
+    return state
 
 
 def joint_acceleration(model, params_per_frame) -> float:
