@@ -137,3 +137,77 @@ def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses
     for name in ("transl", "body_pose", "shape", "global_orient"):
         assert torch.equal(getattr(pruned.params, name), getattr(full.params, name))
         assert torch.equal(getattr(full.params, name), getattr(fitters[winner].params, name))
+
+
+def _starts(anny, problem, config, regions):
+    return [Fitter(anny, dataclasses.replace(problem, flip_facing=f, depth_order=o), config, region_vertices=regions)
+            for f, o in plausible_starts(anny, problem)]
+
+
+def test_a_batched_group_reaches_each_starts_lone_criterion_and_chooses_the_same_start(anny):
+    from contactlab.fit.fitter import advance_together, chosen_start
+    from fit_scene import short_config
+
+    problem, regions = _scene_problem(anny)
+    config = short_config(10, 6)
+    alone = _starts(anny, problem, config, regions)
+    for fitter in alone:
+        fitter.run()
+    together = _starts(anny, problem, config, regions)
+    assert len(together) >= 2
+    advance_together(together)
+    assert all(f.done and f.iteration == g.iteration for f, g in zip(together, alone))
+    np.testing.assert_allclose([f.final_criterion for f in together], [f.final_criterion for f in alone], rtol=1e-4)
+    assert together.index(chosen_start(together)) == alone.index(chosen_start(alone))
+    for f, g in zip(together, alone):
+        np.testing.assert_allclose(f.params.transl.numpy(), g.params.transl.numpy(), atol=1e-4)
+
+
+def test_starts_in_different_stages_step_together_as_they_step_alone(anny):
+    # a start already in stage 2 (shape frozen) and one still in stage 1 share each step
+    from contactlab.fit.fitter import advance_together
+    from fit_scene import short_config
+
+    problem, regions = _scene_problem(anny)
+    configs = [short_config(3, 8), short_config(8, 3)]
+    alone = [Fitter(anny, problem, c, region_vertices=regions) for c in configs]
+    for fitter in alone:
+        fitter.run()
+    together = [Fitter(anny, problem, c, region_vertices=regions) for c in configs]
+    advance_together(together)
+    np.testing.assert_allclose([f.final_criterion for f in together], [f.final_criterion for f in alone], rtol=1e-4)
+    assert [len(f.history) for f in together] == [11, 11]
+    assert [h["stage"] for h in together[0].history] == [0] * 3 + [1] * 8
+
+
+class _CountingBody:
+    """The body model, recording the batch size of every forward that needs a gradient."""
+
+    def __init__(self, model) -> None:
+        self._model, self.batches = model, []
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def forward(self, params):
+        out = self._model.forward(params)
+        if out.vertices.requires_grad:
+            self.batches.append(params.batch_size)
+        return out
+
+
+def test_a_pruned_start_leaves_the_batch(anny):
+    from contactlab.fit.fitter import StartPruning, fit_from_best_start
+    from fit_scene import short_config
+
+    problem, regions = _scene_problem(anny)
+    config, after = short_config(10, 6), 8
+    body = _CountingBody(anny)
+    starts = len(plausible_starts(anny, problem))
+    events = []
+    fit_from_best_start(body, problem, config, region_vertices=regions, callback=events.append,
+                        pruning=StartPruning(after=after, since=0, margin=0.0))  # only the best goes on
+    assert body.batches[:after] == [2 * starts] * after  # every start's two bodies in one forward per step
+    assert body.batches[after:] == [2] * 8  # then the one kept start alone, to its 16 steps
+    steps = {s: max(e.iteration for e in events if e.start == s) for s in {e.start for e in events}}
+    assert sorted(steps.values()) == [after] * (starts - 1) + [16]

@@ -50,6 +50,8 @@ class ProgressEvent:
         persons: which persons of the fitted problem ``vertices`` holds, in
             order (None: all of them); :func:`fit_from_best_start` fits the
             groups of an image's persons one by one.
+        start: which of the group's starts the event is of (index into the
+            starts tried, :func:`advance_together`; None: a lone fit).
     """
 
     iteration: int
@@ -60,6 +62,7 @@ class ProgressEvent:
     done: bool = False
     reason: str = ""
     persons: tuple[int, ...] | None = None
+    start: int | None = None
 
 
 @dataclasses.dataclass
@@ -142,20 +145,35 @@ class Fitter:
 
     def step(self) -> ProgressEvent | None:
         """One optimisation step; None when the fit has already finished."""
+        if not self._begin_step():
+            return None
+        params = self._current_params()
+        vertices = self.model.forward(params).vertices
+        losses, total = self._step_losses(vertices, params)
+        if self.done:  # diverged
+            return self._event(vertices, losses, params)
+        total.backward()
+        return self._finish_step(vertices, params, losses)
+
+    def _begin_step(self) -> bool:
+        """Take a pending restart or cancel; True when a step is to be made."""
         self._apply_pending()
         if self._cancel.is_set():
             self._reason = "cancelled"
         if self.done:
-            return None
-        stage = self.config.stages[self._stage_index]
+            return False
         self._optimizer.zero_grad(set_to_none=True)
-        params = self._current_params()
-        out = self.model.forward(params)
-        losses, total = self._losses(out.vertices, params, stage)
+        return True
+
+    def _step_losses(self, vertices: torch.Tensor, params: BodyParams) -> tuple[dict[str, float], torch.Tensor]:
+        """This step's losses and total of ``vertices`` (of ``params``); a total that is not finite ends the fit."""
+        losses, total = self._losses(vertices, params, self.config.stages[self._stage_index])
         if not torch.isfinite(total):
             self._reason = "diverged"
-            return self._event(out.vertices, losses, params)
-        total.backward()
+        return losses, total
+
+    def _finish_step(self, vertices: torch.Tensor, params: BodyParams, losses: dict[str, float]) -> ProgressEvent:
+        """After the backward of this step's total: best iterate, Adam step, stage bookkeeping, the event."""
         snapshot = params.detach()  # the parameters these vertices and losses belong to
         ramp_done = self._penetration_ramp() >= 1.0
         if ramp_done:
@@ -168,7 +186,7 @@ class Fitter:
         self._advance_stage(losses["criterion"] if ramp_done else losses["total"])
         if self.done:
             return self._final_event()  # the best iterate, not the last step
-        return self._event(out.vertices, losses, snapshot)
+        return self._event(vertices, losses, snapshot)
 
     def run(self, callback: ProgressCallback | None = None, every_n: int = 1, min_interval: float = 0.0) -> FitResult:
         """Step until done, calling ``callback`` on the first step, then every
@@ -566,33 +584,96 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
 def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices, callback,
                pruning: StartPruning | None = None) -> FitResult:
     """The best of the plausible starts of one group of persons (see :func:`fit_from_best_start`)."""
-    fitters = []
+    fitters = group_starts(model, problem, config, region_vertices)
+    if len(fitters) == 1:
+        return fitters[0].run(callback)
+    if trial_steps:
+        advance_together(fitters, trial_steps)
+        fitters = [min(fitters, key=lambda f: f.history[-1]["criterion"] if f.history else np.inf)]
+    elif pruning is not None:
+        fitters = _pruned(fitters, pruning, callback)
+    advance_together(fitters, None, callback)
+    return chosen_start(fitters).result()  # the metrics of the kept start only
+
+
+def group_starts(model, problem: FitProblem, config: FitConfig | None, region_vertices=None) -> list["Fitter"]:
+    """A fitter for each of the group's :func:`plausible_starts` (a start identical to one listed: once)."""
+    fitters: list[Fitter] = []
     for flip, order in plausible_starts(model, problem):
         fitter = Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order), config,
                         region_vertices=region_vertices)
         region_vertices = fitter._region_vertices
         if not any(_same_start(fitter, other) for other in fitters):
             fitters.append(fitter)
-    if len(fitters) == 1:
-        return fitters[0].run(callback)
-    if trial_steps:
-        for fitter in fitters:
-            for _ in range(trial_steps):
-                if fitter.step() is None:
-                    break
-        fitters = [min(fitters, key=lambda f: f.history[-1]["criterion"] if f.history else np.inf)]
-    elif pruning is not None:
-        fitters = _pruned(fitters, pruning, callback)
-    for fitter in fitters:
-        fitter.advance(None, callback)
-    return min(fitters, key=lambda f: f.final_criterion).result()  # the metrics of the kept start only
+    return fitters
+
+
+def chosen_start(fitters: Sequence["Fitter"]) -> "Fitter":
+    """The start whose fit is kept: the lowest final criterion (the final weights, at its best iterate)."""
+    return min(fitters, key=lambda f: f.final_criterion)
 
 
 def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:
-    """The starts still close to the best after ``pruning.after`` steps each (see :class:`StartPruning`)."""
-    for fitter in fitters:
-        fitter.advance(pruning.after, callback)
+    """The starts still close to the best after ``pruning.after`` steps each (see :class:`StartPruning`);
+    the others leave the batch."""
+    advance_together(fitters, pruning.after, callback)
     return [fitters[n] for n in start_survivors([f.lowest_criterion(pruning.since) for f in fitters], pruning.margin)]
+
+
+def advance_together(fitters: Sequence["Fitter"], until: int | None = None,
+                     callback: ProgressCallback | None = None) -> None:
+    """Step the fitters (the starts of one group) until each has made ``until`` steps or is done (None: done).
+
+    Each step of all of them is one batched body forward and backward
+    (:func:`step_together`); each keeps its own losses, Adam state, stages,
+    convergence and best iterate, and leaves the batch when done. ``callback``
+    gets each start's event of each step (``event.start``: its index in
+    ``fitters``).
+    """
+    if not fitters:
+        return
+    index = {id(f): n for n, f in enumerate(fitters)}
+    with fitters[0]._threads():
+        while going := [f for f in fitters if not f.done and (until is None or f.iteration < until)]:
+            for fitter, event in step_together(going):
+                if callback is not None:
+                    callback(dataclasses.replace(event, start=index[id(fitter)]))
+
+
+def step_together(fitters: Sequence["Fitter"]) -> list[tuple["Fitter", ProgressEvent]]:
+    """One step of each fitter not done, as :meth:`Fitter.step` makes it alone, in one body forward and one
+    backward per kind of step (shape free or frozen: the frozen ones reuse Anny's cached rest model).
+
+    Each fitter's total depends on its own parameters only, so the summed
+    backward gives each the gradient of its own total (batched float order:
+    not bit-for-bit the lone step's). Returns (fitter, event) in ``fitters``' order.
+    """
+    ready = [f for f in fitters if f._begin_step()]
+    events: dict[int, ProgressEvent] = {}
+    for batch in _same_kind_of_step(ready):
+        params = [f._current_params() for f in batch]
+        vertices = batch[0].model.forward(BodyParams.cat(params)).vertices
+        stepped, totals = [], []
+        for fitter, own, chunk in zip(batch, params, torch.split(vertices, [p.batch_size for p in params])):
+            losses, total = fitter._step_losses(chunk, own)
+            if fitter.done:  # diverged: no step
+                events[id(fitter)] = fitter._event(chunk, losses, own)
+            else:
+                stepped.append((fitter, own, chunk, losses))
+                totals.append(total)
+        if totals:
+            torch.stack(totals).sum().backward()
+        for fitter, own, chunk, losses in stepped:
+            events[id(fitter)] = fitter._finish_step(chunk, own, losses)
+    return [(f, events[id(f)]) for f in fitters if id(f) in events]
+
+
+def _same_kind_of_step(fitters: Sequence["Fitter"]) -> list[list["Fitter"]]:
+    """The fitters split by model and by whether their shape moves this step (order kept)."""
+    kinds: dict[tuple[int, bool], list[Fitter]] = {}
+    for fitter in fitters:
+        kinds.setdefault((id(fitter.model), fitter._tensors["shape"].requires_grad), []).append(fitter)
+    return list(kinds.values())
 
 
 def start_survivors(scores: Sequence[float], margin: float) -> list[int]:
