@@ -561,7 +561,9 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     weights: keypoints, contact, penetration, priors) is kept: a short trial
     did not predict which minimum a start reaches (docs/fitting.md); only a
     start already far behind the best after ``pruning.after`` steps stops
-    there (:class:`StartPruning`; None runs every start to its end). With
+    there (:class:`StartPruning`; None runs every start to its end). The
+    starts of a group step as one batch (:func:`advance_together`) and the
+    kept one is :func:`chosen_start`'s. With
     ``trial_steps`` the starts run that many steps and only the best goes on
     (cheaper, the former behaviour). ``callback`` gets the progress of every
     start of every group (each event's ``persons`` says whose bodies it holds);
