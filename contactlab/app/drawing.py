@@ -14,8 +14,6 @@ number of its row in the correspondences table).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from contactlab.annotate.signature import Correspondence
@@ -27,7 +25,6 @@ ROLE_COLORS = {"A": (255, 120, 60), "B": (70, 170, 255)}
 OTHER_PERSON_COLOR = (205, 205, 190)  # every person outside the pair: no other person shares A's or B's colour
 CAMERA_TO_VIEW = np.diag([1.0, -1.0, -1.0])  # OpenCV camera frame (y down) -> view frame (y up)
 NEUTRAL_OFFSET = np.array([0.45, 0.0, 0.0])
-RUNNING_OVERLAY_INTERVAL_S = 0.25  # a running fit redraws the scene at every step, the image overlay at most this often
 PENDING_COLOR = np.array([255, 255, 255], dtype=np.uint8)
 # Distinct, saturated colours for correspondences 1, 2, 3, ... (cycled).
 PALETTE = np.array([
@@ -227,7 +224,6 @@ class Drawing:
         self.shown_persons: list[int] = []  # the item's persons drawn on the image, in the image view's order
         self._masks: list[tuple] = []  # (vertices, faces, (style, size), intrinsics, mask), newest first
         self._canvases: list[tuple] = []  # (masks A and B, overlay drawn from them), the last two
-        self._running_overlay_at = -np.inf  # when a running fit's step last redrew the overlay
         editor = session.editor
         editor.changed.connect(self.draw_annotation)
         editor.pending_changed.connect(self.draw_marks)
@@ -367,14 +363,12 @@ class Drawing:
         """The session's shown bodies changed (a fit step, a candidate, a review, the stored fit)."""
         self._scene_posed = None  # drawn anew, even from the same arrays
         self._draw_scene_bodies()
-        if frame:
-            self.scene_view.reset_camera()
         self._links_key = None
         self.draw_links(self.session.editor.correspondences)
-        faces, now = self.session.overlay_faces, time.monotonic()
-        if faces is None or now - self._running_overlay_at >= RUNNING_OVERLAY_INTERVAL_S:  # faces: a fit's step
-            self._running_overlay_at = now if faces is not None else -np.inf
-            self.draw_overlay(faces)
+        if frame:
+            self.scene_view.reset_camera()  # renders: bodies and links in one frame
+        if self.session.overlay_due:  # a running fit's step: its live fitting says when (its slow passes)
+            self.draw_overlay(self.session.overlay_faces)
 
     def _draw_scene_bodies(self) -> None:
         if self.painter is None:

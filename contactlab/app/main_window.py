@@ -283,6 +283,7 @@ class MainWindow(QMainWindow):
         self.reviewing.active_changed.connect(self._review_toggled)
         self.live.live_changed.connect(lambda on: self.actions["live_fit"].setChecked(on))
         self.live.preview.connect(self.scene_view.set_preview)  # a running fit's steps drawn on the proxy
+        self.live.updated.connect(lambda _step: self.scene_view.flush_render())  # its frame: one repaint with the rest
         self.live.preview_ready.connect(self.scene_view.prepare_preview)  # its bodies made before the first fit
         for side, view in (("a", self.pick_a), ("b", self.pick_b)):
             view.picked.connect(lambda f, v, r, sd=side: c.pick(sd, f, v, r))

@@ -26,6 +26,15 @@ correspondences, a fit of a pair no longer open is cancelled, the finished
 fit is offered to the editor (keep stores the fit of every pair of the
 image / revert), each pair keeps its own loss curve, and ``status`` always
 says what the scene shows.
+
+A running fit's steps are drawn as *frames*: with :attr:`LiveFitting.defer_frames`
+(the window) a step only becomes the newest one waiting and ``frame_wanted``
+asks for one :meth:`LiveFitting.draw_frame` once the owner's event loop is
+free; a step replaced before it was drawn is skipped (``skipped``), so a
+window that falls behind draws the latest step, once. A frame moves the scene
+(``updated`` at its end: the scene renders then); every
+:data:`SLOW_PASS_INTERVAL_S` the same frame also redraws the image overlay,
+the loss plot and the status line, so the window repaints once per frame.
 """
 
 from __future__ import annotations
@@ -42,7 +51,7 @@ from contactlab.errors import ContactLabError
 from contactlab.workbench.events import Event
 
 MAX_RATE_HZ = 20.0
-STATUS_INTERVAL_S = 0.25  # a running fit's status line is rewritten at most this often (a repaint of the window)
+SLOW_PASS_INTERVAL_S = 0.25  # a running fit's image overlay, loss plot and status line: redrawn together this often
 FIT_IN_PROCESS = True  # LiveFitting's default: the fit in a worker process (False: a thread, as before)
 
 
@@ -396,6 +405,7 @@ class LiveFitting:
 
     Events: ``status(text)``, ``buttons(running, candidate)``, ``losses(pair_id)`` (the pair's
     loss curve changed; :attr:`curves` holds them), ``updated(iteration)`` after each shown step,
+    ``frame_wanted()`` (with ``defer_frames``: call :meth:`draw_frame` when the event loop is free),
     ``live_changed(on)``, ``started(generation)``, ``finished(candidate)``, ``cancelled()``,
     ``preview(proxy)``: the scene may draw the steps that follow on the bodies' proxy
     (``(vertex_index, faces, parent_faces)``, before the first step is shown), or ``preview(None)``
@@ -412,8 +422,11 @@ class LiveFitting:
         self.live_fit: LiveFit | None = None
         self.live = False
         self.warm_on_load = False  # start the fit worker (process) once the model has loaded, not at the first fit
+        self.defer_frames = False  # True: a step waits for draw_frame (the window's frame), else drawn at once
         self.updates = 0
+        self.skipped = 0  # steps of the running fit replaced by a newer one before they were drawn
         self.first_update_latency: float | None = None
+        self._latest: FitProgress | None = None  # the newest step not drawn yet
         self.curves: dict[int, list[tuple[int, dict]]] = {}  # pair id -> (iteration, losses) of its last fit
         self.text = "no fit running"
         self._waiting_for_model = False
@@ -421,9 +434,10 @@ class LiveFitting:
         self._running_pair: int | None = None
         self._proxy_faces: np.ndarray | None = None
         self._scene_proxy: tuple | None = None
-        self._status_at = -np.inf  # when a running fit's step last rewrote the status line
+        self._slow_at = -np.inf  # when a running fit's frame last redrew the overlay, the plot and the status
         self.problem_for: Callable | None = None  # pair id -> FitProblem instead of the pair's own (a video frame)
         self.status, self.buttons, self.losses, self.updated = Event(), Event(), Event(), Event()
+        self.frame_wanted = Event()
         self.live_changed, self.started, self.finished, self.cancelled = Event(), Event(), Event(), Event()
         self.preview, self.preview_ready = Event(), Event()
         editor = session.editor
@@ -485,7 +499,7 @@ class LiveFitting:
             self._show(f"cannot fit: {exc}")
             return False
         s.editor.drop_candidate()  # a newer fit replaces the proposal
-        self.updates, self.first_update_latency, self._status_at = 0, None, -np.inf
+        self.updates, self.skipped, self.first_update_latency, self._latest = 0, 0, None, None
         self.curves[pair_key] = []
         self.losses.emit(pair_key)
         self._running_pair = pair_key
@@ -547,21 +561,44 @@ class LiveFitting:
             self.refit()
 
     def _progress(self, progress: FitProgress) -> None:
-        now = time.monotonic()
-        if self.first_update_latency is None:
-            self.first_update_latency = now - self.live_fit.started_at
-        if self.updates == 0:
-            self.preview.emit(self._preview_proxy())
-        self.session.show_vertices(progress.vertices, self._overlay_faces(), frame=self.updates == 0)
+        """A step arrived: its losses join the curve; it is drawn now, or (``defer_frames``) by the next
+        frame, unless a newer step replaces it first."""
         self.curves.setdefault(self._running_pair, []).append((progress.iteration, progress.losses))
-        self.losses.emit(self._running_pair)
+        if not self.defer_frames:
+            self._draw(progress)
+            return
+        waiting, self._latest = self._latest, progress
+        if waiting is None:
+            self.frame_wanted.emit()
+        else:
+            self.skipped += 1
+
+    def draw_frame(self) -> None:
+        """Draw the newest step waiting (nothing when none is: it was drawn, or the fit ended)."""
+        progress, self._latest = self._latest, None
+        if progress is not None and self.running:
+            self._draw(progress)
+
+    def _draw(self, progress: FitProgress) -> None:
+        """One frame of the running fit: the scene moves; on a slow pass (not the first frame: the scene
+        comes first) the overlay, the loss plot and the status line follow in the same repaint."""
+        now = time.monotonic()
+        first = self.updates == 0
+        if first:
+            self.first_update_latency = now - self.live_fit.started_at
+            self.preview.emit(self._preview_proxy())
+            self._slow_at = now
+        slow = now - self._slow_at >= SLOW_PASS_INTERVAL_S
+        if slow:
+            self._slow_at = now
+        self.session.show_vertices(progress.vertices, self._overlay_faces(), frame=first, overlay=slow)
         self.updates += 1
         text = f"fitting: step {progress.iteration} ({progress.stage}), total {progress.losses.get('total', 0):.4g}"
-        if now - self._status_at >= STATUS_INTERVAL_S:
-            self._status_at = now
+        if slow:
+            self.losses.emit(self._running_pair)
             self._show(text)
         else:
-            self.text = text  # said with the next step due (or the result)
+            self.text = text  # said with the next slow pass (or the result)
         self.updated.emit(progress.iteration)
 
     def _preview_proxy(self) -> tuple:
@@ -582,11 +619,17 @@ class LiveFitting:
         return self._proxy_faces
 
     def _finished(self, candidate: FitCandidate) -> None:
+        last, self._latest = self._latest, None
+        if last is not None:
+            self._draw(last)  # the last step, waiting for its frame, before the result replaces it
+        self.losses.emit(self._running_pair)  # the whole curve
         self.preview.emit(None)
         self.session.editor.offer_fit(candidate)
         self.finished.emit(candidate)
 
     def _stopped(self) -> None:
+        self._latest = None
+        self.losses.emit(self._running_pair)
         self.preview.emit(None)
         self.session.show_stored()
         self._show("fit cancelled")
@@ -594,6 +637,7 @@ class LiveFitting:
         self.cancelled.emit()
 
     def _failed(self, message: str) -> None:
+        self._latest = None
         self.preview.emit(None)
         self.session.show_stored()
         self._show(f"fit failed: {message}")

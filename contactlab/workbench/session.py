@@ -137,6 +137,7 @@ class Session:
         self.bodies: dict[int, np.ndarray] = {}  # posed shown fit of the open pair, camera frame
         self.shown: np.ndarray | None = None  # (2, V, 3) drawn instead (a fit running, a candidate, a review)
         self.overlay_faces: np.ndarray | None = None  # cheaper faces for the image overlay of ``shown``
+        self.overlay_due = True  # False: the image overlay may lag behind ``shown`` (a running fit's step)
         self.item_filter = "all"
         self.queue = None  # a callable giving the items to walk instead of the list (review mode)
         self._box_clicks: list[int] = []
@@ -414,17 +415,19 @@ class Session:
         return self.bodies[ann.person_a], self.bodies[ann.person_b]
 
     def show_vertices(self, vertices: np.ndarray, overlay_faces: np.ndarray | None = None,
-                      frame: bool = False) -> None:
+                      frame: bool = False, overlay: bool = True) -> None:
         """Show the open pair posed by (2, V, 3) ``vertices`` (a fit running or proposed, a reviewed fit);
-        ``frame`` asks the scene to frame them (a fit's first step may start far from the stored bodies)."""
+        ``frame`` asks the scene to frame them (a fit's first step may start far from the stored bodies);
+        ``overlay=False``: the image overlay may lag behind (a running fit's step between slow passes)."""
         if self.editor.annotation is None or self.model is None:
             return
-        self.shown, self.overlay_faces = vertices, overlay_faces
+        self.shown, self.overlay_faces, self.overlay_due = vertices, overlay_faces, overlay
         self.bodies_changed.emit(frame)
 
     def show_stored(self) -> None:
         """Show the pair's stored shown fit again (after a cancel, keep, revert or undo)."""
         self.shown = self.overlay_faces = None
+        self.overlay_due = True
         self._load_bodies()
         self.bodies_changed.emit(False)
 

@@ -3,13 +3,14 @@
 :class:`FitPanel` holds the Refit / Cancel / Keep / Revert buttons, the Live
 switch, a status line and the loss plot. :class:`FitCoordinator` binds them
 to a :class:`~contactlab.workbench.live.LiveFitting` (which holds every rule:
-generations, keep, revert, what the status says) and relays its events as Qt
-signals for whoever waits on them (tests, benchmarks). It knows no window.
+generations, keep, revert, what the status says, when the plot is redrawn)
+and relays its events as Qt signals for whoever waits on them (tests,
+benchmarks). It draws a running fit's steps as frames: one zero-delay timer
+per frame, so that every step that arrives while the window is busy replaces
+the one waiting and the window draws the latest. It knows no window.
 """
 
 from __future__ import annotations
-
-import time
 
 from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtGui import QAction
@@ -18,8 +19,6 @@ from PySide6.QtWidgets import (
 )
 
 from contactlab.app.panels.loss_plot import LossPlot
-
-PLOT_INTERVAL_S = 0.2  # a running fit's loss curve is redrawn at most this often (the scene at every step)
 
 
 class FitPanel(QGroupBox):
@@ -87,26 +86,19 @@ class FitCoordinator(QObject):
         fitting.live_changed.connect(lambda on: panel.live.setChecked(on) if panel.live.isChecked() != on else None)
         fitting.status.connect(panel.status.setText)
         fitting.buttons.connect(lambda running, candidate: panel.set_buttons(running, candidate))
-        self._plotted_at = 0.0
-        self._plot_timer = QTimer(self, singleShot=True, interval=int(1000 * PLOT_INTERVAL_S))
-        self._plot_timer.timeout.connect(lambda: self._losses(self.fitting.session.pair_key, now=True))
+        fitting.defer_frames = True
+        self._frame_timer = QTimer(self, singleShot=True, interval=0)
+        self._frame_timer.timeout.connect(fitting.draw_frame)
+        fitting.frame_wanted.connect(self._frame_timer.start)
         fitting.losses.connect(self._losses)
         fitting.updated.connect(self.updated.emit)
         fitting.finished.connect(self.finished.emit)
         fitting.cancelled.connect(self.cancelled.emit)
 
-    def _losses(self, pair_id, now: bool = False) -> None:
-        """The plot shows the open pair's curve only; while a fit runs, at most every ``PLOT_INTERVAL_S``
-        (the last points follow by a timer)."""
-        if pair_id != self.fitting.session.pair_key:
-            return
-        if not now and self.fitting.running and time.monotonic() - self._plotted_at < PLOT_INTERVAL_S:
-            if not self._plot_timer.isActive():
-                self._plot_timer.start()
-            return
-        self._plot_timer.stop()
-        self._plotted_at = time.monotonic()
-        self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
+    def _losses(self, pair_id) -> None:
+        """The plot shows the open pair's curve only (a running fit's: on its slow passes)."""
+        if pair_id == self.fitting.session.pair_key:
+            self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
 
     # -- the workbench's, for callers that hold the coordinator ------------------------
     @property
