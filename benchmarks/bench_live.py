@@ -11,7 +11,8 @@ from the click to the first visible update (the fit's start, the stored fit)
 and to the first optimizer step drawn, the CPU time per update of the
 window's process and per step of the fit, the longest stall of the event
 loop during the fit (a window that freezes shows it here) and the fit's
-length. ``--screenshot OUT.png`` saves the window in the middle of the fit;
+length. ``--screenshot OUT.png`` saves the window three times during the fit
+(OUT.png, OUT-2.png, OUT-3.png: the bodies should move between them);
 ``--busy`` keeps another core busy with a second process meanwhile;
 ``--thread`` fits in a thread of the window's process instead of the worker
 process (to compare). The event loop waits for events between them (no busy
@@ -33,6 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 TICK_MS = 5
+SHOT_UPDATES = (25, 45, 65)  # --screenshot: the window after this many updates (OUT.png, OUT-2.png, OUT-3.png)
 
 
 def project_copy(folder: Path):
@@ -106,6 +108,9 @@ class Probe:
 
         view.render = counted_render
         window.fitting.updated.connect(self._updated)
+        self.repaints: list[float] = []  # the window's repaints (its backing store composed and flushed)
+        self._filter = _RepaintCounter(self.repaints)
+        window.installEventFilter(self._filter)
         self.timer = QTimer(interval=TICK_MS)
         self.timer.timeout.connect(lambda: self.ticks.append(time.perf_counter()))
         self.timer.start()
@@ -114,6 +119,19 @@ class Probe:
         self.updates.append(time.perf_counter())
         self.iterations.append(iteration)
         self.cpu.append(time.process_time())
+
+
+def _RepaintCounter(times: list[float]):
+    """An event filter appending the time of each repaint (UpdateRequest) of the window it watches."""
+    from PySide6.QtCore import QEvent, QObject
+
+    class Counter(QObject):
+        def eventFilter(self, _watched, event) -> bool:  # noqa: N802
+            if event.type() == QEvent.Type.UpdateRequest:
+                times.append(time.perf_counter())
+            return False
+
+    return Counter()
 
 
 def click_correspondence(qtbot_like, window) -> float:
@@ -136,7 +154,7 @@ def click_correspondence(qtbot_like, window) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--screenshot", metavar="OUT.png", help="save the window in the middle of the fit")
+    parser.add_argument("--screenshot", metavar="OUT.png", help="save the window 3 times during the fit (OUT.png, OUT-2.png, OUT-3.png)")
     parser.add_argument("--item", type=int, default=0, help="index of the item to fit (default 0)")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--thread", action="store_true", help="fit in a thread of the window's process (as before)")
@@ -203,12 +221,12 @@ def run(args) -> int:
         # The second click adds the correspondence; Live restarts the fit from the stored fit.
         clicked = click_correspondence(app, window)
         start = time.perf_counter()
-        saved = False
+        shots = [(at, screenshot_name(args.screenshot, k)) for k, at in enumerate(SHOT_UPDATES)] if args.screenshot \
+            else []
         while not finished and time.perf_counter() - start < 600:
             app.processEvents(QEventLoop.ProcessEventsFlag.WaitForMoreEvents)  # the probe's timer wakes it
-            if args.screenshot and not saved and len(probe.updates) >= 25:
-                window.screenshot().save(args.screenshot, "PNG")
-                saved = True
+            if shots and len(probe.updates) >= shots[0][0]:
+                window.screenshot().save(shots.pop(0)[1], "PNG")
         end = time.perf_counter()
         if profiler is not None:
             profiler.disable()
@@ -217,6 +235,12 @@ def run(args) -> int:
         window.close()
         project.close()
     return 0
+
+
+def screenshot_name(path: str, index: int) -> str:
+    """OUT.png for the first screenshot, OUT-2.png, OUT-3.png for the next ones."""
+    out = Path(path)
+    return str(out if index == 0 else out.with_name(f"{out.stem}-{index + 1}{out.suffix}"))
 
 
 def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
@@ -240,7 +264,12 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
         print(f"fitter steps: {candidate.iterations / max(span, 1e-9):.1f} per s (at most one update per step;"
               f" updates are capped at {window_rate_cap():.0f} per s)")
     rendered = [t for t in renders if updates[0] <= t <= updates[-1]]
-    print(f"scene view frames rendered: {len(rendered) / max(span, 1e-9):.1f} per s")
+    repaints = [t for t in probe.repaints if updates[0] <= t <= updates[-1]]
+    print(f"scene view frames rendered: {len(rendered) / max(span, 1e-9):.1f} per s; window repaints:"
+          f" {len(repaints) / max(len(updates) - 1, 1):.2f} per update")
+    skipped = getattr(probe.window.live, "skipped", None)
+    if skipped is not None:
+        print(f"steps replaced by a newer one before their frame (skipped): {skipped}")
     start = "its start (the stored fit)" if probe.iterations[len(probe.updates) - len(updates)] == 0 else "a step"
     print(f"click to first fit update drawn, {start}: {1000 * (updates[0] - clicked):.0f} ms (update slot ran),"
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")

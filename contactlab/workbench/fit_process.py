@@ -9,6 +9,12 @@ request, or earlier by :meth:`ProcessFitWorker.warm`: when Live is switched
 on, and in the app as soon as the body model has loaded
 (``LiveFitting.warm_on_load``), so that the first fit pays no process start,
 import or model load; it then waits idle and serves every later fit.
+
+In the process a sender thread, not the fit, writes to the pipe: a step's
+full vertices (about 330 kB) do not fit the pipe's buffer, and the fit would
+otherwise wait at each step for the window's reader thread, which waits for
+the window's GIL (held through a scene render). While the sender is busy the
+fit's steps replace one another in the mailbox, so the newest goes next.
 """
 
 from __future__ import annotations
@@ -28,22 +34,31 @@ def _serve(model_name: str, connection) -> None:
     torch.set_num_threads(1)
     worker = FitWorker(load_body_model(model_name))
     send_lock = threading.Lock()
+    wake = threading.Event()
+    worker.notify = wake.set  # from the fit thread: it never waits for the pipe
 
-    def forward() -> None:  # from the fit thread: newest progress and any outcome go to the window's process
-        progress, outcomes = worker.take_progress(), worker.take_outcomes()
-        with send_lock:
-            if progress is not None:
-                connection.send(("progress", progress))
-            for outcome in outcomes:
-                connection.send(("outcome", outcome))
+    def forward() -> None:  # the sender thread: newest progress and any outcome go to the window's process
+        while True:
+            wake.wait()
+            wake.clear()
+            progress, outcomes = worker.take_progress(), worker.take_outcomes()
+            with send_lock:
+                try:
+                    if progress is not None:
+                        connection.send(("progress", progress))
+                    for outcome in outcomes:
+                        connection.send(("outcome", outcome))
+                except (BrokenPipeError, OSError):
+                    return
 
-    worker.notify = forward
+    threading.Thread(target=forward, name="contactlab-fit-sender", daemon=True).start()
     worker.prepare()
     from contactlab.body.posing import posed_vertices
 
     posed_vertices(worker.model, worker.model.neutral_params(2))  # the first forward pass is the slow one
     worker.start()
-    connection.send(("ready", None))
+    with send_lock:
+        connection.send(("ready", None))
     while True:
         try:
             command, *args = connection.recv()

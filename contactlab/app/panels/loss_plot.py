@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt
-from PySide6.QtGui import QColor, QPainter, QPainterPath, QPen
+from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 TERM_COLORS = [
@@ -78,13 +79,13 @@ class LossPlot(QWidget):
 
     @staticmethod
     def _draw_curve(painter: QPainter, plot: QRectF, points, first: int, span: int, color: QColor) -> None:
-        logs = [math.log10(max(v, 1e-12)) for _, v in points]
-        top, bottom = max(logs), min(logs)
-        height = max(top - bottom, 1e-9)
-        path = QPainterPath()
-        for k, ((iteration, _), log) in enumerate(zip(points, logs)):
-            x = plot.left() + (iteration - first) / span * plot.width()
-            y = plot.top() + (top - log) / height * plot.height()
-            path.moveTo(x, y) if k == 0 else path.lineTo(x, y)
-        painter.setPen(QPen(color, 1.5))
-        painter.drawPath(path)
+        """One term's curve as a polyline (a cosmetic pen: no stroking of a path, a few times cheaper)."""
+        iterations, values = np.asarray(points, dtype=float).reshape(-1, 2).T
+        logs = np.log10(np.maximum(values, 1e-12))
+        top, bottom = logs.max(), logs.min()
+        xs = plot.left() + (iterations - first) / span * plot.width()
+        ys = plot.top() + (top - logs) / max(top - bottom, 1e-9) * plot.height()
+        pen = QPen(color, 1.5)
+        pen.setCosmetic(True)
+        painter.setPen(pen)
+        painter.drawPolyline(QPolygonF([QPointF(x, y) for x, y in zip(xs.tolist(), ys.tolist())]))
