@@ -154,7 +154,8 @@ def click_correspondence(qtbot_like, window) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--screenshot", metavar="OUT.png", help="save the window 3 times during the fit (OUT.png, OUT-2.png, OUT-3.png)")
+    parser.add_argument("--screenshot", metavar="OUT.png",
+                        help="save the window 3 times during the fit (OUT.png, OUT-2.png, OUT-3.png)")
     parser.add_argument("--item", type=int, default=0, help="index of the item to fit (default 0)")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--thread", action="store_true", help="fit in a thread of the window's process (as before)")
