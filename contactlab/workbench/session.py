@@ -221,6 +221,7 @@ class Session:
         if not _left:
             self.leaving.emit()
         self.shown = self.overlay_faces = None
+        self.overlay_due = True
         self._load_bodies(pair_id)
         self.editor.open_pair(pair_id)
         self.pair_opened.emit(pair_id)
