@@ -126,3 +126,24 @@ def test_the_window_draws_a_burst_of_steps_as_one_frame_of_the_last(qtbot, scene
     with qtbot.waitSignal(window.fitting.finished, timeout=120_000):
         pass
     assert window.fit_panel.plot.points == len(live.curves[window.session.pair_key])  # the whole curve at the end
+
+
+def test_a_group_s_interleaved_starts_show_one_start_the_lowest():
+    """Starts stepping together send interleaved events; the live fit shows the leading start only."""
+    import numpy as np
+
+    from contactlab.fit.fitter import ProgressEvent
+    from contactlab.workbench.live import LeadingStart
+
+    def event(start, criterion, persons=(0, 1)):
+        return ProgressEvent(iteration=1, stage="s", losses={"criterion": criterion}, vertices=np.zeros((2, 1, 3)),
+                             params=None, persons=persons, start=start)
+
+    leading = LeadingStart()
+    assert leading.shows(event(0, 2.0))
+    assert not leading.shows(event(1, 3.0))
+    assert leading.shows(event(0, 2.5))
+    assert leading.shows(event(1, 1.0))  # start 1 overtakes
+    assert not leading.shows(event(0, 1.5))
+    assert leading.shows(event(0, 9.0, persons=(2, 3)))  # another group is followed on its own
+    assert leading.shows(event(None, 5.0))  # a lone fit: every event

@@ -99,6 +99,23 @@ class FitCandidate:
         return {pid: self.params.select(p).to_dict() for p, pid in enumerate(self.person_ids)}
 
 
+class LeadingStart:
+    """Which of a group's starts a live fit shows: the starts of a group step together (interleaved
+    events, :func:`contactlab.fit.fitter.advance_together`), and drawing each would flick the bodies
+    between starts; the one with the lowest latest criterion is followed (a lone fit's events always)."""
+
+    def __init__(self) -> None:
+        self._criteria: dict[tuple, float] = {}
+
+    def shows(self, event) -> bool:
+        if event.start is None:
+            return True
+        group = event.persons
+        self._criteria[(group, event.start)] = event.losses.get("criterion", np.inf)
+        same_group = {start: c for (g, start), c in self._criteria.items() if g == group}
+        return event.start == min(same_group, key=same_group.get)
+
+
 class _Interrupted(Exception):
     """Raised from a fit's step callback: a newer request, a cancel or stop takes over."""
 
@@ -219,6 +236,7 @@ class FitWorker(Mailbox):
 
         self.prepare()
         cpu_start, last_post = time.thread_time(), [-np.inf]
+        leading = LeadingStart()
 
         def on_step(event) -> None:
             if self._pending() or self._is_cancelled(request.generation):
@@ -226,6 +244,8 @@ class FitWorker(Mailbox):
             persons = list(event.persons) if event.persons is not None else list(range(len(event.vertices)))
             if not set(request.shown) <= set(persons):
                 return  # another group of the image's persons: the open pair is fitted before or after it
+            if not leading.shows(event):
+                return
             now = time.monotonic()
             if now - last_post[0] >= self.min_interval or event.done:
                 shown = [persons.index(p) for p in request.shown]
