@@ -451,25 +451,32 @@ def test_keyboard_flow_first_item_to_last(tmp_path, anny):
     project.close()
 
 
-def test_review_views_are_measured_once_per_fit_and_kept_on_disk(scene_project, anny, monkeypatch, tmp_path):
+def test_review_measures_of_a_fit_stored_without_them_are_made_once_and_kept_with_the_project(
+        scene_project, anny, monkeypatch):
+    """A fit stored before measures were kept: measured when first reviewed, stored; a new window reads them."""
+    import contactlab.fit.measures as measures_module
     import contactlab.workbench.review as review_module
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.workbench.jobs import InlineRunner
 
-    monkeypatch.setenv("CONTACTLAB_CACHE_DIR", str(tmp_path / "cache"))
     scheme = load_region_scheme("anny")
+    pair_id = scene_project.pairs()[0].id
+    fit_id = scene_project.add_fit(pair_id, scene_project.reference_fit(pair_id).params, {}, kind="fit")
+    assert scene_project.fit_measures([fit_id]) == {}
     first = Session(scene_project)
     first.set_model(anny, scheme)
     review = review_module.Review(first, InlineRunner())
     review.set_active(True)
     first.open_item(scene_project.items()[0].id)
     measured = review.views
-    assert set(measured) == {"before", "after"} and list((tmp_path / "cache" / "review").glob("*.npz"))
+    assert set(measured) == {"before", "after"} and measured["before"].label == "start from keypoints"
+    assert set(scene_project.fit_measures([fit_id])) == {(fit_id, "fit"), (fit_id, "start")}
 
-    def never(*_args):
+    def never(*_args, **_kwargs):
         raise AssertionError("measured again")
 
-    monkeypatch.setattr(review_module, "review_fits", never)
+    monkeypatch.setattr(measures_module, "measure", never)
+    monkeypatch.setattr(measures_module, "measure_start", never)
     again = Session(scene_project)  # a new launch: nothing in memory
     again.set_model(anny, scheme)
     kept = review_module.Review(again, InlineRunner())
@@ -478,10 +485,11 @@ def test_review_views_are_measured_once_per_fit_and_kept_on_disk(scene_project, 
     for which in ("before", "after"):
         assert kept.views[which].label == measured[which].label
         np.testing.assert_array_equal(kept.views[which].depths, measured[which].depths)
+        np.testing.assert_allclose(kept.views[which].vertices, measured[which].vertices, atol=1e-6)
         assert review_module.metric_rows(kept.views[which].metrics) == review_module.metric_rows(measured[which].metrics)
     sources = []
     kept.source.connect(sources.append)
-    again.editor.delete_correspondence(0)  # another annotation: measured anew
+    again.editor.delete_correspondence(0)  # another annotation: the stored measures are of another state
     kept.refresh()
     assert "measured again" in sources[-1]
 

@@ -69,9 +69,13 @@ def _pair_jobs(project, item_name: str | None):
 
 
 def store_result(project, result: dict) -> int:
-    """Write one job's result (``run_job``'s plain data) to the store; returns the number of fits stored."""
+    """Write one job's result (``run_job``'s plain data) to the store, each fit with its review measures
+    (one transaction); returns the number of fits stored."""
     for fit in result["fits"]:
-        project.add_fit(fit["pair_id"], fit["params"], fit["metrics"], kind="fit")
+        with project.edits():
+            fit_id = project.add_fit(fit["pair_id"], fit["params"], fit["metrics"], kind="fit")
+            for role, (state, measures) in fit.get("measures", {}).items():
+                project.store_fit_measures(fit_id, role, state, measures)
     return len(result["fits"])
 
 

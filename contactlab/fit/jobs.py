@@ -20,6 +20,7 @@ than the pair's other person.
 from __future__ import annotations
 
 import dataclasses
+import types
 from typing import Any
 
 import numpy as np
@@ -126,6 +127,7 @@ class ImageJob:
     init_params: list[dict] | None
     flip_facing: tuple[int, ...] = ()
     depth_order: tuple[tuple[int, int], ...] = ()
+    references: dict = dataclasses.field(default_factory=dict)  # pair id -> (fit id, params): measured against
 
 
 def image_jobs(project, items, skipped: list[str] | None = None) -> list[ImageJob]:
@@ -178,21 +180,24 @@ def image_job(project, item, skipped: list[str] | None = None) -> ImageJob | Non
             if current is not None and str(pid) in current.params:
                 warm.setdefault(pid, current.params[str(pid)])
     init = [warm[pid] for pid in ids] if all(pid in warm for pid in ids) else None
+    references = {pair.id: (ref.id, ref.params) for pair, _ in pairs
+                  for ref in [project.reference_fit(pair.id)] if ref is not None}
     return ImageJob(item.id, item.name, [p.id for p, _ in pairs], [e for _, e in pairs],
                     [(p.annotation.person_a, p.annotation.person_b) for p, _ in pairs], ids,
                     [persons[pid].keypoints for pid in ids], [persons[pid].layout or "body25" for pid in ids],
                     item_camera(item).to_dict(), region_pairs, region_people, facet_pairs, facet_people, init,
-                    tuple(sorted(flips)), tuple(order))
+                    tuple(sorted(flips)), tuple(order), references)
 
 
-def run_job(job, model=None, config=None, callback=None) -> dict[str, Any]:
+def run_job(job, model=None, config=None, callback=None, measure: bool = True) -> dict[str, Any]:
     """Fit one job (an :class:`ImageJob`, or a :class:`PairJob`) in any process.
 
     Returns plain data: ``{"entry", "seconds", "fits": [{"pair_id", "params":
-    {person id: dict}, "metrics"}, ...]}``, one fit per pair; a person in two
+    {person id: dict}, "metrics", "measures"}, ...]}``, one fit per pair; a person in two
     pairs of the image has the same body in both. ``config`` and ``callback``
     go to the fit (the app's live fit draws each step and stops by raising
-    from ``callback``).
+    from ``callback``). With ``measure``, each fit's review measures are made here, once
+    (:func:`measure_fits`; the store keeps them with the fit).
     """
     from contactlab.body import load_body_model
     from contactlab.fit.fitter import fit_from_best_start
@@ -211,7 +216,52 @@ def run_job(job, model=None, config=None, callback=None) -> dict[str, Any]:
         params = {pid: result.params.select(i).to_dict() for i, pid in zip(index, persons)}
         summary = metrics.fit_summary(model, vertices[index], _pair_problem(job, index), _regions_if(job, index, model))
         fits.append({"pair_id": pair_id, "entry": entry, "params": params, "metrics": dict(summary, **run)})
+    if measure:
+        measure_fits(job, fits, model)
     return {"entry": job.entry, "seconds": result.seconds, "fits": fits}
+
+
+def measure_fits(job: ImageJob, fits: list[dict], model) -> None:
+    """Add each fit's review measures (:mod:`contactlab.fit.measures`) to ``run_job``'s plain data:
+    ``fit["measures"]`` = ``{role: (state, measures JSON)}``, the start from the keypoints too when the
+    job started from them (the pair's first fit)."""
+    from contactlab.fit.measures import measure, measure_start, measure_state
+
+    scheme, proxy = _measuring(model)
+    for fit in fits:
+        pair = pair_of(job, fit["pair_id"])
+        reference_id, reference_params = job.references.get(fit["pair_id"], (None, None))
+        reference = None if reference_id is None else types.SimpleNamespace(params=reference_params)
+        problem = job_problem(pair, model).checked(scheme.num_regions, len(model.faces))
+        state = measure_state(model.name, pair, reference_id)
+        made = {"fit": measure(model, scheme, proxy, pair, fit["params"], reference, problem)[0]}
+        if job.init_params is None:
+            made["start"] = measure_start(model, scheme, proxy, pair, reference, problem)[0]
+        fit["measures"] = {role: (state, m.to_json()) for role, m in made.items()}
+
+
+def pair_of(job: ImageJob, pair_id: int) -> PairJob:
+    """The :class:`PairJob` of one pair of an image job (what :func:`pair_job` reads from the store)."""
+    k = job.pair_ids.index(pair_id)
+    persons = tuple(job.pair_persons[k])
+    index = [job.person_ids.index(pid) for pid in persons]
+    return PairJob(pair_id, job.pair_entries[k], persons, [job.keypoints[i] for i in index],
+                   [job.layouts[i] for i in index], job.camera,
+                   _pair_rows(job, index, job.region_pairs, job.region_people),
+                   _pair_rows(job, index, job.facet_pairs, job.facet_people), None)
+
+
+_MEASURING: dict[str, tuple] = {}
+
+
+def _measuring(model) -> tuple:
+    """(region scheme, proxy) of ``model``, loaded once per process."""
+    if model.name not in _MEASURING:
+        from contactlab.annotate.regions import load_region_scheme
+        from contactlab.body.proxy import load_proxy
+
+        _MEASURING[model.name] = (load_region_scheme(model.name), load_proxy(model))
+    return _MEASURING[model.name]
 
 
 def _as_image_job(job: PairJob) -> ImageJob:
@@ -254,22 +304,26 @@ def worker_init() -> None:
     load_body_model("anny")
 
 
-def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None) -> dict[str, Any]:
-    """Metrics of one stored fit (and against ``reference`` when given)."""
-    vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=job.entry))
-    problem = job_problem(job, model).checked(75, len(model.faces))
+def evaluate_pair(model, scheme, proxy, job: PairJob, fit, reference=None, *, vertices=None, problem=None,
+                  with_depths: bool = False):
+    """Metrics of one stored fit (and against ``reference`` when given); with ``with_depths``, (metrics, (2, V)
+    penetration depths). ``vertices`` and ``problem``: the fit's posed vertices and the job's checked problem,
+    when the caller has them."""
+    if vertices is None:
+        vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=job.entry))
+    problem = problem or job_problem(job, model).checked(75, len(model.faces))
     region_vertices = [scheme.region_vertices(r) for r in range(75)]
     out = metrics.fit_summary(model, vertices, problem, region_vertices if len(problem.region_pairs) else None)
     truth = metrics.contact_matrix(problem.region_pairs)
     predicted = metrics.predicted_contact(vertices[0], vertices[1], scheme.vertex_region, scheme.vertex_region)
     out["contact"] = metrics.contact_scores(predicted, truth)
-    out["interpenetration"] = metrics.interpenetration(vertices, model.faces, proxy)
-    depths = metrics.outside_contact(metrics.penetration_depths(vertices, model.faces), problem.region_pairs,
-                                     scheme.vertex_region)
-    out["interpenetration_outside_contact"] = metrics.interpenetration_summary(depths)
+    depths = metrics.penetration_depths(vertices, model.faces)
+    out["interpenetration"] = metrics.interpenetration(vertices, model.faces, proxy, depths=depths)
+    outside = metrics.outside_contact(depths, problem.region_pairs, scheme.vertex_region)
+    out["interpenetration_outside_contact"] = metrics.interpenetration_summary(outside)
     if reference is not None:
         out.update(_against_reference(model, vertices, stored_params(reference.params, job.person_ids, model)))
-    return out
+    return (out, depths) if with_depths else out
 
 
 def _against_reference(model, vertices: torch.Tensor, reference: BodyParams) -> dict[str, Any]:

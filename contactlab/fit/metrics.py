@@ -104,18 +104,22 @@ NEAR_RADIUS_M = 0.08
 
 
 def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, max_grid: int = 5000,
-                      radius: float = NEAR_RADIUS_M, *, volume: bool = True) -> dict[str, float]:
+                      radius: float = NEAR_RADIUS_M, *, volume: bool = True,
+                      depths: np.ndarray | None = None) -> dict[str, float]:
     """Inside vertices of each body in the other, the deepest one and the shared volume.
 
     ``vertices`` is (2, V, 3); the inside test is :func:`penetration_depths`
     (the one used everywhere: evaluate, the live fit's candidate, the review
     heat map: full-mesh winding number). The volume (litres) counts points of a grid over the boxes'
     intersection that are inside both proxies (grid step ``voxel``, coarsened
-    to at most ``max_grid`` points); ``volume=False`` skips it.
+    to at most ``max_grid`` points); ``volume=False`` skips it. ``depths``: the vertices'
+    :func:`penetration_depths` when the caller has them.
     """
     from scipy.spatial import cKDTree
 
-    out = interpenetration_summary(penetration_depths(vertices, faces, radius=radius))
+    if depths is None:
+        depths = penetration_depths(vertices, faces, radius=radius)
+    out = interpenetration_summary(depths)
     if volume:
         v = torch.as_tensor(_np(vertices), dtype=torch.float32)
         trees = [cKDTree(v[p].numpy()) for p in range(2)]

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from contactlab.annotate.signature import CONTACT_CLASSES, Correspondence, PairAnnotation
+from contactlab.fit.measures import json_safe
 from contactlab.io.store import HistoryEntry, Project, team
 from contactlab.workbench.events import Event
 from contactlab.workbench.history import History
@@ -45,19 +46,6 @@ class PickedPoint:
     region: int
     face: int | None
     vertex: int | None
-
-
-def json_safe(value: Any) -> Any:
-    """``value`` with NaN and infinities as None and numpy scalars as Python ones (the store refuses NaN)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 class Editor:

@@ -227,7 +227,8 @@ class FitWorker(Mailbox):
         self._post_start(request)
         try:
             if request.job is not None:
-                candidate = self._job_candidate(request, run_job(request.job, self.model, self.config, on_step))
+                candidate = self._job_candidate(request, run_job(request.job, self.model, self.config, on_step,
+                                                                       measure=False))  # measured when kept
             else:
                 result = fit_from_best_start(self.model, request.problem, self.config,
                                              region_vertices=self._region_vertices, callback=on_step)

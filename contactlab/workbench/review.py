@@ -10,8 +10,10 @@ frame (``session.frame``) both are that frame's (its current fit by
 ``Project.current_fit(pair, frame)``, its keypoints and span signature).
 
 :class:`Review` is review mode's state: the open pair's views (computed in
-the background through a :class:`~contactlab.workbench.jobs.Runner`, once per
-fit and kept; a fit kept in the window is measured as soon as it is kept),
+the background through a :class:`~contactlab.workbench.jobs.Runner` from the
+measures the store keeps with each fit, :mod:`contactlab.fit.measures`: made
+with the fit by ``contactlab fit``, or as soon as a fit is kept in the window;
+a fit stored without them is measured when first reviewed, and stored),
 which of them is shown, and the decisions, stored with the reviewer's name,
 after which the next pair waiting for review opens (the open item's next one
 first). Which pairs and items wait is the one rule of
@@ -22,7 +24,6 @@ summary export read too.
 from __future__ import annotations
 
 import dataclasses
-import types
 
 import numpy as np
 
@@ -51,22 +52,13 @@ class FitView:
     keypoints: list[tuple[np.ndarray, np.ndarray]]
 
 
-def _keypoints(model, vertices: np.ndarray, problem) -> list[tuple[np.ndarray, np.ndarray]]:
-    import torch
-
-    out = []
-    with torch.no_grad():
-        for p, (target, layout) in enumerate(zip(problem.keypoints, problem.layouts)):
-            joints = model.keypoints(torch.as_tensor(vertices[p:p + 1], dtype=model.dtype), layout)
-            projected = problem.camera.project(joints)[0].cpu().numpy()
-            out.append((projected[:, :2], np.asarray(target)))
-    return out
-
-
 def review_fits(project: Project, model, scheme, proxy, pair_id: int, frame: int | None = None) -> dict[str, FitView]:
     """``{"after": FitView, "before": FitView}`` of ``pair_id`` (empty when the pair cannot be fitted); at a
-    video's ``frame``: that frame's fits, keypoints, signature and reference (``Project.current_fit(pair, frame)``)."""
-    from contactlab.fit.init import initial_params
+    video's ``frame``: that frame's fits, keypoints, signature and reference (``Project.current_fit(pair, frame)``).
+
+    Each fit's measures are read from the store (made with the fit, :mod:`contactlab.fit.measures`); those
+    missing or of another state (a fit stored before measures were kept, an annotation edited since) are
+    computed here and stored (unless the project is read-only), so the next review anywhere reads them."""
     from contactlab.fit.jobs import job_problem, pair_job
     from contactlab.fit.temporal import frame_job
     from contactlab.io.store import fit_frame
@@ -81,132 +73,57 @@ def review_fits(project: Project, model, scheme, proxy, pair_id: int, frame: int
     own = [f for f in project.fits(pair_id, "fit")
            if fit_frame(f) == frame and (after_fit is None or f.id != after_fit.id)]
     reference = project.reference_fit(pair_id, frame)
-    views = {}
+    shown = []  # (which, fit, role, reference, label)
     if after_fit is not None:
-        views["after"] = _view(model, scheme, proxy, job, problem, after_fit, _label(after_fit),
-                               None if after_fit.kind == "reference" else reference)
-    if own:
-        views["before"] = _view(model, scheme, proxy, job, problem, own[-1], _label(own[-1]), reference)
+        shown.append(("after", after_fit, "fit", None if after_fit.kind == "reference" else reference,
+                      _label(after_fit)))
+    before = own[-1] if own else after_fit  # no other own fit: the start from the keypoints, kept under the after
+    shown.append(("before", before, "fit" if own else "start", reference,
+                  _label(own[-1]) if own else "start from keypoints"))
+    stored = project.fit_measures([fit.id for _, fit, _, _, _ in shown if fit is not None])
+    return {which: _view(project, model, scheme, proxy, job, problem, fit, role, ref, label, stored)
+            for which, fit, role, ref, label in shown}
+
+
+def _view(project: Project, model, scheme, proxy, job, problem, fit, role: str, reference, label: str,
+          stored: dict) -> FitView:
+    """The view of ``fit`` (role "fit") or of the start before it (role "start"; ``fit`` None: a pair without
+    fits, measured but not stored) from its stored measures, else measured now and stored."""
+    from contactlab.body.posing import posed_vertices, stored_params
+    from contactlab.fit.measures import FitMeasures, measure, measure_start, measure_state
+
+    state = measure_state(model.name, job, None if reference is None else reference.id)
+    kept = stored.get((fit.id, role)) if fit is not None else None
+    measures = FitMeasures.from_json(kept[1]) if kept is not None and kept[0] == state else None
+    if measures is None:
+        if role == "start":
+            measures, vertices = measure_start(model, scheme, proxy, job, reference, problem)
+        else:
+            measures, vertices = measure(model, scheme, proxy, job, fit.params, reference, problem)
+        kept_form = measures.to_json()
+        if fit is not None and not project.read_only:
+            project.store_fit_measures(fit.id, role, state, kept_form)
+        measures = FitMeasures.from_json(kept_form)  # as a later review reads them
     else:
-        start = initial_params(model, list(problem.keypoints), problem.layouts, problem.camera)
-        params = {str(pid): start.select(p).to_dict() for p, pid in enumerate(job.person_ids)}
-        views["before"] = _view(model, scheme, proxy, job, problem, types.SimpleNamespace(params=params),
-                                "start from keypoints", reference)
-    return views
-
-
-REVIEW_CACHE_VERSION = 1
+        params = measures.params if role == "start" else fit.params
+        vertices = posed_vertices(model, stored_params(params, job.person_ids, model, source=label))
+    return FitView(label, vertices.cpu().numpy(), measures.metrics, measures.depths,
+                   [(projected, np.asarray(target)) for projected, target in zip(measures.projected, problem.keypoints)])
 
 
 def review_key(project: Project, pair_id: int, model_name: str, frame: int | None = None) -> str:
     """What a pair's review views depend on (its fits, annotation, persons, body model; a video's frame and
-    the spans' signatures), hashed."""
+    the spans' signatures), hashed: the window keeps the views it drew by this key."""
     import hashlib
     import json
 
     pair = project.pair(pair_id)
     fits = [(f.id, f.kind, f.accepted, f.updated) for f in project.fits(pair_id)]
     persons = [(p.idx, p.keypoints, p.box) for p in project.persons(pair.item_id)]
-    state = [REVIEW_CACHE_VERSION, str(project.folder), pair_id, model_name, fits, pair.annotation.to_dict(), persons]
+    state = [project.location, pair_id, model_name, fits, pair.annotation.to_dict(), persons]
     if frame is not None:
         state += [frame, (pair.extra or {}).get("spans")]
     return hashlib.sha1(json.dumps(state, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def _cache_file(project: Project, key: str):
-    from contactlab import paths
-
-    return paths.cache_dir() / "review" / f"{key}.npz"
-
-
-def save_views(path, views: dict[str, FitView]) -> None:
-    """Write review views to ``path`` (npz, atomically)."""
-    import json
-
-    from contactlab.atomic import atomic_path
-    from contactlab.workbench.editor import json_safe
-
-    arrays, meta = {}, {}
-    for which, view in views.items():
-        arrays[f"{which}_vertices"], arrays[f"{which}_depths"] = view.vertices, view.depths
-        for p, (projected, target) in enumerate(view.keypoints):
-            arrays[f"{which}_kp{p}_projected"], arrays[f"{which}_kp{p}_target"] = projected, target
-        meta[which] = {"label": view.label, "metrics": json_safe(view.metrics), "persons": len(view.keypoints)}
-    arrays["meta"] = np.array(json.dumps(meta))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as out:
-            np.savez(out, **arrays)
-
-
-def load_views(path) -> dict[str, FitView] | None:
-    """Review views written by :func:`save_views`, or None (absent or unreadable: computed again)."""
-    import json
-
-    try:
-        with np.load(path) as data:
-            meta = json.loads(str(data["meta"]))
-            return {which: FitView(m["label"], data[f"{which}_vertices"], m["metrics"], data[f"{which}_depths"],
-                                   [(data[f"{which}_kp{p}_projected"], data[f"{which}_kp{p}_target"])
-                                    for p in range(m["persons"])])
-                    for which, m in meta.items()}
-    except (OSError, KeyError, ValueError):
-        return None
-
-
-REVIEW_CACHE_MAX_BYTES = 200 * 1024 * 1024  # about 700 pair states of 300 KB
-REVIEW_CACHE_MAX_AGE_S = 60 * 24 * 3600
-
-
-def prune_review_cache(folder, max_bytes: int = REVIEW_CACHE_MAX_BYTES, max_age_s: float = REVIEW_CACHE_MAX_AGE_S,
-                       now: float | None = None) -> int:
-    """Bound the kept review views in ``folder``: files unused for ``max_age_s`` go, then the least recently
-    used ones until the rest fit in ``max_bytes`` (a read marks a file used). Returns how many went."""
-    import os
-    import time
-    from pathlib import Path
-
-    now = time.time() if now is None else now
-    entries = []
-    for path in Path(folder).glob("*.npz"):
-        try:
-            info = path.stat()
-        except OSError:  # removed meanwhile (another window)
-            continue
-        entries.append((info.st_mtime, info.st_size, path))
-    entries.sort(key=lambda entry: entry[0], reverse=True)  # newest first
-    removed, total = 0, 0
-    for used, size, path in entries:
-        total += size
-        if total > max_bytes or now - used > max_age_s:
-            try:
-                os.remove(path)
-                removed += 1
-            except OSError:
-                pass
-            total -= size
-    return removed
-
-
-def kept_review_fits(project: Project, model, scheme, proxy, pair_id: int, key: str | None = None,
-                     frame: int | None = None) -> dict[str, FitView]:
-    """:func:`review_fits`, computed once per state of the pair (its fits, annotation, persons) and kept
-    on disk (``<cache>/review/``), so a fit is measured once however often it is reviewed. The folder is
-    bounded (:func:`prune_review_cache`, after each write): least recently used views go first."""
-    import os
-
-    path = _cache_file(project, key or review_key(project, pair_id, model.name, frame))
-    views = load_views(path) if path.is_file() else None
-    if views is None:
-        views = review_fits(project, model, scheme, proxy, pair_id, frame)
-        save_views(path, views)
-        prune_review_cache(path.parent)
-    else:
-        try:
-            os.utime(path)  # used now: kept longest
-        except OSError:
-            pass
-    return views
 
 
 def _label(fit) -> str:
@@ -215,15 +132,13 @@ def _label(fit) -> str:
     return f"fit {fit.id}{' (accepted)' if fit.accepted else ''}"
 
 
-def _view(model, scheme, proxy, job, problem, fit, label: str, reference) -> FitView:
-    from contactlab.body.posing import posed_vertices, stored_params
-    from contactlab.fit.jobs import evaluate_pair
-    from contactlab.fit.metrics import penetration_depths
-
-    vertices = posed_vertices(model, stored_params(fit.params, job.person_ids, model, source=label)).cpu().numpy()
-    metrics = evaluate_pair(model, scheme, proxy, job, fit, reference)
-    return FitView(label, vertices, metrics, penetration_depths(vertices, model.faces, proxy),
-                   _keypoints(model, vertices, problem))
+def unmeasured_pairs(project: Project, item_id: int, first: int | None = None) -> list[int]:
+    """The pairs of ``item_id`` whose current fit has no stored measures (``first`` first, when it is one)."""
+    current = {pair.id: project.current_fit(pair.id) for pair in project.pairs(item_id)}
+    current = {pair_id: fit for pair_id, fit in current.items() if fit is not None}
+    stored = project.fit_measures([fit.id for fit in current.values()])
+    missing = [pair_id for pair_id, fit in current.items() if (fit.id, "fit") not in stored]
+    return sorted(missing, key=lambda pair_id: pair_id != first)
 
 
 def metric_rows(metrics: dict) -> list[tuple[str, str]]:
@@ -294,7 +209,7 @@ class Review:
         self.prefetch = True  # measure the next waiting pair while this one is judged
         self.generation = 0
         self._key = None
-        self._cache: dict = {}  # review_key -> views (also kept on disk: kept_review_fits)
+        self._cache: dict = {}  # review_key -> views drawn in this window (their measures: in the store)
         self.ready, self.shown, self.metrics, self.source = Event(), Event(), Event(), Event()
         self.reviews, self.active_changed, self.counts = Event(), Event(), Event()
         self.measure_kept = True  # a fit kept in the window is measured then, not when review mode opens
@@ -336,7 +251,7 @@ class Review:
         def compute():
             from contactlab.body.proxy import load_proxy
 
-            return kept_review_fits(project, model, scheme, load_proxy(model), pair_key, key, frame)
+            return review_fits(project, model, scheme, load_proxy(model), pair_key, frame)
 
         self.runner.run(compute, lambda views: self._computed(generation, key, views),
                         lambda message: self._failed(generation, message))
@@ -459,18 +374,20 @@ class Review:
         def compute():
             from contactlab.body.proxy import load_proxy
 
-            return kept_review_fits(project, model, scheme, load_proxy(model), pair_id, key)
+            return review_fits(project, model, scheme, load_proxy(model), pair_id)
 
         self.runner.run(compute, lambda views: self._cache.setdefault(key, views), lambda _message: None)
 
     def _fit_changed(self) -> None:
-        """A fit was kept (or one undone, reverted): measure the open pair's views now, in the background,
-        so that review mode shows them at once (once per state of the pair: kept in memory and on disk)."""
+        """A fit was kept (or one undone, reverted): measure the open item's pairs whose current fit has no
+        stored measures yet (the open pair first), in the background, and store them with the project, so
+        that review mode, here or anywhere, reads them at once."""
         s = self.session
         if self.active or not self.measure_kept or s.editor.candidate is not None or s.pair_key is None \
-                or s.model is None or not s.project.fits(s.pair_key):
+                or s.model is None or s.item is None:
             return  # (review mode measures what it shows itself)
-        self._measure(s.pair_key)
+        for pair_id in unmeasured_pairs(s.project, s.item.item.id, first=s.pair_key):
+            self._measure(pair_id)
 
     def next_item(self) -> None:
         self.next_pair()

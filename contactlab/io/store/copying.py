@@ -1,7 +1,7 @@
 """Copying a whole project between back ends (``contactlab migrate SRC DST``), every row with its id.
 
 :func:`copy_project` writes every table of an open project (meta, items,
-persons, pairs, correspondences, fits, reviews and the whole history) into
+persons, pairs, correspondences, fits and their measures, reviews and the whole history) into
 a new project at a folder or a ``postgresql://`` URL (assignments and
 annotators' versions too), in one write
 transaction: the copy is complete or absent. Ids are kept, so history rows
@@ -23,12 +23,13 @@ from contactlab.io.store.project import Project
 from contactlab.io.store.records import loads
 
 # Foreign keys point up this list.
-TABLES = ("meta", "items", "persons", "pairs", "correspondences", "fits", "reviews", "assignments", "pair_versions",
-          "history")
-ORDER = {"meta": "key", "correspondences": "pair_id, ord", "assignments": "item_id, annotator"}
+TABLES = ("meta", "items", "persons", "pairs", "correspondences", "fits", "fit_measures", "reviews", "assignments",
+          "pair_versions", "history")
+ORDER = {"meta": "key", "correspondences": "pair_id, ord", "assignments": "item_id, annotator",
+         "fit_measures": "fit_id, role"}
 JSON_COLUMNS = {
     "items": ("extra",), "persons": ("box", "keypoints", "extra"), "pairs": ("extra",),
-    "fits": ("params", "metrics"), "history": ("before", "after"), "pair_versions": ("annotation",),
+    "fits": ("params", "metrics"), "fit_measures": ("measures",), "history": ("before", "after"), "pair_versions": ("annotation",),
 }
 
 

@@ -53,7 +53,7 @@ WRITE_LOCK_KEY = 0x434C6162
 ENTITY_LOCK_BASE = 0x434C << 48
 ENTITY_KINDS = ("item", "person", "pair", "fit", "version")
 ID_TABLES = ("items", "persons", "pairs", "history", "reviews", "fits", "pair_versions")
-PROJECT_TABLES = ("pair_versions", "assignments", "correspondences", "reviews", "fits", "pairs", "persons", "items",
+PROJECT_TABLES = ("fit_measures", "pair_versions", "assignments", "correspondences", "reviews", "fits", "pairs", "persons", "items",
                   "history", "meta", "contactlab_schema")
 
 _FUNCTIONS = [

@@ -50,7 +50,7 @@ from contactlab.io.store.connection import (
 )
 from contactlab.io.store.records import (
     FIT_KINDS, ITEM_STATUSES, REVIEW_STATUSES, Fit, HistoryEntry, ImportBatch, Item, Pair, Person, Review,
-    Snapshot, current_fit, current_frame_fits, dumps, fit_frame,
+    Snapshot, current_fit, current_frame_fits, dumps, fit_frame, loads,
 )
 from contactlab.io.store.rows import (
     ITEM_COLUMNS, PERSON_COLUMNS, fit_record, item_record, person_record, read_pairs,
@@ -595,6 +595,27 @@ class Project:
                  "params": dicts, "metrics": metrics or {}, "accepted": bool(accepted)}
         dumps(state["metrics"])  # refuses NaN before the transaction
         return self._edit("fit.add", "fit", None, lambda _: state).entity_id
+
+    def fit_measures(self, fit_ids: list[int]) -> dict[tuple[int, str], tuple[str, dict]]:
+        """The stored review measures of ``fit_ids`` (:mod:`contactlab.fit.measures`): (fit id, role) ->
+        (state, measures JSON)."""
+        ids = sorted({int(i) for i in fit_ids})
+        if not ids:
+            return {}
+        marks = ", ".join("?" for _ in ids)
+        rows = self._run(f"SELECT fit_id, role, state, measures FROM fit_measures WHERE fit_id IN ({marks})",
+                         ids).fetchall()
+        return {(row[0], row[1]): (row[2], loads(row[3])) for row in rows}
+
+    def store_fit_measures(self, fit_id: int, role: str, state: str, measures: dict) -> None:
+        """Keep a fit's review measures (``role`` "fit", or "start": the fitter's start before it) for
+        ``state``, replacing older ones. Derived data, not an edit: no history row, nothing to undo
+        (undoing the fit removes them with it)."""
+        text = dumps(measures)  # refuses NaN before the transaction
+        with self._tx(write=True) as cur:
+            cur.execute("DELETE FROM fit_measures WHERE fit_id = ? AND role = ?", (fit_id, role))
+            cur.execute("INSERT INTO fit_measures (fit_id, role, state, measures, created) SELECT id, ?, ?, ?, ?"
+                        " FROM fits WHERE id = ?", (role, state, text, time.time(), fit_id))
 
     def set_fit_accepted(self, fit_id: int, accepted: bool = True) -> HistoryEntry:
         return self._edit("fit.accept", "fit", fit_id,

@@ -15,7 +15,7 @@ from typing import Any
 from contactlab.errors import ContactLabError
 
 DB_NAME = "contactlab.db"
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 # Each migration takes a database of version N-1 to version N.
 MIGRATIONS: dict[int, list[str]] = {
@@ -72,6 +72,12 @@ MIGRATIONS: dict[int, list[str]] = {
             annotator TEXT NOT NULL, annotation TEXT NOT NULL, created REAL NOT NULL, updated REAL NOT NULL,
             UNIQUE (pair_id, annotator))""",
         "CREATE INDEX assignments_annotator ON assignments(annotator)",
+    ],
+    # A fit's review measures (contactlab.fit.measures), made with the fit: derived data, no history.
+    4: [
+        """CREATE TABLE fit_measures (
+            fit_id INTEGER NOT NULL REFERENCES fits(id) ON DELETE CASCADE, role TEXT NOT NULL,
+            state TEXT NOT NULL, measures TEXT NOT NULL, created REAL NOT NULL, PRIMARY KEY (fit_id, role))""",
     ],
 }
 
