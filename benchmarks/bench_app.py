@@ -142,9 +142,11 @@ def wait_for(app, done, timeout_s: float = 300.0) -> None:
 
 
 def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float, float, float]:
-    """On a synthetic scene with keypoints: contact suggestions (G), then review mode's table: ms the first
-    time for a fit (measured), after leaving and re-entering review mode (kept in memory), and in a new
-    window (kept on disk)."""
+    """On a synthetic scene with keypoints, fitted by `contactlab fit` (which measures each fit and stores the
+    measures with it): contact suggestions (G), then review mode's table: ms the first time the fit is
+    reviewed (a new window, nothing in memory), after leaving and re-entering review mode (kept in memory),
+    and in another new window; then, as a project fitted before measures were stored, the first review
+    that measures the fit (and stores the measures)."""
     from PySide6.QtCore import QSettings
 
     from contactlab.app.main_window import MainWindow
@@ -152,10 +154,18 @@ def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float
     from contactlab.synth.project import write_scene
     from contactlab.synth.scene import generate_scene
 
-    project = Project.create(folder)
-    write_scene(project, generate_scene(model, "handshake", 1))
+    with Project.create(folder) as project:
+        write_scene(project, generate_scene(model, "handshake", 1))
+    start = time.perf_counter()
+    subprocess.run([str(Path(sys.executable).with_name("contactlab")), "fit", str(folder), "--workers", "1"],
+                   check=True, capture_output=True)
+    fitted_s = time.perf_counter() - start
+    project = Project.open(folder)
     times = []
-    for round_ in range(2):
+    for round_ in range(3):
+        if round_ == 2:
+            with project._tx(write=True) as cur:  # a project fitted before measures were kept with each fit
+                cur.execute("DELETE FROM fit_measures")
         window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
         shown, ready = [], []
         window.item_shown.connect(shown.append)
@@ -178,8 +188,10 @@ def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float
             times.append((ready[-1] - start) * 1000)
         window.close()
     project.close()
-    suggest, first, again, disk = times
-    return first, again, disk, suggest
+    suggest, first, again, other, unmeasured = times
+    print(f"review table of a fit stored without measures: {unmeasured:.0f} ms the first time (measured then, and "
+          f"stored); `contactlab fit` of the scene took {fitted_s:.1f} s; load average {os.getloadavg()[0]:.1f}")
+    return first, again, other, suggest
 
 
 SAMPLE = REPO.parent / "shared" / "fixtures" / "flickrci3d-signatures-sample"
@@ -320,8 +332,9 @@ def main() -> int:
         window.close()
         project.close()
         first, again, disk, suggest = bench_review(Path(tmp) / "scene", settings, model, app)
-        print(f"review table: {first:.0f} ms the first time for a fit (measured), then {again:.0f} ms (kept in "
-              f"memory) and {disk:.0f} ms in a new window (kept on disk; target <= 300 ms); contact suggestions "
+        print(f"review table: {first:.0f} ms the first time for a fit of `contactlab fit` (measures stored with "
+              f"the fit), then {again:.0f} ms (kept in memory) and {disk:.0f} ms in another new window "
+              f"(target <= 300 ms); contact suggestions "
               f"{suggest:.0f} ms; load average {os.getloadavg()[0]:.1f}")
     return 0
 

@@ -169,5 +169,6 @@ def test_a_kept_fit_is_measured_at_once_and_review_mode_shows_it_from_memory(qtb
     qtbot.waitUntil(lambda: key in window.reviewing._cache, timeout=FIT_TIMEOUT_MS)  # measured in the background
     (fit,) = project.fits(pair, "fit")
     assert window.reviewing._cache[key]["after"].label.startswith(f"fit {fit.id}")
+    assert set(project.fit_measures([fit.id])) == {(fit.id, "fit"), (fit.id, "start")}  # kept with the project
     window.actions["review_mode"].trigger()
     assert window.reviewing.views["after"] is window.reviewing._cache[key]["after"]  # no new measurement
