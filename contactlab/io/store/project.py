@@ -429,6 +429,8 @@ class Project:
                 for fit in fits:
                     _check_params(fit.params)
             self.all_fits("reference")
+            for (text,) in self._run("SELECT measures FROM fit_measures"):
+                loads(text)
         except ContactLabError as exc:
             problems.append(exc.message)
         return problems
