@@ -172,3 +172,22 @@ def test_a_kept_fit_is_measured_at_once_and_review_mode_shows_it_from_memory(qtb
     assert set(project.fit_measures([fit.id])) == {(fit.id, "fit"), (fit.id, "start")}  # kept with the project
     window.actions["review_mode"].trigger()
     assert window.reviewing.views["after"] is window.reviewing._cache[key]["after"]  # no new measurement
+
+
+def test_the_loss_plot_never_continues_another_pairs_curve(qtbot):
+    """Switching pairs shows the new pair's curve from its start, however long the shown one was."""
+    from contactlab.app.panels.loss_plot import LossPlot
+
+    plot = LossPlot()
+    qtbot.addWidget(plot)
+    first = [(i, {"total": 1.0 + i}) for i in range(5)]
+    second = [(i, {"total": 10.0 + i}) for i in range(6)]
+    plot.set_curve(first, key=1)
+    assert plot.series["total"] == [(i, 1.0 + i) for i in range(5)]
+    plot.set_curve(second, key=2)  # longer than the shown one: still not appended to it
+    assert plot.series["total"] == [(i, 10.0 + i) for i in range(6)]
+    plot.set_curve(first, key=1)
+    assert plot.series["total"] == [(i, 1.0 + i) for i in range(5)]
+    first.append((5, {"total": 6.0}))  # the running fit's next step
+    plot.set_curve(first, key=1)
+    assert plot.series["total"][-2:] == [(4, 5.0), (5, 6.0)] and len(plot.series["total"]) == 6

@@ -93,6 +93,15 @@ def test_text_is_written_on_focus_change_and_before_the_pair_changes(qtbot, wind
     assert Qt  # keys come from Qt's enums above
 
 
+def test_text_typed_just_before_the_window_closes_is_written(qtbot, window, project):
+    pair = window.controller.pair_key
+    box = window.description_panel.description
+    box.setFocus()
+    qtbot.keyClicks(box, "A hugs B")
+    window.close()  # within the 100 ms before the timer writes it
+    assert project.annotation(pair).description == "A hugs B"
+
+
 def test_shortcuts_dialog_refuses_clashes_and_resets(qtbot, window, tmp_path):
     from PySide6.QtCore import QSettings, Qt
     from PySide6.QtGui import QKeySequence

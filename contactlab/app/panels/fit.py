@@ -106,7 +106,7 @@ class FitCoordinator(QObject):
             return
         self._plot_timer.stop()
         self._plotted_at = time.monotonic()
-        self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
+        self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []), key=pair_id)
 
     # -- the workbench's, for callers that hold the coordinator ------------------------
     @property

@@ -28,6 +28,7 @@ class LossPlot(QWidget):
         super().__init__(parent)
         self.series: dict[str, list[tuple[int, float]]] = {}
         self.points = 0  # iterations shown (set_curve)
+        self.key = None  # whose curve is shown (set_curve): another's starts over
         self.setMinimumHeight(110)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
@@ -36,12 +37,14 @@ class LossPlot(QWidget):
         self.points = 0
         self.update()
 
-    def set_curve(self, points: list[tuple[int, dict[str, float]]]) -> None:
-        """Show exactly ``points`` (iteration, losses): appends when they extend what is shown."""
+    def set_curve(self, points: list[tuple[int, dict[str, float]]], key=None) -> None:
+        """Show exactly ``points`` (iteration, losses) of ``key`` (a pair): appends when they extend what is
+        shown of the same key, else starts over (another pair's curve, however long, is never continued)."""
         shown = self.points
-        if len(points) < shown or not points:
+        if len(points) < shown or not points or key != self.key:
             self.clear()
             shown = 0
+        self.key = key
         for iteration, losses in points[shown:]:
             self.add(iteration, losses)
         self.points = len(points)
