@@ -98,7 +98,7 @@ class FitCoordinator(QObject):
     def _losses(self, pair_id) -> None:
         """The plot shows the open pair's curve only (a running fit's: on its slow passes)."""
         if pair_id == self.fitting.session.pair_key:
-            self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []))
+            self.panel.plot.set_curve(self.fitting.curves.get(pair_id, []), key=pair_id)
 
     # -- the workbench's, for callers that hold the coordinator ------------------------
     @property
