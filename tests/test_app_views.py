@@ -94,6 +94,34 @@ def test_a_few_recoloured_faces_are_drawn_as_a_patch_over_the_body(pick_view, an
     assert tuple(_pixel(pick_view, face)) == tuple(red)
 
 
+def test_a_body_drawn_as_its_display_mesh_picks_the_full_mesh_and_shows_a_mark(qtbot, pick_view, anny):
+    """The lighter display mesh is what is drawn; clicks still give the full mesh's faces, and a mark
+    (a pick's patch) shows on it in its colour."""
+    from PySide6.QtCore import Qt
+
+    from contactlab.app.drawing import BodyPainter
+    from contactlab.app.views.mesh_view import display_mesh
+
+    display = display_mesh(anny.neutral_vertices(), anny.faces)
+    assert len(display.faces) < len(anny.faces) / 2
+    colors = np.full((len(anny.faces), 3), 180, dtype=np.uint8)
+    pick_view.set_body(anny.neutral_vertices(), anny.faces, np.arange(len(anny.faces)) % 75, colors, display)
+    assert pick_view._body.drawn.n_cells == len(display.faces)
+    face = _front_facing_face(pick_view, anny)
+    pos = pick_view.widget_position_of_face(face)
+    with qtbot.waitSignal(pick_view.picked, timeout=2000) as blocker:
+        qtbot.mouseClick(pick_view.plotter, Qt.MouseButton.LeftButton, pos=pos)
+    assert blocker.args[0] == face and blocker.args[1] in anny.faces[face]
+    grey = _pixel(pick_view, face)
+    painter = BodyPainter(type("Scheme", (), {"face_region": np.arange(len(anny.faces)) % 75})(),
+                          anny.neutral_vertices(), anny.faces)
+    colors[painter.patch(face, 0)] = (255, 0, 0)  # a facet's mark, as a pick paints it
+    pick_view.set_face_colors(colors)
+    red = _pixel(pick_view, face)
+    assert red[0] > grey[0] + 30 and red[1] < grey[1] - 60
+    assert tuple(pick_view.face_colors[face]) == (255, 0, 0)
+
+
 def test_markers_on_the_far_side_are_hidden(pick_view, anny):
     face = _front_facing_face(pick_view, anny)
     vertices = anny.neutral_vertices()

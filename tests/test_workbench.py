@@ -99,6 +99,7 @@ def test_edits_and_undo_survive_a_restart(project):
         assert again.editor.undo()
         assert reopened.annotation(pair).contact_class == 2
         assert again.history.redo_text(pair) == "class: uncertain"
+        assert again.history.step_texts(pair) == ("add correspondence 1", "class: uncertain")  # one read of both
         assert again.editor.redo()
         assert reopened.annotation(pair).contact_class == 1
         again.editor.set_description("A touches B")  # a new edit clears what could be redone

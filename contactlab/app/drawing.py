@@ -20,6 +20,7 @@ import numpy as np
 
 from contactlab.annotate.signature import Correspondence
 from contactlab.app.views.image_view import PersonOverlay, rasterize_meshes
+from contactlab.app.views.mesh_view import display_mesh
 from contactlab.workbench.session import camera_matrix, project_to_image
 
 PATCH_RADIUS_M = 0.04
@@ -40,6 +41,7 @@ NEUTRAL_BODY = np.array([182, 180, 176], dtype=np.uint8)  # the calm base: no re
 ANNOTATED_TINT = 0.35  # how much of its correspondence's colour an annotated region takes
 HOVER_TINT = 0.45  # how much of its own region colour the region under the cursor takes
 MARKER_LIFT_M = 0.012  # markers float this far off the surface, along the face normal
+LAYERS_KEPT = 8  # region layers kept (both sides, before and after an edit, its undo and redo)
 
 
 def correspondence_color(index: int) -> tuple[int, int, int]:
@@ -83,6 +85,7 @@ class BodyPainter:
         self._patches: dict[tuple[int | None, int], np.ndarray] = {}
         self._regions: dict[tuple[str, int], np.ndarray] = {}
         self._marker_faces: dict[int, int] = {}
+        self._layers: dict[tuple, np.ndarray] = {}  # newest first
 
     def patch(self, face: int | None, region: int) -> np.ndarray:
         """Faces marked for one side of a correspondence (cached: picks repaint often)."""
@@ -120,15 +123,7 @@ class BodyPainter:
         """(F, 3) uint8 colours; ``side`` is "a" or "b"; ``selected_region`` and ``hovered_region`` are fine
         regions (drawn as the ``level`` region holding them); ``full_map`` colours every region;
         ``palette`` (N, 3): one colour per correspondence instead of :data:`PALETTE` (e.g. by who made it)."""
-        if full_map:
-            colors = self.base(level).copy()
-        else:
-            colors = np.empty((len(self.faces), 3), dtype=np.uint8)
-            colors[:] = NEUTRAL_BODY
-            for index, corr in enumerate(correspondences):  # the annotated regions, lightly in their colour
-                faces = self.region_faces(level, corr.region_a if side == "a" else corr.region_b)
-                colors[faces] = _tint(colors[faces], PALETTE[index % len(PALETTE)] if palette is None else palette[index],
-                                      ANNOTATED_TINT)
+        colors = self._regions_layer(level, side, correspondences, full_map, palette).copy()
         for region in (hovered_region, selected_region):
             if region is not None and region >= 0:
                 faces = self.region_faces(level, region)
@@ -143,6 +138,25 @@ class BodyPainter:
             colors[self.patch(face, region)] = color
         if pending is not None:
             colors[self.patch(*pending)] = PENDING_COLOR
+        return colors
+
+    def _regions_layer(self, level: str, side: str, correspondences, full_map: bool, palette) -> np.ndarray:
+        """The colours under the marks: the region map, or the neutral body with the annotated regions lightly
+        in their correspondence's colour (kept for the last few: most edits and picks leave it as it was)."""
+        regions = tuple(c.region_a if side == "a" else c.region_b for c in correspondences)
+        key = (level, full_map) if full_map else (level, regions, None if palette is None else palette.tobytes())
+        if key in self._layers:
+            return self._layers[key]
+        if full_map:
+            colors = self.base(level)
+        else:
+            colors = np.empty((len(self.faces), 3), dtype=np.uint8)
+            colors[:] = NEUTRAL_BODY
+            for index, region in enumerate(regions):
+                faces = self.region_faces(level, region)
+                colors[faces] = _tint(colors[faces], PALETTE[index % len(PALETTE)] if palette is None else palette[index],
+                                      ANNOTATED_TINT)
+        self._layers = {key: colors, **dict(list(self._layers.items())[:LAYERS_KEPT - 1])}
         return colors
 
     def marker_face(self, face: int | None, region: int) -> int:
@@ -255,10 +269,12 @@ class Drawing:
         """The pick views and painters on the neutral mesh (before the model may have loaded)."""
         self.neutral, self.faces = neutral, faces
         self.painter = BodyPainter(scheme, neutral, faces)
+        display = display_mesh(neutral, faces)  # drawn instead of the full mesh: a third of the triangles
         for view in (self.pick_a, self.pick_b):
-            view.set_body(neutral, faces, scheme.face_region, self.painter.colors(self.level, "a", ()))
+            view.set_body(neutral, faces, scheme.face_region, self.painter.colors(self.level, "a", ()), display)
         self.scene_view.set_bodies([(neutral - NEUTRAL_OFFSET, faces, self.painter.colors(self.level, "a", ())),
-                                    (neutral + NEUTRAL_OFFSET, faces, self.painter.colors(self.level, "b", ()))])
+                                    (neutral + NEUTRAL_OFFSET, faces, self.painter.colors(self.level, "b", ()))],
+                                   display)
 
     def set_level(self, level: str) -> None:
         self.level = level

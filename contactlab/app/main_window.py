@@ -388,7 +388,7 @@ class MainWindow(QMainWindow):
 
     def _undo_state(self) -> None:
         history, pair = self.session.history, self.controller.pair_key
-        for name, text in (("undo", history.undo_text(pair)), ("redo", history.redo_text(pair))):
+        for name, text in zip(("undo", "redo"), history.step_texts(pair)):
             action = self.actions[name]
             action.setEnabled(text is not None)
             action.setText(f"&{name.capitalize()} {text}" if text else f"&{name.capitalize()}")

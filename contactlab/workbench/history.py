@@ -67,6 +67,7 @@ class History:
         self._item_entries: list[HistoryEntry] = []  # person and pair rows seen so far
         self._item_of: dict[tuple[str, int], int] = {}  # (entity, id) -> item id, from the rows that name it
         self._item_seen = 0
+        self._persons_read: dict[int, int] = {}  # item id -> _item_seen when its persons were last read
 
     # -- the log ---------------------------------------------------------------
     def _fit_history(self, pair_id: int) -> list[HistoryEntry]:
@@ -102,8 +103,10 @@ class History:
         self._item_entries.sort(key=lambda e: e.id)
         if self._item_entries:
             self._item_seen = self._item_entries[-1].id
-        for person in self.project.persons(item_id):
-            self._item_of[("person", person.id)] = item_id
+        if self._persons_read.get(item_id) != self._item_seen:  # its persons read again only after new rows
+            for person in self.project.persons(item_id):
+                self._item_of[("person", person.id)] = item_id
+            self._persons_read[item_id] = self._item_seen
         by_id = {e.id: e for e in self._item_entries}
         return [e for e in self._item_entries if self._item_of.get((e.entity, e.entity_id)) == item_id
                 and _item_step(by_id.get(e.ref, e) if e.action in ("undo", "redo") else e)]
@@ -154,6 +157,16 @@ class History:
         return step
 
     # -- undo / redo ---------------------------------------------------------------
+    def step_texts(self, pair_id: int | None) -> tuple[str | None, str | None]:
+        """(:meth:`undo_text`, :meth:`redo_text`) from one read of the stacks (the Edit menu after each step)."""
+        if pair_id is None and self.item_id is None:
+            return None, None
+        steps = [None if pair_id is None else self._session_step(pair_id, undone=flag) for flag in (False, True)]
+        if all(step is None for step in steps):
+            done, undone = self.stacks(pair_id)
+            return (step_text(done[-1]) if done else None), (step_text(undone[-1]) if undone else None)
+        return self.undo_text(pair_id), self.redo_text(pair_id)
+
     def undo_text(self, pair_id: int | None) -> str | None:
         if pair_id is None and self.item_id is None:
             return None

@@ -13,6 +13,9 @@ interactor renders only when asked (no auto-update timer).
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+
 import numpy as np
 import pyvista as pv
 import vtk
@@ -51,29 +54,105 @@ def triangle_mesh(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
 
 COLORS = "face_colors"
 REPAINT_SHARE = 0.3  # more changed faces than this share: the body's own colours are rewritten instead
+DISPLAY_FACES = 9000  # about this many faces drawn for a body (the full Anny mesh has 27k)
+
+
+@dataclasses.dataclass(frozen=True)
+class DisplayMesh:
+    """A lighter mesh drawn in place of a body, made of the body's own vertices (so that it follows any pose
+    by indexing) and showing the body's face colours (each face the colour of one body face).
+
+    Attributes:
+        vertex_index: (P,) the body vertex of each drawn vertex.
+        faces: (G, 3) triangles over the drawn vertices.
+        parent_faces: (G,) the body face (nearest its centre) whose colour each drawn face shows.
+    """
+
+    vertex_index: np.ndarray
+    faces: np.ndarray
+    parent_faces: np.ndarray
+
+
+def display_mesh(vertices: np.ndarray, faces: np.ndarray, target_faces: int = DISPLAY_FACES) -> DisplayMesh | None:
+    """The body decimated to about ``target_faces`` (None when it is that small already), about 200 ms.
+
+    Software GL draws a view in time proportional to its triangles (about 0.4 us each here), so a 9k-face
+    body draws in a third of the time of the 27k-face one. Quadric decimation (``vtkQuadricDecimation``:
+    even, well-shaped triangles), each vertex then snapped to the nearest body vertex (faces that collapse
+    are dropped), so that the drawn mesh is made of the body's vertices.
+    """
+    if len(faces) <= target_faces:
+        return None
+    body = triangle_mesh(vertices, faces)
+    decimate = vtk.vtkQuadricDecimation()
+    decimate.SetInputData(body)
+    decimate.SetTargetReduction(1.0 - target_faces / len(faces))
+    decimate.Update()
+    low = pv.wrap(decimate.GetOutput())
+    snapped = _nearest(body, np.asarray(low.points, dtype=np.float64))[
+        np.asarray(low.faces).reshape(-1, 4)[:, 1:]]
+    snapped = snapped[(snapped[:, 0] != snapped[:, 1]) & (snapped[:, 1] != snapped[:, 2])
+                      & (snapped[:, 0] != snapped[:, 2])]
+    vertex_index, low_faces = np.unique(snapped, return_inverse=True)
+    low_faces = low_faces.reshape(-1, 3).astype(np.int64)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    centres = pv.PolyData(vertices[np.asarray(faces)].mean(axis=1))
+    parent_faces = _nearest(centres, vertices[vertex_index][low_faces].mean(axis=1))
+    return DisplayMesh(vertex_index.astype(np.int64), low_faces, parent_faces)
+
+
+def _nearest(dataset, points: np.ndarray) -> np.ndarray:
+    """(N,) index of the point of ``dataset`` nearest each of ``points``."""
+    locator = vtk.vtkStaticPointLocator()
+    locator.SetDataSet(dataset)
+    locator.BuildLocator()
+    return np.array([locator.FindClosestPoint(p) for p in points.tolist()], dtype=np.int64)
 
 
 class ColoredBody:
     """One body mesh coloured per face, recoloured cheaply.
 
-    Rewriting the body's colour array makes VTK upload the whole mesh again
-    (about 20 ms a view in software GL), so a recolouring that touches few
+    ``mesh`` is the body (all its faces: read and move its points with :meth:`set_points`, pick on
+    ``pick_actor``); with a :class:`DisplayMesh` the view draws that lighter mesh (``drawn``) instead, each
+    of its faces in its parent face's colour, and the full mesh is only picked (its actor is shown for the
+    picker's ray only: :meth:`pickable`). An opaque body has its back faces culled (a closed surface: the
+    same picture, half the triangles rasterised).
+
+    Rewriting the drawn colour array makes VTK upload the whole mesh again
+    (about 20 ms a view in software GL for the full body), so a recolouring that touches few
     faces (marks, a hovered region) is drawn as a small *patch* mesh over the
     body instead: the faces whose colour differs from the body's, sharing the
-    body's points (it moves with a re-fit) and drawn in front of it
+    drawn points (it moves with a re-fit) and drawn in front of it
     (polygon offset). Many changed faces (another level's region map, a heat
     map) rewrite the body's colours and empty the patch.
     """
 
-    def __init__(self, plotter, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray, **mesh_args) -> None:
+    def __init__(self, plotter, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray,
+                 display: DisplayMesh | None = None, **mesh_args) -> None:
         self.faces = np.asarray(faces, dtype=np.int64)
+        self.display = display
         self.mesh = triangle_mesh(vertices, self.faces)
-        self.mesh.cell_data[COLORS] = np.asarray(colors, dtype=np.uint8)
-        self.colors = np.array(self.mesh.cell_data[COLORS])  # what is shown: the body's colours or the patch's
-        self.actor = plotter.add_mesh(self.mesh, scalars=COLORS, rgb=True, show_scalar_bar=False,
+        self.colors = np.array(colors, dtype=np.uint8)  # what is shown, per body face
+        if display is None:
+            self.drawn, self._drawn_faces = self.mesh, self.faces
+        else:
+            self.drawn = triangle_mesh(np.asarray(vertices)[display.vertex_index], display.faces)
+            self._drawn_faces = display.faces
+        self.drawn.cell_data[COLORS] = np.array(self._drawn_colors(self.colors))  # a copy: not self.colors
+        self._shown = np.array(self.drawn.cell_data[COLORS])  # the drawn faces' colours (body's or patch's)
+        self.actor = plotter.add_mesh(self.drawn, scalars=COLORS, rgb=True, show_scalar_bar=False,
                                       reset_camera=False, **mesh_args)
+        self.actor.GetProperty().BackfaceCullingOn()
+        self.pick_actor = self.actor
+        if display is not None:  # the full body, never drawn: what the picker's ray meets
+            mapper = vtk.vtkPolyDataMapper()
+            mapper.SetInputData(self.mesh)
+            self.pick_actor = vtk.vtkActor()
+            self.pick_actor.SetMapper(mapper)
+            self.pick_actor.VisibilityOff()
+            plotter.add_actor(self.pick_actor, reset_camera=False)
         self.patch = vtk.vtkPolyData()
-        self.patch.SetPoints(self.mesh.GetPoints())  # shared: a re-fit moves the patch too
+        self.patch.SetPoints(self.drawn.GetPoints())  # shared: a re-fit moves the patch too
         self._set_patch(np.zeros(0, dtype=np.int64))
         mapper = vtk.vtkPolyDataMapper()
         mapper.SetInputData(self.patch)
@@ -83,18 +162,21 @@ class ColoredBody:
         mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0, -4.0)
         self.patch_actor = vtk.vtkActor()
         self.patch_actor.SetMapper(mapper)
-        self.patch_actor.SetProperty(self.actor.GetProperty())  # the body's lighting and opacity
+        self.patch_actor.SetProperty(self.actor.GetProperty())  # the body's lighting, opacity and culling
         self.patch_actor.PickableOff()
         plotter.add_actor(self.patch_actor, reset_camera=False)
 
+    def _drawn_colors(self, colors: np.ndarray) -> np.ndarray:
+        return colors if self.display is None else colors[self.display.parent_faces]
+
     def _set_patch(self, faces: np.ndarray) -> None:
-        """The patch: ``faces`` of the body in their shown colours."""
+        """The patch: drawn ``faces`` in their shown colours."""
         from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
         cells = vtk.vtkCellArray()
         cells.SetData(numpy_to_vtkIdTypeArray(np.arange(0, 3 * len(faces) + 1, 3, dtype=np.int64), deep=True),
-                      numpy_to_vtkIdTypeArray(np.ascontiguousarray(self.faces[faces].ravel()), deep=True))
-        colors = numpy_to_vtk(np.ascontiguousarray(self.colors[faces]).reshape(-1, 3), deep=True,
+                      numpy_to_vtkIdTypeArray(np.ascontiguousarray(self._drawn_faces[faces].ravel()), deep=True))
+        colors = numpy_to_vtk(np.ascontiguousarray(self._shown[faces]).reshape(-1, 3), deep=True,
                               array_type=vtk.VTK_UNSIGNED_CHAR)
         colors.SetName(COLORS)
         self.patch.SetPolys(cells)
@@ -102,22 +184,46 @@ class ColoredBody:
         self.patch.Modified()
 
     def set_colors(self, colors: np.ndarray) -> bool:
-        """Show ``colors`` (F, 3) uint8; False when they are what is shown already."""
+        """Show ``colors`` (F, 3) uint8 (per body face); False when the picture stays the same."""
         colors = np.asarray(colors, dtype=np.uint8)
         if np.array_equal(self.colors, colors):
             return False
         self.colors[:] = colors
-        own = self.mesh.cell_data[COLORS]
-        changed = np.flatnonzero((own != colors).any(axis=1))
-        if len(changed) > REPAINT_SHARE * len(self.faces):
-            own[:] = colors
-            self.mesh.GetCellData().GetArray(COLORS).Modified()
+        drawn = self._drawn_colors(colors)
+        if np.array_equal(self._shown, drawn):
+            return False  # only faces no drawn face shows changed
+        self._shown[:] = drawn
+        own = self.drawn.cell_data[COLORS]
+        changed = np.flatnonzero((own != drawn).any(axis=1))
+        if len(changed) > REPAINT_SHARE * len(self._drawn_faces):
+            own[:] = drawn
+            self.drawn.GetCellData().GetArray(COLORS).Modified()
             changed = changed[:0]
         self._set_patch(changed)
         return True
 
+    def set_points(self, vertices: np.ndarray) -> None:
+        """Move the body to ``vertices`` (V, 3) (a re-fit), in place."""
+        self.mesh.points[:] = vertices
+        self.mesh.GetPoints().Modified()
+        if self.display is not None:
+            self.drawn.points[:] = np.asarray(vertices)[self.display.vertex_index]
+            self.drawn.GetPoints().Modified()
+
+    @contextlib.contextmanager
+    def pickable(self):
+        """The full body shown to a picker for as long as the block runs (it is not drawn)."""
+        hidden = not self.pick_actor.GetVisibility()
+        self.pick_actor.SetVisibility(True)
+        try:
+            yield self.pick_actor
+        finally:
+            self.pick_actor.SetVisibility(not hidden)
+
     def set_opacity(self, opacity: float) -> None:
-        self.actor.GetProperty().SetOpacity(float(opacity))  # the patch shares the property
+        prop = self.actor.GetProperty()  # the patch shares it
+        prop.SetOpacity(float(opacity))
+        prop.SetBackfaceCulling(opacity >= 1.0)  # a see-through body shows its far side too
 
 
 class MarkerLayer:

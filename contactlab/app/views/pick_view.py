@@ -1,7 +1,10 @@
 """A body in a neutral pose, coloured per face, that reports what is clicked.
 
 A click (press and release within a few pixels, so camera drags do not pick)
-runs a ``vtkCellPicker`` at that screen position (about 2 ms) and emits
+runs a ``vtkCellPicker`` at that screen position (with a cell locator: well
+under 1 ms), on the full
+body even when a lighter :class:`~contactlab.app.views.mesh_view.DisplayMesh`
+is drawn (the face ids are the full mesh's), and emits
 ``picked(face, vertex, region)``; moving the mouse emits ``hovered(region)``
 when the region under it changes (-1 off the body). Highlights are drawn by
 rewriting the face-colour array in place: the mesh is added once; the
@@ -19,7 +22,7 @@ import vtk
 from PySide6.QtCore import QEvent, QObject, QPoint, Qt, Signal
 from PySide6.QtWidgets import QWidget
 
-from contactlab.app.views.mesh_view import ColoredBody, MarkerLayer, MeshView
+from contactlab.app.views.mesh_view import ColoredBody, DisplayMesh, MarkerLayer, MeshView
 
 CLICK_SLOP_PX = 4
 
@@ -58,15 +61,21 @@ class PickView(MeshView):
 
     # -- content -------------------------------------------------------------
     def set_body(self, vertices: np.ndarray, faces: np.ndarray, face_region: np.ndarray,
-                 face_colors: np.ndarray) -> None:
-        """Show one body; ``face_region`` maps faces to the region ids emitted."""
+                 face_colors: np.ndarray, display: DisplayMesh | None = None) -> None:
+        """Show one body (drawn as ``display`` when given; picks are on the full body); ``face_region``
+        maps faces to the region ids emitted."""
         self.plotter.clear_actors()
         self._faces = np.asarray(faces, dtype=np.int64)
         self._face_region = np.asarray(face_region, dtype=np.int64)
-        self._body = ColoredBody(self.plotter, vertices, self._faces, face_colors, lighting=True)
+        self._body = ColoredBody(self.plotter, vertices, self._faces, face_colors, display, lighting=True)
         self._mesh = self._body.mesh
         self._picker.InitializePickList()
-        self._picker.AddPickList(self._body.actor)
+        self._picker.AddPickList(self._body.pick_actor)
+        self._picker.RemoveAllLocators()
+        locator = vtk.vtkStaticCellLocator()  # the ray meets the same faces, found in a fraction of a ms
+        locator.SetDataSet(self._mesh)
+        locator.BuildLocator()
+        self._picker.AddLocator(locator)
         self.set_camera_preset(self.preset)
 
     def set_face_colors(self, face_colors: np.ndarray) -> None:
@@ -98,7 +107,8 @@ class PickView(MeshView):
         if self._mesh is None:
             return None
         x, y = self.widget_to_display(pos)
-        self._picker.Pick(x, y, 0.0, self.plotter.renderer)
+        with self._body.pickable():
+            self._picker.Pick(x, y, 0.0, self.plotter.renderer)
         face = int(self._picker.GetCellId())
         if face < 0:
             return None
@@ -112,18 +122,28 @@ class PickView(MeshView):
         if kind == QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
             self._press = event.position().toPoint()
         elif kind == QEvent.Type.MouseButtonRelease and event.button() == Qt.MouseButton.LeftButton:
-            ctrl = bool(event.modifiers() & Qt.KeyboardModifier.ControlModifier)
-            self._release(event.position().toPoint(), ctrl)
+            pos, press, self._press = event.position().toPoint(), self._press, None
+            if press is not None and (pos - press).manhattanLength() <= CLICK_SLOP_PX:
+                self._end_rotation_quietly(event)
+                self._click(pos, bool(event.modifiers() & Qt.KeyboardModifier.ControlModifier))
+                return True  # handled (VTK has seen it)
         elif kind == QEvent.Type.MouseMove and event.buttons() == Qt.MouseButton.NoButton:
             self._hover(event.position().toPoint())
         elif kind == QEvent.Type.Leave:
             self._set_hovered(-1)
         return False
 
-    def _release(self, pos: QPoint, ctrl: bool = False) -> None:
-        press, self._press = self._press, None
-        if press is None or (pos - press).manhattanLength() > CLICK_SLOP_PX:
-            return
+    def _end_rotation_quietly(self, event: QEvent) -> None:
+        """Let VTK end the rotation the press began without the frame it renders then: a click did not move
+        the camera (the moves rendered), and its highlight is drawn next (one frame, not two)."""
+        interactor = self.plotter.iren.interactor
+        interactor.EnableRenderOff()
+        try:
+            self.plotter.mouseReleaseEvent(event)
+        finally:
+            interactor.EnableRenderOn()
+
+    def _click(self, pos: QPoint, ctrl: bool = False) -> None:
         pick = self.pick_at(pos)
         if pick is not None and ctrl:
             self.ctrl_clicked.emit(pick.face)

@@ -17,7 +17,7 @@ import numpy as np
 import pyvista as pv
 from PySide6.QtWidgets import QWidget
 
-from contactlab.app.views.mesh_view import ColoredBody, MarkerLayer, MeshView
+from contactlab.app.views.mesh_view import ColoredBody, DisplayMesh, MarkerLayer, MeshView
 
 LINE_COLORS = "line_colors"
 
@@ -42,13 +42,14 @@ class SceneView(MeshView):
     def _meshes(self) -> list[pv.PolyData | None]:
         return [None if body is None else body.mesh for body in self._bodies]
 
-    def set_bodies(self, bodies: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
-        """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies)."""
+    def set_bodies(self, bodies: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                   display: DisplayMesh | None = None) -> None:
+        """Show ``[(vertices, faces, face_colors), ...]`` (one or two bodies), drawn as ``display``."""
         self.plotter.clear_actors()
         self._lines_actor, self._link_key = None, None
         self._bodies, self._proxies, self._pending = [None, None], [None, None], [None, None]
         for index, (vertices, faces, colors) in enumerate(bodies[:2]):
-            self._bodies[index] = ColoredBody(self.plotter, vertices, faces, colors)
+            self._bodies[index] = ColoredBody(self.plotter, vertices, faces, colors, display)
             self._bodies[index].set_opacity(self._opacity[index])
         if self._preview is not None:
             self._show_preview()
@@ -119,8 +120,7 @@ class SceneView(MeshView):
             if body is None:
                 continue
             if self._pending[index] is not None:
-                body.mesh.points[:] = self._pending[index]
-                body.mesh.GetPoints().Modified()
+                body.set_points(self._pending[index])
                 self._pending[index] = None
             _set_visible(body, True)
             if self._proxies[index] is not None:
@@ -156,8 +156,7 @@ class SceneView(MeshView):
             return
         proxy = self._proxies[index] if self._preview is not None else None
         if proxy is None:
-            mesh.points[:] = vertices
-            mesh.GetPoints().Modified()
+            self._bodies[index].set_points(vertices)
         else:
             self._pending[index] = vertices
             proxy.mesh.points[:] = np.asarray(vertices)[self._preview[0]]
