@@ -13,8 +13,11 @@ browsing 200 items. ``--quick`` skips the launch runs and the browsing.
 (``../shared``, imported as a user would: the signature with its images, then
 the OpenPose keypoints): item switch (target <= 150 ms), pair switch (<= 100
 ms) and a keypoint drag on the image view (>= 30 frames per second).
+``--profile`` adds a CPU profile of each reaction (pick, item and pair switch,
+class, mirror, swap, undo, redo): where its time goes, Python or VTK's
+``Render`` (software GL) or Qt's event loop (painting, composing the windows).
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py [--quick | --photo]
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_app.py [--quick | --photo] [--profile]
 """
 
 from __future__ import annotations
@@ -88,18 +91,54 @@ def bench_pick(window, app, clicks: int = 30) -> list[tuple[float, float]]:
         view = window.pick_a if k % 2 == 0 else window.pick_b
         pos = view.widget_position_of_face(face)
         start, cpu = time.perf_counter(), time.process_time()
-        QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pos)
+        PROFILES.run("pick", lambda: QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pos))
         times.append(((time.perf_counter() - start) * 1000, (time.process_time() - cpu) * 1000))
         app.processEvents()
     return times
 
 
 def timed_cpu(app, action) -> tuple[float, float]:
-    """(wall, CPU) milliseconds of ``action`` and the events it caused (CPU: less sensitive to the load)."""
+    """(wall, CPU) milliseconds of ``action`` and the events it caused (CPU: less sensitive to the load): two
+    passes of the event loop, the second painting the frames the first rendered (else they count in the next
+    action's time)."""
     wall, cpu = time.perf_counter(), time.process_time()
     action()
     app.processEvents()
+    app.processEvents()
     return (time.perf_counter() - wall) * 1000, (time.process_time() - cpu) * 1000
+
+
+class Profiles:
+    """With ``--profile``: a CPU-time profile of each named reaction, printed as its costliest functions
+    (Python, VTK's ``Render`` and Qt's event loop) after the figures; without it, no cost."""
+
+    def __init__(self, on: bool) -> None:
+        import cProfile
+
+        self.on, self._make, self.profiles = on, (lambda: cProfile.Profile(time.process_time)), {}
+
+    def run(self, name: str, action):
+        if not self.on:
+            return action()
+        profile = self.profiles.setdefault(name, self._make())
+        profile.enable()
+        try:
+            return action()
+        finally:
+            profile.disable()
+
+    def print(self, top: int = 14) -> None:
+        import io
+        import pstats
+
+        for name, profile in self.profiles.items():
+            out = io.StringIO()
+            pstats.Stats(profile, stream=out).sort_stats("tottime").print_stats(top)
+            body = out.getvalue()
+            print(f"--- profile of {name} (CPU seconds, all runs) ---\n" + body[body.find("ncalls"):].rstrip())
+
+
+PROFILES = Profiles("--profile" in sys.argv)
 
 
 def timed(app, action, repeat: int = 1) -> float:
@@ -125,7 +164,7 @@ def bench_reactions(window, app, rounds: int = 10) -> tuple[dict[str, list[tuple
     for k in range(rounds):
         for name, action in steps:
             drawn.clear()
-            out[name].append(timed_cpu(app, action(k).trigger))
+            out[name].append(PROFILES.run(name, lambda: timed_cpu(app, action(k).trigger)))
             renders[name].append(len(drawn))
     for view in window.drawing.views:
         del view.render
@@ -255,9 +294,9 @@ def bench_photo(folder: Path, settings: Path, app) -> None:
     for _ in range(8):
         window.open_item(other)
         app.processEvents()
-        items.append(timed_cpu(app, lambda: window.open_item(crowded)))
+        items.append(PROFILES.run("item switch", lambda: timed_cpu(app, lambda: window.open_item(crowded))))
     for _ in range(12):
-        pairs.append(timed_cpu(app, window.actions["next_pair"].trigger))
+        pairs.append(PROFILES.run("pair switch", lambda: timed_cpu(app, window.actions["next_pair"].trigger)))
     fps = drag_keypoint(window, app)
     persons = len(window.item.persons)
 
@@ -286,6 +325,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bench_photo(Path(tmp) / "photo", Path(tmp) / "photo.ini", app)
         if "--photo" in sys.argv:
+            PROFILES.print()
             return 0
         folder, settings = Path(tmp) / "project", Path(tmp) / "settings.ini"
         model = load_body_model("anny")
@@ -315,6 +355,7 @@ def main() -> int:
             f"CPU, max {max(w for w, _c in t):.0f}, {renders[name]} 3D views redrawn)" for name, t in reactions.items())
             + f"; {len(window.controller.annotation.correspondences)} correspondences, load average "
               f"{os.getloadavg()[0]:.1f}")
+        PROFILES.print()
         if not quick:
             browse(window, app)
         window.close()

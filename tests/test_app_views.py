@@ -188,3 +188,23 @@ def test_image_view_redraws_only_the_persons_whose_look_changed(qtbot):
     view.set_persons(moved)
     assert all(item not in view._person_items for item in kept[2])
     assert view._points[1][0, 0] == moved[1].keypoints[0, 0]
+
+
+def test_an_overlay_shown_again_reuses_its_pixmap_and_shows_its_pixels(qtbot):
+    from contactlab.app.views import ImageView
+
+    view = ImageView()
+    qtbot.addWidget(view)
+    view.set_image(np.zeros((20, 30, 3), dtype=np.uint8))
+    orange, blue = np.zeros((20, 30, 4), dtype=np.uint8), np.zeros((20, 30, 4), dtype=np.uint8)
+    orange[5:10, 5:10] = (255, 120, 60, 255)
+    blue[5:10, 5:10] = (70, 170, 255, 255)
+    view.set_overlay(orange)
+    first = view._overlay_item.pixmap().cacheKey()
+    view.set_overlay(blue)  # a swap, then its undo
+    assert view._overlay_item.pixmap().toImage().pixelColor(7, 7).blue() == 255
+    view.set_overlay(orange)
+    assert view._overlay_item.pixmap().cacheKey() == first
+    assert view._overlay_item.pixmap().toImage().pixelColor(7, 7).red() == 255
+    view.set_overlay(None)
+    assert view._overlay_item is None

@@ -130,6 +130,7 @@ class ImageView(QGraphicsView):
         self.draw_mode = False
         self.message: QGraphicsTextItem | None = None
         self.overlay_opacity = 0.45
+        self._overlay_pixmaps: list[tuple[np.ndarray, QPixmap]] = []  # the last two overlays shown
 
     # -- content ---------------------------------------------------------------
     def set_image(self, image: np.ndarray | QImage | None) -> None:
@@ -333,12 +334,17 @@ class ImageView(QGraphicsView):
         self._person_items.append(item)
 
     def set_overlay(self, rgba: np.ndarray | None) -> None:
-        """Show (or hide with None) the projected-mesh overlay, an (H, W, 4) image."""
+        """Show (or hide with None) the projected-mesh overlay, an (H, W, 4) image (not changed after: one
+        of the last two shown again, e.g. a swap and its undo, reuses its pixmap)."""
         if self._overlay_item is not None:
             self.scene().removeItem(self._overlay_item)
             self._overlay_item = None
         if rgba is not None:
-            self._overlay_item = self.scene().addPixmap(QPixmap.fromImage(numpy_to_qimage(rgba)))
+            pixmap = next((p for shown, p in self._overlay_pixmaps if shown is rgba), None)
+            if pixmap is None:
+                pixmap = QPixmap.fromImage(numpy_to_qimage(rgba))
+                self._overlay_pixmaps = [(rgba, pixmap)] + self._overlay_pixmaps[:1]
+            self._overlay_item = self.scene().addPixmap(pixmap)
             self._overlay_item.setZValue(1)
             self._overlay_item.setOpacity(self.overlay_opacity)
 
