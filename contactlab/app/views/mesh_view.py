@@ -138,6 +138,7 @@ class ColoredBody:
         else:
             self.drawn = triangle_mesh(np.asarray(vertices)[display.vertex_index], display.faces)
             self._drawn_faces = display.faces
+            self.mesh.cell_data[COLORS] = self.colors  # the same array: the body's shown colours (never drawn)
         self.drawn.cell_data[COLORS] = np.array(self._drawn_colors(self.colors))  # a copy: not self.colors
         self._shown = np.array(self.drawn.cell_data[COLORS])  # the drawn faces' colours (body's or patch's)
         self.actor = plotter.add_mesh(self.drawn, scalars=COLORS, rgb=True, show_scalar_bar=False,
