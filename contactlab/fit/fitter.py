@@ -585,7 +585,21 @@ def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices,
         fitters = _pruned(fitters, pruning, callback)
     for fitter in fitters:
         fitter.advance(None, callback)
-    return min(fitters, key=lambda f: f.final_criterion).result()  # the metrics of the kept start only
+    return kept_start(model, fitters).result()  # the metrics of the kept start only
+
+
+def kept_start(model, fitters: list["Fitter"]) -> "Fitter":
+    """The finished start a group keeps: :func:`contactlab.fit.starts.choose_start` over their outcomes."""
+    from contactlab.fit.starts import choose_start, start_quality
+
+    if len(fitters) == 1:
+        return fitters[0]
+    qualities = []
+    for fitter in fitters:
+        with torch.no_grad():
+            vertices = model.forward(fitter.params).vertices
+        qualities.append(start_quality(model, fitter.problem, vertices, fitter._region_vertices_or_none()))
+    return fitters[choose_start([f.final_criterion for f in fitters], qualities)]
 
 
 def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:

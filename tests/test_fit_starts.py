@@ -1,0 +1,64 @@
+"""The choice between a group's finished starts (fit.starts): outcomes first, the weighted loss within a margin."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from contactlab.fit.starts import SELECTION, StartQuality, choose_start, start_quality
+
+
+def _quality(contact, deepest=0.0, inside=0):
+    return StartQuality(list(contact), [], inside, deepest, [0.01, 0.01])
+
+
+def test_the_start_meeting_more_contacts_wins_within_the_margin_the_lowest_criterion_beyond_it():
+    met, missed = _quality([0.01, 0.02, 0.03]), _quality([0.01, 0.09, 0.12])
+    assert choose_start([1.0, 0.8], [met, missed]) == 0  # the loss alone would keep the second
+    far = 1.0 / (1.0 + SELECTION.margin) * 0.9
+    assert choose_start([1.0, far], [met, missed]) == 1  # too far behind: the criterion decides
+    # the same contacts met: no deep overlap outside contact first, then the criterion
+    assert choose_start([1.0, 0.8], [met, _quality([0.01, 0.02, 0.03], deepest=0.02, inside=40)]) == 0
+    assert choose_start([1.0, 0.8], [met, _quality([0.01, 0.02, 0.04], deepest=0.005, inside=3)]) == 1
+    assert choose_start([np.inf, 0.5], [met, missed]) == 1  # a start without a criterion never wins
+
+
+def _scene(anny):
+    from fit_scene import make_scene, stand_in_regions
+
+    regions, vertex_region = stand_in_regions(anny)
+    return make_scene(anny, regions, vertex_region, seed=1), regions
+
+
+def test_the_start_in_contact_is_kept_where_the_weighted_loss_keeps_the_one_that_drifted_apart(anny):
+    """Two finished starts of one problem: the bodies touching as annotated, and person B 15 cm away
+    where its keypoints put it. With a contact weight the keypoints outweigh, the loss prefers the one
+    apart; the selection keeps the one that meets the annotated contacts."""
+    from contactlab.fit.fitter import Fitter, kept_start
+    from contactlab.fit.problem import FitProblem
+    from fit_scene import short_config
+
+    scene, regions = _scene(anny)
+    apart = scene.truth.detach()
+    apart.transl[1, 0] += 0.15
+    with torch.no_grad():
+        projected = scene.camera.project(anny.keypoints(anny.forward(apart).vertices, "body25"))
+    keypoints = [np.concatenate([projected[p].numpy(), np.ones((len(projected[p]), 1))], 1) for p in range(2)]
+    config = dataclasses.replace(short_config(2, 2), penetration_ramp=0)
+    for stage in config.stages:
+        stage.lr = 0.0  # each start stays where it was put
+    fitters = []
+    for start in (scene.truth.detach(), apart):
+        problem = FitProblem(keypoints=keypoints, camera=scene.camera, region_pairs=scene.region_pairs,
+                             facet_pairs=scene.facet_pairs, init_params=start, weights={"contact": 0.1, "facets": 0.1})
+        fitter = Fitter(anny, problem, config, region_vertices=regions)
+        fitter.run()
+        fitters.append(fitter)
+    touching, drifted = fitters
+    assert drifted.final_criterion < touching.final_criterion <= drifted.final_criterion * (1 + SELECTION.margin)
+    with torch.no_grad():
+        qualities = [start_quality(anny, f.problem, anny.forward(f.params).vertices, regions) for f in fitters]
+    assert max(qualities[0].contact_m) < 0.05 < min(qualities[1].contact_m)  # measured on the bodies
+    assert kept_start(anny, fitters) is touching
