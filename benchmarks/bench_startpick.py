@@ -68,7 +68,18 @@ def _outcome(model, scheme, sub, persons: list[int], vertices: torch.Tensor, box
     return {"pairs": rows, "reproj_pct": reproj}
 
 
-def record_run(model, scheme, project_dir: Path, label: str, out) -> None:
+def stage0_config():
+    """The lead's fourth-pass variant: 25 keypoint-only steps first (lr 0.03), then the default stages."""
+    from contactlab.fit.config import FitConfig, StageConfig
+
+    config = FitConfig()
+    weights = dict(config.stages[0].weights, contact=0.0, facets=0.0, penetration=0.0)
+    config.stages = [StageConfig("stage0", ("global_orient", "transl", "body_pose"), lr=0.03, max_steps=25,
+                                 min_steps=25, weights=weights)] + config.stages
+    return config
+
+
+def record_run(model, scheme, project_dir: Path, label: str, out, config=None) -> None:
     from contactlab.fit import fitter as F
     from contactlab.fit import starts as S
     from contactlab.fit.jobs import image_jobs, job_problem
@@ -87,7 +98,7 @@ def record_run(model, scheme, project_dir: Path, label: str, out) -> None:
             sub = F.group_problem(problem, persons)
             fitters = []
             for flip, order in F.plausible_starts(model, sub):
-                fitter = F.Fitter(model, dataclasses.replace(sub, flip_facing=flip, depth_order=order),
+                fitter = F.Fitter(model, dataclasses.replace(sub, flip_facing=flip, depth_order=order), config,
                                   region_vertices=regions)
                 if not any(F._same_start(fitter, other) for other in fitters):
                     fitters.append(fitter)
@@ -113,7 +124,7 @@ def record_run(model, scheme, project_dir: Path, label: str, out) -> None:
             print(f"{label} {job.entry} {persons}: {len(starts)} starts, load {os.getloadavg()[0]:.1f}", flush=True)
 
 
-def record(path: Path, keypoint_sets: list[str], noise_runs: int, seeds: list[int] | None) -> None:
+def record(path: Path, keypoint_sets: list[str], noise_runs: int, seeds: list[int] | None, config=None) -> None:
     torch.set_num_threads(1)
     from contactlab.annotate.regions import load_region_scheme
     from contactlab.body import load_body_model
@@ -128,29 +139,97 @@ def record(path: Path, keypoint_sets: list[str], noise_runs: int, seeds: list[in
                     project = Path(tmp) / f"{keypoints}-noise{seed}"
                     shutil.copytree(clean, project)
                     bench_real.add_noise(project, 0.5, seed)
-                record_run(model, scheme, project, f"{keypoints}:{seed}", out)
+                record_run(model, scheme, project, f"{keypoints}:{seed}", out, config)
+
+
+def record_synth(path: Path, count: int) -> None:
+    """Every start of ``count`` synthetic scenes (bench_real's ``--synth``): criterion, quality, PCC@5, PA-MPJPE."""
+    torch.set_num_threads(1)
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.body import load_body_model
+    from contactlab.fit import fitter as F
+    from contactlab.fit import metrics
+    from contactlab.fit import starts as S
+    from contactlab.fit.problem import FitProblem
+    from contactlab.synth.kinds import KINDS
+    from contactlab.synth.scene import generate_scene
+
+    model, scheme = load_body_model("anny"), load_region_scheme("anny")
+    regions = [scheme.region_vertices(r) for r in range(75)]
+    kinds = sorted(KINDS)
+    with open(path, "a") as out:
+        for n in range(count):
+            scene = generate_scene(model, kinds[n % len(kinds)], n, scheme, render=False)
+            problem = FitProblem(keypoints=[scene.keypoints[0], scene.keypoints[1]], camera=scene.camera,
+                                 region_pairs=np.asarray(scene.contacts.region_pairs),
+                                 facet_pairs=np.asarray(scene.contacts.facet_pairs))
+            with torch.no_grad():
+                true_joints = model.keypoints(model.forward(scene.params).vertices, "coco17")
+            fitters = []
+            for flip, order in F.plausible_starts(model, problem):
+                fitter = F.Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order),
+                                  region_vertices=regions)
+                if not any(F._same_start(fitter, other) for other in fitters):
+                    fitters.append(fitter)
+            starts = []
+            for fitter in fitters:
+                fitter.advance(PRUNE_AFTER)
+                score = fitter.lowest_criterion(PRUNE_SINCE)
+                fitter.run()
+                with torch.no_grad():
+                    vertices = model.forward(fitter.params).vertices
+                    joints = model.keypoints(vertices, "coco17")
+                d = metrics.region_distances(vertices[0], vertices[1], np.asarray(scene.contacts.region_pairs), regions)
+                starts.append({"flip": list(fitter.problem.flip_facing), "order": [list(o) for o in fitter.problem.depth_order],
+                               "final": fitter.final_criterion, "score80": score,
+                               "quality": dataclasses.asdict(S.start_quality(model, fitter.problem, vertices, regions)),
+                               "pcc5": float(100 * (d < 0.05).mean()),
+                               "pa_mpjpe": float(np.mean([metrics.pa_mpjpe(joints[p], true_joints[p]) for p in range(2)]))})
+            out.write(json.dumps({"run": "synth", "image": kinds[n % len(kinds)], "starts": starts}) + "\n")
+            out.flush()
+            print(f"synth {kinds[n % len(kinds)]}: {len(starts)} starts, load {os.getloadavg()[0]:.1f}", flush=True)
+
+
+def evaluate_synth(path: Path) -> None:
+    scenes = [json.loads(line) for line in open(path) if line.strip()]
+    for name, rule in rules().items():
+        picked = [g["starts"][_pick(rule, g)] for g in scenes]
+        print(f"== {name}: synthetic, {len(scenes)} scenes: PCC@5 {np.mean([s['pcc5'] for s in picked]):.1f} %, "
+              f"PA-MPJPE {np.mean([s['pa_mpjpe'] for s in picked]):.1f} mm ("
+              + " / ".join(f"{s['pa_mpjpe']:.1f}" for s in picked) + ")")
 
 
 # -- offline evaluation -----------------------------------------------------------------------------
-def _loss_rule(group: dict) -> int:
-    return int(np.argmin([s["final"] for s in group["starts"]]))
+def _selection_rule(**changes):
+    from contactlab.fit.starts import SELECTION, choose_start
+
+    selection = dataclasses.replace(SELECTION, **changes)
+    return lambda criteria, qualities: choose_start(criteria, qualities, selection)
 
 
-def _quality_rule(**kw):
-    from contactlab.fit.starts import StartQuality, choose_start
-
-    def rule(group: dict) -> int:
-        starts = group["starts"]
-        return choose_start([s["final"] for s in starts], [StartQuality(**s["quality"]) for s in starts], **kw)
+def _by_key(key, margin: float):
+    """Among starts within ``margin`` of the lowest criterion, the lowest ``key(criterion, quality)``."""
+    def rule(criteria, qualities):
+        lowest = min(criteria)
+        close = [n for n, c in enumerate(criteria) if c <= lowest * (1 + margin)]
+        return min(close, key=lambda n: key(criteria[n], qualities[n]))
     return rule
 
 
 def rules() -> dict:
-    from contactlab.fit.starts import SELECTION
-
-    out = {"lowest criterion (main)": _loss_rule, "choose_start (default)": _quality_rule()}
-    for margin in (0.25, 0.5, 1.0, 2.0, np.inf):
-        out[f"choose_start margin {margin}"] = _quality_rule(selection=dataclasses.replace(SELECTION, margin=margin))
+    out = {"lowest criterion (main)": lambda criteria, qualities: int(np.argmin(criteria)),
+           "choose_start (default)": _selection_rule()}
+    for margin in (0.25, 0.5, 2.0, np.inf):
+        out[f"choose_start margin {margin}"] = _selection_rule(margin=margin)
+    for tol in (0.03, 0.08):
+        out[f"choose_start contact_tol {tol}"] = _selection_rule(contact_tol=tol)
+    out["choose_start deep_tol inf (contacts, then criterion)"] = _selection_rule(deep_tol=np.inf)
+    for margin in (0.5, 1.0):
+        out[f"worst contact residual, margin {margin}"] = _by_key(lambda c, q: max(q.contact_m + q.facet_m, default=0), margin)
+        out[f"summed full-region contact, margin {margin}"] = _by_key(lambda c, q: sum(q.contact_m + q.facet_m), margin)
+        out[f"deepest outside contact, margin {margin}"] = _by_key(lambda c, q: (q.deepest_outside_m, c), margin)
+        out[f"reprojection, margin {margin}"] = _by_key(lambda c, q: (np.mean(q.reprojection), c), margin)
+    out[ORACLE] = ORACLE
     return out
 
 
@@ -160,62 +239,118 @@ def _pcc_count(start: dict) -> tuple[int, int]:
 
 
 def _outcome_rank(start: dict) -> tuple:
-    """Best outcome first: more annotated pairs within 5 cm, then less penetration outside contact, then reprojection."""
+    """Best outcome first: more annotated pairs within 5 cm, then no overlap deeper than 1 cm outside contact,
+    then fewer vertices inside outside contact, then reprojection."""
     hits, _ = _pcc_count(start)
     o = start["outcome"]
     deepest = max(p["deepest_cm"] for p in o["pairs"])
     return (-hits, deepest > 1.0, sum(p["inside"] for p in o["pairs"]), np.mean(o["reproj_pct"]))
 
 
-def evaluate(paths: list[Path]) -> None:
+def _survivors(group: dict, margin: float = 0.5) -> list[int]:
+    """The starts StartPruning lets run to their end (lowest criterion of steps 40-80 within 1.5x the best)."""
+    scores = [s["score80"] for s in group["starts"]]
+    return [n for n, score in enumerate(scores) if score <= min(scores) * (1 + margin)]
+
+
+ORACLE = "best outcome among the starts run to the end (uses the evaluation: a bound, not a rule)"
+
+
+def _pick(rule, group: dict, pruned: bool = True) -> int:
+    from contactlab.fit.starts import StartQuality
+
+    alive = _survivors(group) if pruned and len(group["starts"]) > 1 else list(range(len(group["starts"])))
+    starts = [group["starts"][n] for n in alive]
+    if rule == ORACLE:
+        return alive[min(range(len(starts)), key=lambda n: _outcome_rank(starts[n]))]
+    return alive[rule([s["final"] for s in starts], [StartQuality(**s["quality"]) for s in starts])]
+
+
+def evaluate(paths: list[Path], verbose: bool = False, pruned: bool = True) -> None:
     groups = [json.loads(line) for path in paths for line in open(path) if line.strip()]
     runs = sorted({g["run"] for g in groups}, key=lambda r: (r.split(":")[0], int(r.split(":")[1])))
+    complete = [r for r in runs if sum(g["run"] == r for g in groups) == 5]
+    print(f"{len(groups)} groups, {sum(len(g['starts']) for g in groups)} starts; complete runs: {', '.join(complete)}")
     for name, rule in rules().items():
-        print(f"== {name}")
         picked_best = total_multi = 0
-        per_set: dict[str, list[float]] = defaultdict(list)
-        for run in runs:
+        per_set: dict[str, list[str]] = defaultdict(list)
+        pccs: dict[str, list[float]] = defaultdict(list)
+        for run in complete:
             hits = total = 0
             pair_pcc, inside, deepest, reproj = [], [], [], []
             for g in (g for g in groups if g["run"] == run):
-                n = rule(g)
-                s = g["starts"][n]
+                s = g["starts"][_pick(rule, g, pruned)]
                 if len(g["starts"]) > 1:
                     total_multi += 1
-                    best = min(_outcome_rank(t) for t in g["starts"])
-                    picked_best += int(_outcome_rank(s) == best)
+                    picked_best += int(_outcome_rank(s) == min(_outcome_rank(t) for t in g["starts"]))
                 h, t = _pcc_count(s)
                 hits, total = hits + h, total + t
                 for p in s["outcome"]["pairs"]:
-                    d = np.asarray(p["distances"])
-                    pair_pcc.append(100 * (d < 0.05).mean())
+                    pair_pcc.append(100 * (np.asarray(p["distances"]) < 0.05).mean())
                     inside.append(p["inside"])
                     deepest.append(p["deepest_cm"])
                 reproj += s["outcome"]["reproj_pct"]
-            per_set[run.split(":")[0]].append(100 * hits / total)
-            print(f"  {run:12s} PCC@5 {100 * hits / total:5.1f}  worst pair {min(pair_pcc):5.1f}  inside max {max(inside):3d}  "
-                  f"deepest max {max(deepest):.2f} cm  reprojection mean {np.mean(reproj):.2f} %")
-        for keypoints, scores in per_set.items():
-            print(f"  {keypoints}: PCC@5 runs {' / '.join(f'{s:.1f}' for s in scores)}; spread {max(scores) - min(scores):.1f}, "
-                  f"mean {np.mean(scores):.1f}")
-        print(f"  keeps the start with the best outcome in {picked_best}/{total_multi} groups with several starts")
+            keypoints = run.split(":")[0]
+            pccs[keypoints].append(100 * hits / total)
+            per_set[keypoints].append(f"{100 * hits / total:.1f} (worst {min(pair_pcc):.1f}, {max(inside)} / "
+                                      f"{max(deepest):.2f} cm, {np.mean(reproj):.2f} %)")
+        print(f"== {name}{'' if pruned else ' (no pruning)'}: keeps the best outcome in {picked_best}/{total_multi} groups with several starts")
+        for keypoints, cells in per_set.items():
+            scores = pccs[keypoints]
+            print(f"  {keypoints}: spread {max(scores) - min(scores):.1f}, mean {np.mean(scores):.1f}, min {min(scores):.1f}; "
+                  + ("; ".join(f"{r.split(':')[1]}: {c}" for r, c in zip([r for r in complete if r.startswith(keypoints)], cells))
+                     if verbose else ""))
+
+
+def table(paths: list[Path]) -> None:
+    """Every start of every group: criterion, pruning score, fitter-side quantities, outcome."""
+    for path in paths:
+        for line in open(path):
+            g = json.loads(line)
+            if len(g["starts"]) < 2:
+                continue
+            print(f"{g['run']} {g['image']} {g['persons']}  survivors {_survivors(g)}")
+            for n, s in enumerate(g["starts"]):
+                q, o = s["quality"], s["outcome"]
+                hits, total = _pcc_count(s)
+                print(f"   {n} flip {s['flip']} order {s['order']}: crit {s['final']:.4f} s80 {s['score80']:.4f} "
+                      f"kp {s['terms'].get('keypoints', 0):.4f} con {s['terms'].get('contact', 0):.3f} "
+                      f"pen {s['terms'].get('penetration', 0):.4f} | met {sum(d < 0.05 for d in q['contact_m'])}"
+                      f"/{len(q['contact_m'])} worst {100 * max(q['contact_m'], default=0):.1f} cm, deep {100 * q['deepest_outside_m']:.2f} cm "
+                      f"({q['inside_outside']}), reproj {100 * np.mean(q['reprojection']):.2f} % | PCC {hits}/{total} "
+                      f"reproj {np.mean(o['reproj_pct']):.2f} %")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--record", type=Path, metavar="FILE")
     parser.add_argument("--evaluate", type=Path, nargs="+", metavar="FILE")
+    parser.add_argument("--stage0", action="store_true", help="with --record: the schedule with a keypoint-only stage 0")
+    parser.add_argument("--synth", type=int, metavar="N", help="with --record: N synthetic scenes instead of the real sample")
+    parser.add_argument("--evaluate-synth", type=Path, metavar="FILE")
+    parser.add_argument("--table", action="store_true", help="with --evaluate: also print every start")
+    parser.add_argument("--no-pruning", action="store_true", help="with --evaluate: also with every start run to its end")
+    parser.add_argument("--verbose", action="store_true", help="with --evaluate: every run's figures per rule")
     parser.add_argument("--keypoints", default="openpose,vitpose")
     parser.add_argument("--noise-runs", type=int, default=5)
     parser.add_argument("--seeds", help="comma-separated noise seeds to record (0: clean), instead of 0..N")
     args = parser.parse_args()
-    if args.record:
+    if args.record and args.synth:
+        record_synth(args.record, args.synth)
+    elif args.record:
         if not bench_real.SAMPLE.is_dir():
             raise SystemExit(f"{bench_real.SAMPLE} is not present")
         seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
-        record(args.record, [k for k in args.keypoints.split(",") if k], args.noise_runs, seeds)
+        record(args.record, [k for k in args.keypoints.split(",") if k], args.noise_runs, seeds,
+               stage0_config() if args.stage0 else None)
     if args.evaluate:
-        evaluate(args.evaluate)
+        if args.table:
+            table(args.evaluate)
+        evaluate(args.evaluate, args.verbose)
+        if args.no_pruning:
+            evaluate(args.evaluate, args.verbose, pruned=False)
+    if args.evaluate_synth:
+        evaluate_synth(args.evaluate_synth)
 
 
 if __name__ == "__main__":
