@@ -192,7 +192,12 @@ def record_synth(path: Path, count: int) -> None:
 
 def evaluate_synth(path: Path) -> None:
     scenes = [json.loads(line) for line in open(path) if line.strip()]
+    bound = [min(g["starts"][n]["pa_mpjpe"] for n in _survivors(g)) for g in scenes]
+    print(f"lowest PA-MPJPE among the starts run to the end (a bound): {np.mean(bound):.1f} mm ("
+          + " / ".join(f"{b:.1f}" for b in bound) + ")")
     for name, rule in rules().items():
+        if rule == ORACLE:
+            continue
         picked = [g["starts"][_pick(rule, g)] for g in scenes]
         print(f"== {name}: synthetic, {len(scenes)} scenes: PCC@5 {np.mean([s['pcc5'] for s in picked]):.1f} %, "
               f"PA-MPJPE {np.mean([s['pa_mpjpe'] for s in picked]):.1f} mm ("
@@ -223,6 +228,9 @@ def rules() -> dict:
         out[f"choose_start margin {margin}"] = _selection_rule(margin=margin)
     for tol in (0.03, 0.08):
         out[f"choose_start contact_tol {tol}"] = _selection_rule(contact_tol=tol)
+    for veto in (0.015, 0.02, 0.025):
+        out[f"choose_start deep_veto {veto}"] = _selection_rule(deep_veto=veto)
+        out[f"choose_start deep_veto {veto} margin 0.5"] = _selection_rule(deep_veto=veto, margin=0.5)
     out["choose_start deep_tol inf (contacts, then criterion)"] = _selection_rule(deep_tol=np.inf)
     for margin in (0.5, 1.0):
         out[f"worst contact residual, margin {margin}"] = _by_key(lambda c, q: max(q.contact_m + q.facet_m, default=0), margin)

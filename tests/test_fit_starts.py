@@ -23,6 +23,9 @@ def test_the_start_meeting_more_contacts_wins_within_the_margin_the_lowest_crite
     assert choose_start([1.0, 0.8], [met, _quality([0.01, 0.02, 0.03], deepest=0.02, inside=40)]) == 0
     assert choose_start([1.0, 0.8], [met, _quality([0.01, 0.02, 0.04], deepest=0.005, inside=3)]) == 1
     assert choose_start([np.inf, 0.5], [met, missed]) == 1  # a start without a criterion never wins
+    # a gross overlap outside contact loses whatever its contacts
+    sunk = _quality([0.01, 0.02, 0.03], deepest=SELECTION.deep_veto + 0.005, inside=90)
+    assert choose_start([0.8, 1.0], [sunk, _quality([0.01, 0.02, 0.09], deepest=0.012)]) == 1
 
 
 def _scene(anny):

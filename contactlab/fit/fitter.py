@@ -513,8 +513,8 @@ class StartPruning:
     Every start makes ``after`` steps; its score is its lowest criterion from
     step ``since`` on (the penetration ramp is over: the criterion is the
     final one); a start scoring above ``(1 + margin)`` x the best score
-    stops there, the others run to their end and the lowest final criterion
-    is kept as before. Measured on the real sample (both keypoint sets,
+    stops there, the others run to their end and :func:`kept_start` chooses
+    among them. Measured on the real sample (both keypoint sets,
     clean and 3 noise seeds, 40 groups, docs/fitting.md "Speed"): at step 80
     the start that ends lowest scored at most 1.35 x the best, so 0.5 keeps
     it with room; at step 60 it scored up to 1.9 x.
@@ -539,9 +539,9 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     Without a warm start or the annotator's hints, every pair of persons of a
     group is tried with either in front, and each person of
     :func:`ambiguous_facing` turned round (identical starts once). Every start
-    runs to the end and the one with the lowest final criterion (the final
-    weights: keypoints, contact, penetration, priors) is kept: a short trial
-    did not predict which minimum a start reaches (docs/fitting.md); only a
+    runs to the end and :func:`kept_start` chooses among them (the most
+    annotated contacts met among those within a margin of the lowest final
+    criterion, :mod:`contactlab.fit.starts`): a short trial did not predict which minimum a start reaches (docs/fitting.md); only a
     start already far behind the best after ``pruning.after`` steps stops
     there (:class:`StartPruning`; None runs every start to its end). With
     ``trial_steps`` the starts run that many steps and only the best goes on

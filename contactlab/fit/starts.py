@@ -15,9 +15,12 @@ knows (the keypoints, the annotated correspondences, the bodies):
 - the keypoint reprojection per person as a fraction of its keypoint box.
 
 :func:`choose_start` keeps, among the starts whose criterion is within
-``margin`` of the lowest, the one that meets the most annotated contacts
-(within ``contact_tol``), then has no overlap outside contact deeper than
-``deep_tol``, then the lowest criterion.
+``margin`` of the lowest, one without overlap outside contact deeper than
+``deep_veto`` (a gross overlap), then the one that meets the most annotated
+contacts (within ``contact_tol``), then one without overlap outside contact
+deeper than ``deep_tol``, then the lowest criterion. Every start is a local
+minimum of the same loss; the criterion decides only between starts that
+are alike on these.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ class StartSelection:
     margin: float = 1.0  # starts with criterion <= (1 + margin) x the lowest are compared
     contact_tol: float = 0.05  # m: an annotated contact within this counts as met
     deep_tol: float = 0.01  # m: overlap outside the annotated regions deeper than this counts against a start
+    deep_veto: float = 0.025  # m: ... deeper than this loses against any start without, whatever its contacts
 
 
 SELECTION = StartSelection()
@@ -100,7 +104,7 @@ def choose_start(criteria: Sequence[float], qualities: Sequence[StartQuality],
     def rank(n: int) -> tuple:
         q = qualities[n]
         met = int(np.sum(np.asarray(q.contact_m + q.facet_m) < selection.contact_tol))
-        return (-met, q.deepest_outside_m > selection.deep_tol, criteria[n])
+        return (q.deepest_outside_m > selection.deep_veto, -met, q.deepest_outside_m > selection.deep_tol, criteria[n])
 
     return min(close, key=rank)
 
