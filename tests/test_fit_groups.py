@@ -108,7 +108,7 @@ def test_advancing_then_running_is_the_same_fit_as_one_run(anny):
 def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses(anny):
     import torch
 
-    from contactlab.fit.fitter import StartPruning, fit_from_best_start
+    from contactlab.fit.fitter import StartPruning, fit_from_best_start, kept_start
     from fit_scene import short_config
 
     problem, regions = _scene_problem(anny)
@@ -121,7 +121,7 @@ def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses
         fitter.run()
     early = [min(h["criterion"] for h in fitter.history[:after]) for fitter in fitters]
     ratios = np.asarray(early) / min(early)
-    winner = int(np.argmin([fitter.final_criterion for fitter in fitters]))
+    winner = fitters.index(kept_start(anny, fitters))  # the start a full run keeps
     assert ratios[winner] < ratios.max()  # decidable here: some start is further behind than the winner
     margin = (ratios[winner] + ratios.max()) / 2 - 1.0
 
