@@ -54,7 +54,7 @@ def timed(model, problem, regions, way) -> dict:
     cpu = time.process_time()
     kept = way(fitters, PRUNING)
     cpu = time.process_time() - cpu
-    best = chosen_start(kept)
+    best = chosen_start(model, kept)
     return {"cpu": cpu, "steps": sum(f.iteration for f in fitters), "starts": len(fitters),
             "chosen": fitters.index(best), "criterion": best.final_criterion}
 

@@ -531,8 +531,8 @@ class StartPruning:
     Every start makes ``after`` steps; its score is its lowest criterion from
     step ``since`` on (the penetration ramp is over: the criterion is the
     final one); a start scoring above ``(1 + margin)`` x the best score
-    stops there, the others run to their end and the lowest final criterion
-    is kept as before. Measured on the real sample (both keypoint sets,
+    stops there, the others run to their end and :func:`chosen_start` chooses
+    among them. Measured on the real sample (both keypoint sets,
     clean and 3 noise seeds, 40 groups, docs/fitting.md "Speed"): at step 80
     the start that ends lowest scored at most 1.35 x the best, so 0.5 keeps
     it with room; at step 60 it scored up to 1.9 x.
@@ -557,13 +557,12 @@ def fit_from_best_start(model, problem: FitProblem, config: FitConfig | None = N
     Without a warm start or the annotator's hints, every pair of persons of a
     group is tried with either in front, and each person of
     :func:`ambiguous_facing` turned round (identical starts once). Every start
-    runs to the end and the one with the lowest final criterion (the final
-    weights: keypoints, contact, penetration, priors) is kept: a short trial
-    did not predict which minimum a start reaches (docs/fitting.md); only a
+    runs to the end and :func:`chosen_start` chooses among them (the most
+    annotated contacts met among those within a margin of the lowest final
+    criterion, :mod:`contactlab.fit.starts`): a short trial did not predict which minimum a start reaches (docs/fitting.md); only a
     start already far behind the best after ``pruning.after`` steps stops
     there (:class:`StartPruning`; None runs every start to its end). The
-    starts of a group step as one batch (:func:`advance_together`) and the
-    kept one is :func:`chosen_start`'s. With
+    starts of a group step as one batch (:func:`advance_together`). With
     ``trial_steps`` the starts run that many steps and only the best goes on
     (cheaper, the former behaviour). ``callback`` gets the progress of every
     start of every group (each event's ``persons`` says whose bodies it holds);
@@ -595,7 +594,7 @@ def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices,
     elif pruning is not None:
         fitters = _pruned(fitters, pruning, callback)
     advance_together(fitters, None, callback)
-    return chosen_start(fitters).result()  # the metrics of the kept start only
+    return chosen_start(model, fitters).result()  # the metrics of the kept start only
 
 
 def group_starts(model, problem: FitProblem, config: FitConfig | None, region_vertices=None) -> list["Fitter"]:
@@ -610,9 +609,19 @@ def group_starts(model, problem: FitProblem, config: FitConfig | None, region_ve
     return fitters
 
 
-def chosen_start(fitters: Sequence["Fitter"]) -> "Fitter":
-    """The start whose fit is kept: the lowest final criterion (the final weights, at its best iterate)."""
-    return min(fitters, key=lambda f: f.final_criterion)
+def chosen_start(model, fitters: Sequence["Fitter"]) -> "Fitter":
+    """The finished start a group keeps: :func:`contactlab.fit.starts.choose_start` over their outcomes
+    (annotated contacts met, overlap outside contact, then the final criterion)."""
+    from contactlab.fit.starts import choose_start, start_quality
+
+    if len(fitters) == 1:
+        return fitters[0]
+    qualities = []
+    for fitter in fitters:
+        with torch.no_grad():
+            vertices = model.forward(fitter.params).vertices
+        qualities.append(start_quality(model, fitter.problem, vertices, fitter._region_vertices_or_none()))
+    return fitters[choose_start([f.final_criterion for f in fitters], qualities)]
 
 
 def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:
