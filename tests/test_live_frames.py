@@ -143,7 +143,9 @@ def test_a_group_s_interleaved_starts_show_one_start_the_lowest():
     assert leading.shows(event(0, 2.0))
     assert not leading.shows(event(1, 3.0))
     assert leading.shows(event(0, 2.5))
-    assert leading.shows(event(1, 1.0))  # start 1 overtakes
-    assert not leading.shows(event(0, 1.5))
+    assert not leading.shows(event(1, 2.1))  # lower, but not by enough to switch (no flicking)
+    assert leading.shows(event(0, 2.4))
+    assert leading.shows(event(1, 1.0))  # start 1 is well ahead: followed from now on
+    assert not leading.shows(event(0, 1.1))
     assert leading.shows(event(0, 9.0, persons=(2, 3)))  # another group is followed on its own
     assert leading.shows(event(None, 5.0))  # a lone fit: every event

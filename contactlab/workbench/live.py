@@ -102,18 +102,24 @@ class FitCandidate:
 class LeadingStart:
     """Which of a group's starts a live fit shows: the starts of a group step together (interleaved
     events, :func:`contactlab.fit.fitter.advance_together`), and drawing each would flick the bodies
-    between starts; the one with the lowest latest criterion is followed (a lone fit's events always)."""
+    and the loss curve between starts. The first start is followed until another one's latest criterion
+    is below ``SWITCH_BELOW`` times the followed one's (a lone fit's events are always shown)."""
+
+    SWITCH_BELOW = 0.8
 
     def __init__(self) -> None:
         self._criteria: dict[tuple, float] = {}
+        self._followed: dict[tuple | None, int] = {}
 
     def shows(self, event) -> bool:
         if event.start is None:
             return True
         group = event.persons
-        self._criteria[(group, event.start)] = event.losses.get("criterion", np.inf)
-        same_group = {start: c for (g, start), c in self._criteria.items() if g == group}
-        return event.start == min(same_group, key=same_group.get)
+        self._criteria[(group, event.start)] = criterion = event.losses.get("criterion", np.inf)
+        followed = self._followed.setdefault(group, event.start)
+        if event.start != followed and criterion < self.SWITCH_BELOW * self._criteria[(group, followed)]:
+            self._followed[group] = followed = event.start
+        return event.start == followed
 
 
 class _Interrupted(Exception):
