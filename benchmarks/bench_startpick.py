@@ -96,12 +96,7 @@ def record_run(model, scheme, project_dir: Path, label: str, out, config=None) -
         problem = job_problem(job, model)
         for persons in F.person_groups(problem):
             sub = F.group_problem(problem, persons)
-            fitters = []
-            for flip, order in F.plausible_starts(model, sub):
-                fitter = F.Fitter(model, dataclasses.replace(sub, flip_facing=flip, depth_order=order), config,
-                                  region_vertices=regions)
-                if not any(F._same_start(fitter, other) for other in fitters):
-                    fitters.append(fitter)
+            fitters = F.group_starts(model, sub, config, regions)
             starts = []
             for fitter in fitters:
                 fitter.advance(PRUNE_AFTER)
@@ -165,12 +160,7 @@ def record_synth(path: Path, count: int) -> None:
                                  facet_pairs=np.asarray(scene.contacts.facet_pairs))
             with torch.no_grad():
                 true_joints = model.keypoints(model.forward(scene.params).vertices, "coco17")
-            fitters = []
-            for flip, order in F.plausible_starts(model, problem):
-                fitter = F.Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order),
-                                  region_vertices=regions)
-                if not any(F._same_start(fitter, other) for other in fitters):
-                    fitters.append(fitter)
+            fitters = F.group_starts(model, problem, None, regions)
             starts = []
             for fitter in fitters:
                 fitter.advance(PRUNE_AFTER)

@@ -17,7 +17,6 @@ Needs ../shared/fixtures/flickrci3d-signatures-sample.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import shutil
 import sys
 import tempfile
@@ -49,12 +48,7 @@ def group_runs(model, project_dir: Path) -> list[list[dict]]:
         problem = job_problem(job, model)
         for persons in F.person_groups(problem):
             sub = F.group_problem(problem, persons)
-            fitters: list = []
-            for flip, order in F.plausible_starts(model, sub):
-                fitter = F.Fitter(model, dataclasses.replace(sub, flip_facing=flip, depth_order=order),
-                                  region_vertices=regions)
-                if not any(F._same_start(fitter, other) for other in fitters):
-                    fitters.append(fitter)
+            fitters = F.group_starts(model, sub, None, regions)
             starts = []
             for fitter in fitters:
                 fitter.run()
