@@ -336,7 +336,7 @@ def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
         assert not np.allclose(session.bodies[1], reference[1])  # the scene shows frame 3's fit now
         assert live.text == f"showing the stored fit {fit.id} of frame 3 (kept)"  # the frame's, not the pair's
         bench.review.set_active(True)  # review mode: that frame's fit, keypoints and signature
-        assert bench.review.views["after"].label == f"fit {fit.id} (accepted)"
+        assert bench.review.views["after"].label == f"fit {fit.id} (kept)"
         assert bench.review.views["before"].label == "start from keypoints"
         timeline.seek(4)
         assert project.current_fit(pair, 4) is None  # other frames keep their reference bodies

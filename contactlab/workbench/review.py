@@ -38,7 +38,7 @@ class FitView:
     """One posed pair to review.
 
     Attributes:
-        label: where it comes from (``fit 12 (accepted)``, ``reference``, ``start from keypoints``).
+        label: where it comes from (``fit 12 (kept)``: the annotator kept it, ``reference``, ``start from keypoints``).
         vertices: (2, V, 3) camera frame, persons A then B.
         metrics: as ``contactlab evaluate`` writes them.
         depths: (2, V) metres each vertex lies inside the other body (0 outside).
@@ -129,7 +129,7 @@ def review_key(project: Project, pair_id: int, model_name: str, frame: int | Non
 def _label(fit) -> str:
     if fit.kind == "reference":
         return f"reference bodies (fit {fit.id})"
-    return f"fit {fit.id}{' (accepted)' if fit.accepted else ''}"
+    return f"fit {fit.id}{' (kept)' if fit.accepted else ''}"
 
 
 def unmeasured_pairs(project: Project, item_id: int, first: int | None = None) -> list[int]:
