@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
+
+# Cache folders earlier versions wrote and nothing reads now (review measures
+# moved into the project's fit_measures table): removed on start-up.
+OBSOLETE_CACHES = ("review",)
 
 
 def cache_dir() -> Path:
@@ -13,6 +18,17 @@ def cache_dir() -> Path:
         return Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "contactlab"
+
+
+def remove_obsolete_caches() -> list[Path]:
+    """Delete the cache folders of :data:`OBSOLETE_CACHES` that exist; return the ones removed."""
+    removed = []
+    for name in OBSOLETE_CACHES:
+        folder = cache_dir() / name
+        if folder.is_dir():
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
 
 
 def anny_cache_dir() -> Path:

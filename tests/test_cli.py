@@ -33,3 +33,15 @@ def test_user_error_is_one_line_and_nonzero(tmp_path):
     lines = [line for line in result.stderr.splitlines() if line.startswith("contactlab: error:")]
     assert len(lines) == 1
     assert "missing" in lines[0]
+
+
+def test_obsolete_review_cache_is_removed_on_start(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("CONTACTLAB_CACHE_DIR", str(tmp_path))
+    (tmp_path / "review").mkdir()
+    (tmp_path / "review" / "old.npz").write_bytes(b"x" * 10)
+    (tmp_path / "anny").mkdir()
+    assert main(["cache", "info"]) == 0
+    assert not (tmp_path / "review").exists()
+    assert (tmp_path / "anny").is_dir()  # caches in use stay
+    listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()[1:]]
+    assert listed == ["anny"]

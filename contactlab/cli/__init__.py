@@ -46,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from contactlab import paths
+
+    paths.remove_obsolete_caches()
     try:
         from contactlab.io.store.project import acting_as
 
