@@ -76,6 +76,8 @@ class BodyPainter:
         self.faces = np.asarray(faces)
         corners = np.asarray(vertices)[self.faces]
         self._centers = corners.mean(axis=1)
+        self._by_height = np.argsort(self._centers[:, 1], kind="stable")  # faces by centre height (patch search)
+        self._heights = self._centers[self._by_height, 1]
         normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         self._normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         self._base: dict[str, np.ndarray] = {}
@@ -88,12 +90,18 @@ class BodyPainter:
         """Faces marked for one side of a correspondence (cached: picks repaint often)."""
         key = (face, region)
         if key not in self._patches:
-            if face is None:
-                faces = np.flatnonzero(self.scheme.face_region == region)
-            else:
-                faces = np.flatnonzero(np.linalg.norm(self._centers - self._centers[face], axis=1) < PATCH_RADIUS_M)
+            faces = np.flatnonzero(self.scheme.face_region == region) if face is None else self._faces_near(face)
             self._patches[key] = faces
         return self._patches[key]
+
+    def _faces_near(self, face: int) -> np.ndarray:
+        """The faces whose centre is within :data:`PATCH_RADIUS_M` of ``face``'s, ascending: searched in the
+        slab of faces at that height only (a tenth of the body; each new mark of a mirror or pick needs one)."""
+        centre = self._centers[face]
+        low, high = np.searchsorted(self._heights, (centre[1] - PATCH_RADIUS_M, centre[1] + PATCH_RADIUS_M))
+        slab = self._by_height[max(low - 1, 0):high + 1]  # one face more each side: the comparison below decides
+        near = np.linalg.norm(self._centers[slab] - centre, axis=1) < PATCH_RADIUS_M
+        return np.sort(slab[near])
 
     def region_faces(self, level: str, region: int) -> np.ndarray:
         """The faces of the ``level`` region that holds the fine region ``region``."""

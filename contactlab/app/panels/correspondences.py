@@ -68,9 +68,10 @@ class CorrespondencesPanel(QGroupBox):
             shown = self._rows[0] if self._rows and self._rows[1] == rows[1] else ()
             self._rows = rows
             self.table.setRowCount(len(correspondences))
-            for index, corr in enumerate(correspondences):
-                if index >= len(shown) or shown[index] != corr:  # rows already showing their text stay
-                    self._fill_row(index, corr, names)
+            changed = [index for index, corr in enumerate(correspondences)
+                       if index >= len(shown) or shown[index] != corr]  # rows already showing their text stay
+            if changed:
+                self._fill_rows(changed, correspondences, names)
         self.table.clearSelection()
         if selected is not None and 0 <= selected < self.table.rowCount():
             self.table.selectRow(selected)
@@ -78,6 +79,18 @@ class CorrespondencesPanel(QGroupBox):
         elif added:
             self.table.scrollToBottom()
         self.table.blockSignals(False)
+
+    def _fill_rows(self, rows: list[int], correspondences, names: list[str]) -> None:
+        """Rows ``rows`` show their correspondences; the view hears of it once (a mirror or swap rewrites every
+        row: one signal per cell made the table about 3 ms an edit, a range of rows changed once is a tenth)."""
+        model = self.table.model()
+        model.blockSignals(True)
+        try:
+            for index in rows:
+                self._fill_row(index, correspondences[index], names)
+        finally:
+            model.blockSignals(False)
+        model.dataChanged.emit(model.index(rows[0], 0), model.index(rows[-1], len(COLUMNS) - 1))
 
     def _fill_row(self, index: int, corr: Correspondence, names: list[str]) -> None:
         """Row ``index`` shows ``corr``: its cells' texts are rewritten (the cells made once per row)."""
