@@ -123,20 +123,18 @@ class History:
         own = (self._pair_history(pair_id) + self._fit_history(pair_id)) if pair_id is not None else []
         entries = sorted({e.id: e for e in own + self._item_history(self.item_id)}.values(), key=lambda e: e.id)
         by_id = {e.id: e for e in entries}
-        done: list[HistoryEntry] = []
-        undone: list[HistoryEntry] = []
+        done: dict[int, HistoryEntry] = {}  # by id, in stack order (a list's `in` compared whole entries: O(n^2))
+        undone: dict[int, HistoryEntry] = {}
         for entry in entries:
             target = by_id.get(entry.ref)
-            if entry.action == "undo" and target in done:
-                done.remove(target)
-                undone.append(target)
-            elif entry.action == "redo" and target in undone:
-                undone.remove(target)
-                done.append(target)
+            if entry.action == "undo" and target is not None and target.id in done:
+                undone[target.id] = done.pop(target.id)
+            elif entry.action == "redo" and target is not None and target.id in undone:
+                done[target.id] = undone.pop(target.id)
             elif entry.action not in ("undo", "redo") and self._undoable(entry):
-                done.append(entry)
+                done[entry.id] = entry
                 undone.clear()
-        return done, undone
+        return list(done.values()), list(undone.values())
 
     def _newest_id(self, pair_id: int) -> int:
         entries = self._pair_history(pair_id)[-1:] + self._fit_history(pair_id)[-1:] + \
