@@ -168,7 +168,7 @@ class ColoredBody:
         plotter.add_actor(self.patch_actor, reset_camera=False)
 
     def _drawn_colors(self, colors: np.ndarray) -> np.ndarray:
-        return colors if self.display is None else colors[self.display.parent_faces]
+        return colors if self.display is None else np.take(colors, self.display.parent_faces, axis=0)  # 4x [idx]
 
     def _set_patch(self, faces: np.ndarray) -> None:
         """The patch: drawn ``faces`` in their shown colours."""
@@ -195,7 +195,8 @@ class ColoredBody:
             return False  # only faces no drawn face shows changed
         self._shown[:] = drawn
         own = self.drawn.cell_data[COLORS]
-        changed = np.flatnonzero((own != drawn).any(axis=1))
+        differs = own != drawn
+        changed = np.flatnonzero(differs[:, 0] | differs[:, 1] | differs[:, 2])  # 8x .any(axis=1)
         if len(changed) > REPAINT_SHARE * len(self._drawn_faces):
             own[:] = drawn
             self.drawn.GetCellData().GetArray(COLORS).Modified()
