@@ -208,28 +208,29 @@ def bench_review(folder: Path, settings: Path, model, app) -> tuple[float, float
         window = MainWindow(project, QSettings(str(settings), QSettings.Format.IniFormat), quiet=True)
         shown, ready = [], []
         window.item_shown.connect(shown.append)
-        window.review.ready.connect(lambda: ready.append(time.perf_counter()))
+        window.review.ready.connect(lambda: ready.append((time.perf_counter(), time.process_time())))
         window.resize(1600, 950)
         window.show()
         wait_for(app, lambda: shown)
         if round_ == 0:
             times.append(timed(app, window.actions["suggest_contacts"].trigger))
-        start = time.perf_counter()
+        start = time.perf_counter(), time.process_time()
         window.actions["review_mode"].trigger()
         wait_for(app, lambda: ready)
-        times.append((ready[-1] - start) * 1000)
+        times.append(tuple((end - begun) * 1000 for end, begun in zip(ready[-1], start)))
         if round_ == 0:
             window.actions["review_mode"].trigger()  # off, then on again: kept in memory
             app.processEvents()
-            start = time.perf_counter()
+            start = time.perf_counter(), time.process_time()
             window.actions["review_mode"].trigger()
             wait_for(app, lambda: len(ready) > 1)
-            times.append((ready[-1] - start) * 1000)
+            times.append(tuple((end - begun) * 1000 for end, begun in zip(ready[-1], start)))
         window.close()
     project.close()
     suggest, first, again, other, unmeasured = times
-    print(f"review table of a fit stored without measures: {unmeasured:.0f} ms the first time (measured then, and "
-          f"stored); `contactlab fit` of the scene took {fitted_s:.1f} s; load average {os.getloadavg()[0]:.1f}")
+    print(f"review table of a fit stored without measures: {unmeasured[0]:.0f} ms ({unmeasured[1]:.0f} CPU) the first "
+          f"time (measured then, and stored); `contactlab fit` of the scene took {fitted_s:.1f} s; load average "
+          f"{os.getloadavg()[0]:.1f}")
     return first, again, other, suggest
 
 
@@ -373,9 +374,9 @@ def main() -> int:
         window.close()
         project.close()
         first, again, disk, suggest = bench_review(Path(tmp) / "scene", settings, model, app)
-        print(f"review table: {first:.0f} ms the first time for a fit of `contactlab fit` (measures stored with "
-              f"the fit), then {again:.0f} ms (kept in memory) and {disk:.0f} ms in another new window "
-              f"(target <= 300 ms); contact suggestions "
+        print(f"review table, wall (CPU) ms: {first[0]:.0f} ({first[1]:.0f}) the first time for a fit of `contactlab "
+              f"fit` (measures stored with the fit), then {again[0]:.0f} ({again[1]:.0f}) kept in memory and "
+              f"{disk[0]:.0f} ({disk[1]:.0f}) in another new window (target <= 300 ms); contact suggestions "
               f"{suggest:.0f} ms; load average {os.getloadavg()[0]:.1f}")
     return 0
 
