@@ -98,6 +98,8 @@ class Probe:
         self.updates: list[float] = []
         self.iterations: list[int] = []  # the fit's iteration of each update (0: its start)
         self.cpu: list[float] = []  # the window process's CPU time at each update
+        self.arrivals: list[tuple[float, float]] = []  # (posted by the fit process, taken by the window) of each step
+        self.started: list[float] = []  # when the window asked for a fit (its request sent)
         self.ticks: list[float] = []
         view = window.scene_view
         original = view.render
@@ -108,6 +110,9 @@ class Probe:
 
         view.render = counted_render
         window.fitting.updated.connect(self._updated)
+        window.live.started.connect(lambda _generation: self.started.append(time.perf_counter()))
+        window.fitting.live_fit.progress.connect(
+            lambda progress: self.arrivals.append((progress.sent, time.perf_counter())))
         self.repaints: list[float] = []  # the window's repaints (its backing store composed and flushed)
         self._filter = _RepaintCounter(self.repaints)
         window.installEventFilter(self._filter)
@@ -250,7 +255,8 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
     if not updates:
         print("no fit update arrived")
         return
-    first_render = next((t for t in renders if t >= updates[0]), float("nan"))
+    arrived = next((a for a in probe.arrivals if a[1] >= clicked), (float("nan"),) * 2)
+    first_render = next((t for t in renders if t >= arrived[1]), float("nan"))  # the first frame renders in its slot
     steps = [t for t, i in zip(probe.updates, probe.iterations) if t >= clicked and i > 0]
     first_step_render = next((t for t in renders if steps and t >= steps[0]), float("nan"))
     cpu = [c for t, c in zip(probe.updates, probe.cpu) if t >= clicked]
@@ -276,6 +282,9 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")
     if steps:
         print(f"click to the first optimizer step drawn: {1000 * (first_step_render - clicked):.0f} ms")
+    asked = next((t for t in probe.started if t >= clicked), float("nan"))
+    print(f"  first update: click to the fit asked {1000 * (asked - clicked):.0f} ms, to posted by the fit process"
+          f" {1000 * (arrived[0] - clicked):.0f} ms, taken by the window {1000 * (arrived[1] - clicked):.0f} ms")
     window_cpu = (cpu[-1] - cpu[0]) / max(len(cpu) - 1, 1)
     fit_cpu = candidate.metrics.get("cpu_seconds") if candidate is not None else None
     print(f"CPU: window process {1000 * window_cpu:.0f} ms per update"

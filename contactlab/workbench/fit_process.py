@@ -14,15 +14,43 @@ In the process a sender thread, not the fit, writes to the pipe: a step's
 full vertices (about 330 kB) do not fit the pipe's buffer, and the fit would
 otherwise wait at each step for the window's reader thread, which waits for
 the window's GIL (held through a scene render). While the sender is busy the
-fit's steps replace one another in the mailbox, so the newest goes next.
+fit's steps replace one another in the mailbox, so the newest goes next. The
+sender, not the fit, keeps to :data:`~contactlab.workbench.live.MAX_RATE_HZ`:
+the fit posts every step and a step that comes sooner than that after the
+last one sent waits for its turn (unless a newer one replaces it), so a fit
+that steps a little slower than the cap has every step drawn (before, the fit
+dropped a step that came too soon, and at 16 steps a second about one in five
+never reached the window).
 """
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from typing import Callable
 
-from contactlab.workbench.live import FitRequest, FitWorker, Mailbox
+from contactlab.workbench.live import MAX_RATE_HZ, FitRequest, FitWorker, Mailbox
+
+
+def forward(mailbox: Mailbox, wake: threading.Event, send: Callable[[tuple], None], interval: float) -> None:
+    """The sender thread of the fit process: whenever ``wake`` is set, the newest progress of ``mailbox``
+    and its outcomes go to ``send``; a progress goes no sooner than ``interval`` seconds after the last one
+    sent (meanwhile a newer step replaces it: the newest goes). Returns when the pipe is closed."""
+    sent_at = -math.inf
+    while True:
+        wake.wait()
+        time.sleep(max(0.0, sent_at + interval - time.monotonic()))
+        wake.clear()
+        progress, outcomes = mailbox.take_progress(), mailbox.take_outcomes()
+        try:
+            if progress is not None:
+                send(("progress", progress))
+                sent_at = time.monotonic()
+            for outcome in outcomes:
+                send(("outcome", outcome))
+        except (BrokenPipeError, OSError):
+            return
 
 
 def _serve(model_name: str, connection) -> None:
@@ -32,33 +60,23 @@ def _serve(model_name: str, connection) -> None:
     from contactlab.body import load_body_model
 
     torch.set_num_threads(1)
-    worker = FitWorker(load_body_model(model_name))
+    worker = FitWorker(load_body_model(model_name), max_rate_hz=math.inf)  # every step posted: the sender paces
     send_lock = threading.Lock()
     wake = threading.Event()
     worker.notify = wake.set  # from the fit thread: it never waits for the pipe
 
-    def forward() -> None:  # the sender thread: newest progress and any outcome go to the window's process
-        while True:
-            wake.wait()
-            wake.clear()
-            progress, outcomes = worker.take_progress(), worker.take_outcomes()
-            with send_lock:
-                try:
-                    if progress is not None:
-                        connection.send(("progress", progress))
-                    for outcome in outcomes:
-                        connection.send(("outcome", outcome))
-                except (BrokenPipeError, OSError):
-                    return
+    def send(message: tuple) -> None:
+        with send_lock:
+            connection.send(message)
 
-    threading.Thread(target=forward, name="contactlab-fit-sender", daemon=True).start()
+    threading.Thread(target=forward, args=(worker, wake, send, 1.0 / MAX_RATE_HZ), name="contactlab-fit-sender",
+                     daemon=True).start()
     worker.prepare()
     from contactlab.body.posing import posed_vertices
 
     posed_vertices(worker.model, worker.model.neutral_params(2))  # the first forward pass is the slow one
     worker.start()
-    with send_lock:
-        connection.send(("ready", None))
+    send(("ready", None))
     while True:
         try:
             command, *args = connection.recv()

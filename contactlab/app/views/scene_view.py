@@ -9,9 +9,16 @@ low-resolution proxy (about 2,000 faces, a few ms a frame in software GL
 instead of about 10 for the full mesh), coloured as the body. The full
 vertices of every step are kept, and the full bodies come back, posed as the
 last vertices given, when the preview ends (:meth:`SceneView.set_preview`).
+In a preview the correspondences' numbered markers move with the bodies every
+:data:`PREVIEW_MARKER_INTERVAL_S` (the lines every step): a moved text actor
+renders its text again, and the 42 markers of a pair with 21 correspondences
+cost about 4 ms of CPU a frame more than unmoved ones (the render about 14 ms
+instead of 10); when the preview ends they are placed on the result.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import pyvista as pv
@@ -20,6 +27,7 @@ from PySide6.QtWidgets import QWidget
 from contactlab.app.views.mesh_view import ColoredBody, DisplayMesh, MarkerLayer, MeshView
 
 LINE_COLORS = "line_colors"
+PREVIEW_MARKER_INTERVAL_S = 0.25  # in a preview (a running fit) the markers move this often, the lines every step
 
 
 class SceneView(MeshView):
@@ -37,6 +45,9 @@ class SceneView(MeshView):
         self._proxy_of = None  # the preview the proxy bodies were made for (kept for the next fit)
         self._proxies: list[ColoredBody | None] = [None, None]
         self._pending: list[np.ndarray | None] = [None, None]  # full vertices not yet written (preview)
+        self._markers_due: tuple | None = None  # set_markers's arguments not shown yet (a preview's)
+        self._markers_at = -np.inf  # when a preview's markers last moved
+        self._marker_style: tuple | None = None  # (labels, colours, selected) of the markers shown
 
     @property
     def _meshes(self) -> list[pv.PolyData | None]:
@@ -69,6 +80,8 @@ class SceneView(MeshView):
             if self._preview is not None:
                 self._preview = None
                 self._show_full()
+                if self._markers_due is not None:
+                    self.set_markers(*self._markers_due)
             return
         if self._preview is not None:
             return
@@ -210,7 +223,17 @@ class SceneView(MeshView):
 
     def set_markers(self, points: np.ndarray, labels: list[str], colors, text_colors,
                     selected: str | None = None) -> None:
-        """Numbered markers at ``points`` (the line ends); redrawn only when they changed."""
+        """Numbered markers at ``points`` (the line ends); redrawn only when they changed (in a preview: at
+        most every :data:`PREVIEW_MARKER_INTERVAL_S`, the newest when the preview ends)."""
+        self._markers_due = None
+        style = (list(labels), [tuple(c) for c in colors], selected)
+        if self._preview is not None:
+            now = time.monotonic()
+            if style == self._marker_style and now - self._markers_at < PREVIEW_MARKER_INTERVAL_S:
+                self._markers_due = (points, labels, colors, text_colors, selected)  # the same, moved: a step's
+                return
+            self._markers_at = now
+        self._marker_style = style
         if self.markers.set_markers(points, None, labels, colors, text_colors, selected):
             self.request_render()
 
