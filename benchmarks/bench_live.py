@@ -98,6 +98,8 @@ class Probe:
         self.updates: list[float] = []
         self.iterations: list[int] = []  # the fit's iteration of each update (0: its start)
         self.cpu: list[float] = []  # the window process's CPU time at each update
+        self.slow: list[bool] = []  # whether each update was a slow pass (overlay, loss plot, status line too)
+        self._slow_at = None
         self.arrivals: list[tuple[float, float]] = []  # (posted by the fit process, taken by the window) of each step
         self.started: list[float] = []  # when the window asked for a fit (its request sent)
         self.ticks: list[float] = []
@@ -124,6 +126,9 @@ class Probe:
         self.updates.append(time.perf_counter())
         self.iterations.append(iteration)
         self.cpu.append(time.process_time())
+        slow_at = self.window.live._slow_at
+        self.slow.append(self._slow_at is not None and slow_at != self._slow_at)
+        self._slow_at = slow_at
 
 
 def _RepaintCounter(times: list[float]):
@@ -276,7 +281,8 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
           f" {len(repaints) / max(len(updates) - 1, 1):.2f} per update")
     skipped = getattr(probe.window.live, "skipped", None)
     if skipped is not None:
-        print(f"steps replaced by a newer one before their frame (skipped): {skipped}")
+        print(f"steps replaced by a newer one before their frame (skipped): {skipped}; before the window's event"
+              f" loop took them: {probe.window.live.live_fit.worker.replaced}")
     start = "its start (the stored fit)" if probe.iterations[len(probe.updates) - len(updates)] == 0 else "a step"
     print(f"click to first fit update drawn, {start}: {1000 * (updates[0] - clicked):.0f} ms (update slot ran),"
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")
@@ -289,6 +295,12 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
     fit_cpu = candidate.metrics.get("cpu_seconds") if candidate is not None else None
     print(f"CPU: window process {1000 * window_cpu:.0f} ms per update"
           + (f", fit {1000 * fit_cpu / max(candidate.iterations, 1):.0f} ms per step" if fit_cpu else ""))
+    slow = [s for t, s in zip(probe.updates, probe.slow) if t >= clicked]
+    spent = {kind: [b - a for a, b, s in zip(cpu, cpu[1:], slow[1:]) if s == kind] for kind in (False, True)}
+    print("  window CPU per update, up to it since the previous one: "
+          + ", ".join(f"{len(spent[kind])} {name} {1000 * sum(spent[kind]) / max(len(spent[kind]), 1):.0f} ms"
+                      for kind, name in ((False, "frames of the scene only"), (True, "slow passes (overlay,"
+                                                                               " loss plot, status too)"))))
     print(f"longest event-loop stall between the first and last update: {1000 * max(gaps, default=0):.0f} ms"
           f" (timer every {TICK_MS} ms)")
     import os

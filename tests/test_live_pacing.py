@@ -18,7 +18,7 @@ import pytest
 from tests.test_app_window import open_window
 from tests.test_live_frames import progress_of
 
-INTERVAL_S = 0.2
+INTERVAL_S = 0.5
 
 
 def test_a_step_sooner_than_the_interval_waits_for_its_turn_and_is_sent():
@@ -51,7 +51,7 @@ def test_a_step_sooner_than_the_interval_waits_for_its_turn_and_is_sent():
     mailbox.post_outcome("cancelled", 1)
     sender.join(10)
     assert not sender.is_alive()
-    assert [iteration for _t, iteration in sent] == [1, 2, 4]
+    assert [iteration for _t, iteration in sent] == [1, 2, 4] and mailbox.replaced == 1
 
 
 @pytest.mark.gui

@@ -136,6 +136,7 @@ class Mailbox:
         self._mail_lock = threading.Lock()
         self._mailbox: FitProgress | None = None
         self._outbox: deque = deque()
+        self.replaced = 0  # progress replaced by a newer one before it was taken (bench_live)
 
     def take_progress(self) -> FitProgress | None:
         """The newest progress posted since the last call (older ones were dropped)."""
@@ -159,6 +160,7 @@ class Mailbox:
         """Replace the waiting progress; wake the owner only if the slot was empty (it reads the newest)."""
         with self._mail_lock:
             was_empty, self._mailbox = self._mailbox is None, progress
+            self.replaced += not was_empty
         if was_empty:
             self.notify()
 
