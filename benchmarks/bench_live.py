@@ -98,6 +98,10 @@ class Probe:
         self.updates: list[float] = []
         self.iterations: list[int] = []  # the fit's iteration of each update (0: its start)
         self.cpu: list[float] = []  # the window process's CPU time at each update
+        self.slow: list[bool] = []  # whether each update was a slow pass (overlay, loss plot, status line too)
+        self._slow_at = None
+        self.arrivals: list[tuple[float, float]] = []  # (posted by the fit process, taken by the window) of each step
+        self.started: list[float] = []  # when the window asked for a fit (its request sent)
         self.ticks: list[float] = []
         view = window.scene_view
         original = view.render
@@ -108,6 +112,9 @@ class Probe:
 
         view.render = counted_render
         window.fitting.updated.connect(self._updated)
+        window.live.started.connect(lambda _generation: self.started.append(time.perf_counter()))
+        window.fitting.live_fit.progress.connect(
+            lambda progress: self.arrivals.append((progress.sent, time.perf_counter())))
         self.repaints: list[float] = []  # the window's repaints (its backing store composed and flushed)
         self._filter = _RepaintCounter(self.repaints)
         window.installEventFilter(self._filter)
@@ -119,6 +126,9 @@ class Probe:
         self.updates.append(time.perf_counter())
         self.iterations.append(iteration)
         self.cpu.append(time.process_time())
+        slow_at = self.window.live._slow_at
+        self.slow.append(self._slow_at is not None and slow_at != self._slow_at)
+        self._slow_at = slow_at
 
 
 def _RepaintCounter(times: list[float]):
@@ -250,7 +260,8 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
     if not updates:
         print("no fit update arrived")
         return
-    first_render = next((t for t in renders if t >= updates[0]), float("nan"))
+    arrived = next((a for a in probe.arrivals if a[1] >= clicked), (float("nan"),) * 2)
+    first_render = next((t for t in renders if t >= arrived[1]), float("nan"))  # the first frame renders in its slot
     steps = [t for t, i in zip(probe.updates, probe.iterations) if t >= clicked and i > 0]
     first_step_render = next((t for t in renders if steps and t >= steps[0]), float("nan"))
     cpu = [c for t, c in zip(probe.updates, probe.cpu) if t >= clicked]
@@ -270,16 +281,26 @@ def report(probe: Probe, clicked: float, end: float, finished: list) -> None:
           f" {len(repaints) / max(len(updates) - 1, 1):.2f} per update")
     skipped = getattr(probe.window.live, "skipped", None)
     if skipped is not None:
-        print(f"steps replaced by a newer one before their frame (skipped): {skipped}")
+        print(f"steps replaced by a newer one before their frame (skipped): {skipped}; before the window's event"
+              f" loop took them: {probe.window.live.live_fit.worker.replaced}")
     start = "its start (the stored fit)" if probe.iterations[len(probe.updates) - len(updates)] == 0 else "a step"
     print(f"click to first fit update drawn, {start}: {1000 * (updates[0] - clicked):.0f} ms (update slot ran),"
           f" {1000 * (first_render - clicked):.0f} ms (scene frame rendered)")
     if steps:
         print(f"click to the first optimizer step drawn: {1000 * (first_step_render - clicked):.0f} ms")
+    asked = next((t for t in probe.started if t >= clicked), float("nan"))
+    print(f"  first update: click to the fit asked {1000 * (asked - clicked):.0f} ms, to posted by the fit process"
+          f" {1000 * (arrived[0] - clicked):.0f} ms, taken by the window {1000 * (arrived[1] - clicked):.0f} ms")
     window_cpu = (cpu[-1] - cpu[0]) / max(len(cpu) - 1, 1)
     fit_cpu = candidate.metrics.get("cpu_seconds") if candidate is not None else None
     print(f"CPU: window process {1000 * window_cpu:.0f} ms per update"
           + (f", fit {1000 * fit_cpu / max(candidate.iterations, 1):.0f} ms per step" if fit_cpu else ""))
+    slow = [s for t, s in zip(probe.updates, probe.slow) if t >= clicked]
+    spent = {kind: [b - a for a, b, s in zip(cpu, cpu[1:], slow[1:]) if s == kind] for kind in (False, True)}
+    print("  window CPU per update, up to it since the previous one: "
+          + ", ".join(f"{len(spent[kind])} {name} {1000 * sum(spent[kind]) / max(len(spent[kind]), 1):.0f} ms"
+                      for kind, name in ((False, "frames of the scene only"), (True, "slow passes (overlay,"
+                                                                               " loss plot, status too)"))))
     print(f"longest event-loop stall between the first and last update: {1000 * max(gaps, default=0):.0f} ms"
           f" (timer every {TICK_MS} ms)")
     import os
