@@ -154,3 +154,25 @@ def test_profile_start_keeps_its_turn_when_a_shoulder_is_missing(anny, missing):
     start = initial_params(anny, [kp], ["body25"], camera)
     relative = roma.rotvec_to_rotmat(truth.global_orient[0].double()).T @ roma.rotvec_to_rotmat(start.global_orient[0].double())
     assert np.degrees(float(roma.rotmat_to_rotvec(relative).norm())) < 25.0
+
+
+def test_surface_overlap_depths_use_the_full_mesh_normals_of_the_nearest_vertices(anny):
+    """The per-match face tables (fixed between KD-tree refreshes) give the depth of the definition:
+    behind the tangent plane of the nearest vertex, with the mesh's area-weighted normal there."""
+    faces = torch.as_tensor(np.asarray(anny.faces))
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 0.3
+    params.body_pose[:] = 0.2 * torch.randn(params.body_pose.shape, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        start = anny.forward(params).vertices
+    overlap = terms.SurfaceOverlap([(0, 1)], {}, faces, 0.05, 0.01, 0.0, refresh=8)
+    overlap(start)  # matches made here, kept for the next calls
+    moved = start + 0.01 * torch.randn(start.shape, generator=torch.Generator().manual_seed(1))
+    value, count = overlap(moved)
+    expected, expected_count = moved.new_zeros(()), 0
+    for (a, b), (points, nearest, limit, _, _) in overlap._matches.items():
+        normals = terms.vertex_normals(moved[b], faces)[nearest]
+        excess = torch.relu(-((moved[a, points] - moved[b, nearest]) * normals).sum(-1) - limit)
+        expected, expected_count = expected + excess.sum(), expected_count + int((excess > 0).sum())
+    assert expected_count > 0 and abs(count - expected_count) <= 1  # a vertex at 0 excess may round either way
+    assert torch.allclose(value, expected, rtol=1e-4)

@@ -282,25 +282,25 @@ class SurfaceOverlap:
             self._match(vertices.detach())
         self._calls += 1
         total, count = vertices.new_zeros(()), 0
-        for (a, b), (points, nearest, limit) in self._matches.items():
+        for (a, b), (points, nearest, limit, corners, inverse) in self._matches.items():
             if points.numel() == 0:
                 continue
-            normals = self._normals_at(vertices[b].detach(), nearest)
+            normals = _corner_normals(vertices[b].detach(), corners)[inverse]
             depth = -((vertices[a, points] - vertices[b, nearest]) * normals).sum(-1)
             excess = torch.relu(depth - limit)
             total = total + excess.sum()
             count += int((excess.detach() > 0).sum())
         return total, count
 
-    def _normals_at(self, vertices: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """(K, 3) unit area-weighted normals of the mesh at vertices ``index`` only."""
+    def _corners(self, nearest: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The faces around the distinct ``nearest`` vertices, as (U, D, 3) corner ids and the (K,) index of each
+        of ``nearest`` into them: fixed until the next match, so a step only gathers the current vertices."""
         if not hasattr(self, "_vertex_faces"):
             self._vertex_faces = _vertex_face_table(self.faces)
-        faces = self._vertex_faces[index]  # (K, D), -1 padded
-        tri = self.faces[faces.clamp_min(0)]  # (K, D, 3)
-        a, b, c = (vertices[tri[..., k]] for k in range(3))
-        normals = (torch.cross(b - a, c - a, dim=-1) * (faces >= 0)[..., None]).sum(1)
-        return normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        distinct, inverse = torch.unique(nearest, return_inverse=True)
+        faces = self._vertex_faces[distinct]  # (U, D), -1 padded
+        corners = torch.where((faces >= 0)[..., None], self.faces[faces.clamp_min(0)], -1)
+        return corners, inverse
 
     def _match(self, vertices: torch.Tensor) -> None:
         from scipy.spatial import cKDTree
@@ -313,7 +313,7 @@ class SurfaceOverlap:
             near = [np.flatnonzero(((v[p] >= low) & (v[p] <= high)).all(-1)) for p in (a, b)]
             for (p, q), points, targets in (((a, b), near[0], near[1]), ((b, a), near[1], near[0])):
                 if len(points) == 0 or len(targets) == 0:
-                    self._matches[(p, q)] = (torch.zeros(0, dtype=torch.long),) * 2 + (torch.zeros(0),)
+                    self._matches[(p, q)] = (torch.zeros(0, dtype=torch.long),) * 2 + (torch.zeros(0),) + (None,) * 2
                     continue
                 distance, nearest = cKDTree(v[q][targets], balanced_tree=False, compact_nodes=False).query(v[p][points], distance_upper_bound=self.radius)
                 close = distance < self.radius
@@ -322,8 +322,19 @@ class SurfaceOverlap:
                 limit = np.full(len(points), -self.clearance)
                 if allowed is not None:
                     limit[allowed[points]] = self.allowance
-                self._matches[(p, q)] = (torch.as_tensor(points), torch.as_tensor(nearest),
-                                         torch.as_tensor(limit, dtype=vertices.dtype))
+                nearest = torch.as_tensor(nearest)
+                self._matches[(p, q)] = (torch.as_tensor(points), nearest, torch.as_tensor(limit, dtype=vertices.dtype),
+                                         *self._corners(nearest))
+
+
+def _corner_normals(vertices: torch.Tensor, corners: torch.Tensor) -> torch.Tensor:
+    """(U, 3) unit area-weighted vertex normals from the (U, D, 3) corner ids of the faces around each vertex
+    (-1: no face, counted as none)."""
+    present = corners[..., 0] >= 0
+    tri = vertices[corners.clamp_min(0)]  # (U, D, 3 corners, 3)
+    a, b, c = tri.unbind(-2)
+    normals = (torch.cross(b - a, c - a, dim=-1) * present[..., None]).sum(1)
+    return normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
 def _vertex_face_table(faces: torch.Tensor) -> torch.Tensor:
