@@ -217,6 +217,23 @@ def test_winding_number_tree_matches_exact_in_chunks_with_gradients(monkeypatch)
     assert torch.isfinite(vertices.grad).all() and vertices.grad.abs().sum() > 0
 
 
+def test_winding_number_without_gradients_equals_the_differentiable_one(monkeypatch):
+    """Without gradients the mesh's terms are computed once for all chunks of points (the metrics' inside
+    test); the values are those of the differentiable path, which recomputes them per chunk."""
+    import contactlab.body.proxy as proxy_module
+
+    mesh = sphere(2)
+    faces = torch.tensor(np.asarray(mesh.faces))
+    vertices = torch.tensor(mesh.vertices, dtype=torch.float32)[None]
+    points = torch.rand(1, 300, 3, generator=torch.Generator().manual_seed(2)) * 2.4 - 1.2
+    monkeypatch.setattr(proxy_module, "_CHUNK_ELEMENTS", 11 * len(faces))  # 28 chunks
+    with torch.no_grad():
+        hoisted = winding_number(points, vertices, faces)
+    differentiable = winding_number(points.clone().requires_grad_(True), vertices, faces)
+    assert torch.equal(hoisted, differentiable.detach())
+    assert ((hoisted > 0.5) == (points.norm(dim=-1) < 1.0)).float().mean() > 0.95
+
+
 def test_inside_uses_threshold_and_box():
     mesh = sphere()
     vertices = torch.tensor(mesh.vertices, dtype=torch.float32)[None].repeat(2, 1, 1)

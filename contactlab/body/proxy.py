@@ -369,12 +369,13 @@ def winding_number(points: torch.Tensor, proxy_vertices: torch.Tensor, faces: to
     chunk = max(1, _CHUNK_ELEMENTS // max(1, faces.shape[0]))
     needs_grad = torch.is_grad_enabled() and (points.requires_grad or proxy_vertices.requires_grad)
     parts = []
+    mesh_terms = None if needs_grad or points.shape[1] == 0 else _mesh_terms(proxy_vertices, faces)  # once, not per chunk
     for start in range(0, points.shape[1], chunk):
         block = points[:, start:start + chunk]
         if needs_grad:
             parts.append(checkpoint(_winding_chunk, block, proxy_vertices, faces, use_reentrant=False))
         else:
-            parts.append(_winding_chunk(block, proxy_vertices, faces))
+            parts.append(_winding_of(block, mesh_terms, faces))
     if not parts:
         return points.new_zeros(points.shape[:2])
     return torch.cat(parts, dim=1)
@@ -387,21 +388,41 @@ def _winding_chunk(points: torch.Tensor, vertices: torch.Tensor, faces: torch.Te
     det(A, B, C) - p . (A x B + B x C + C x A) and a . b = A . B - p . (A + B) + |p|^2,
     so each is a (n, 4) x (4, G) product instead of a gather of (n, G, 3).
     """
+    return _winding_of(points, _mesh_terms(vertices, faces), faces)
+
+
+def _mesh_terms(vertices: torch.Tensor, faces: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The points' matmul partners of :func:`_winding_chunk`, which depend on the mesh only: (B, G, 4) for the
+    triple product and the three corner dot products, (B, P, 4) for the distances to the vertices."""
     va, vb, vc = (vertices[:, faces[:, k]] for k in range(3))  # (B, G, 3)
+
+    def augmented(linear: torch.Tensor, constant: torch.Tensor) -> torch.Tensor:
+        return torch.cat([linear, constant[..., None]], dim=-1)
+
+    triple = augmented(-(torch.cross(va, vb, dim=-1) + torch.cross(vb, vc, dim=-1) + torch.cross(vc, va, dim=-1)),
+                       (va * torch.cross(vb, vc, dim=-1)).sum(-1))
+    dot_ab = augmented(-(va + vb), (va * vb).sum(-1))
+    dot_bc = augmented(-(vb + vc), (vb * vc).sum(-1))
+    dot_ca = augmented(-(vc + va), (vc * va).sum(-1))
+    v_aug = torch.cat([-2.0 * vertices, (vertices * vertices).sum(-1, keepdim=True)], dim=-1)  # (B, P, 4)
+    return triple, dot_ab, dot_bc, dot_ca, v_aug
+
+
+def _winding_of(points: torch.Tensor, mesh_terms: tuple[torch.Tensor, ...], faces: torch.Tensor) -> torch.Tensor:
+    """Winding number of (B, n, 3) points against the mesh of ``mesh_terms`` (:func:`_mesh_terms`)."""
+    triple_terms, ab_terms, bc_terms, ca_terms, v_aug = mesh_terms
     p_aug = torch.cat([points, torch.ones_like(points[..., :1])], dim=-1)  # (B, n, 4)
     p_sq = (points * points).sum(-1, keepdim=True)  # (B, n, 1)
 
-    def affine(linear: torch.Tensor, constant: torch.Tensor) -> torch.Tensor:
+    def affine(terms: torch.Tensor) -> torch.Tensor:
         # p . linear + constant for every (point, face): (B, n, G)
-        return p_aug @ torch.cat([linear, constant[..., None]], dim=-1).transpose(1, 2)
+        return p_aug @ terms.transpose(1, 2)
 
-    triple = affine(-(torch.cross(va, vb, dim=-1) + torch.cross(vb, vc, dim=-1) + torch.cross(vc, va, dim=-1)),
-                    (va * torch.cross(vb, vc, dim=-1)).sum(-1))
-    dot_ab = affine(-(va + vb), (va * vb).sum(-1)) + p_sq
-    dot_bc = affine(-(vb + vc), (vb * vc).sum(-1)) + p_sq
-    dot_ca = affine(-(vc + va), (vc * va).sum(-1)) + p_sq
+    triple = affine(triple_terms)
+    dot_ab = affine(ab_terms) + p_sq
+    dot_bc = affine(bc_terms) + p_sq
+    dot_ca = affine(ca_terms) + p_sq
     # Distances from each point to each proxy vertex, then per face corner.
-    v_aug = torch.cat([-2.0 * vertices, (vertices * vertices).sum(-1, keepdim=True)], dim=-1)  # (B, P, 4)
     dist = (p_aug @ v_aug.transpose(1, 2) + p_sq).clamp_min(1e-12).sqrt()  # (B, n, P)
     la, lb, lc = (dist[..., faces[:, k]] for k in range(3))
     denominator = la * lb * lc + dot_ab * lc + dot_bc * la + dot_ca * lb
