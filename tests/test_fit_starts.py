@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import torch
 
 from contactlab.fit.starts import SELECTION, StartQuality, choose_start, start_quality
@@ -65,3 +66,31 @@ def test_the_start_in_contact_is_kept_where_the_weighted_loss_keeps_the_one_that
         qualities = [start_quality(anny, f.problem, anny.forward(f.params).vertices, regions) for f in fitters]
     assert max(qualities[0].contact_m) < 0.05 < min(qualities[1].contact_m)  # measured on the bodies
     assert chosen_start(anny, fitters) is touching
+
+
+def test_the_kept_start_is_posed_once_and_its_result_is_of_its_best_iterate(anny, monkeypatch):
+    """chosen_start poses every finished start; the kept one's result() reuses those bodies (no second
+    forward) and its metrics are those of its best iterate's parameters, as before."""
+    from contactlab.fit.fitter import Fitter, chosen_start
+    from contactlab.fit.metrics import fit_summary
+    from contactlab.fit.problem import FitProblem
+    from fit_scene import short_config
+
+    scene, regions = _scene(anny)
+    fitters = []
+    for shift in (0.0, 0.1):
+        start = scene.truth.detach()
+        start.transl[1, 0] += shift
+        problem = FitProblem(keypoints=scene.keypoints, camera=scene.camera, region_pairs=scene.region_pairs,
+                             facet_pairs=scene.facet_pairs, init_params=start)
+        fitter = Fitter(anny, problem, dataclasses.replace(short_config(2, 2), penetration_ramp=0), region_vertices=regions)
+        fitter.advance(None)  # done, with a best iterate
+        fitters.append(fitter)
+    kept = chosen_start(anny, fitters)
+    with torch.no_grad():
+        expected = fit_summary(anny, anny.forward(kept.params).vertices, kept.problem, regions)
+    forwards = []
+    monkeypatch.setattr(anny, "forward", lambda params: forwards.append(params) or pytest.fail("posed again"))
+    result = kept.result()
+    assert not forwards and result.params is kept.params
+    assert result.metrics == expected

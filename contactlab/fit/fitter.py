@@ -249,8 +249,12 @@ class Fitter:
         from contactlab.fit.metrics import fit_summary
 
         params = self.params
-        with torch.no_grad():
-            vertices = self.model.forward(params).vertices
+        posed = getattr(self, "_posed", None)  # chosen_start's bodies of these very parameters: pose once
+        if posed is not None and posed[0] is params:
+            vertices = posed[1]
+        else:
+            with torch.no_grad():
+                vertices = self.model.forward(params).vertices
         metrics = fit_summary(self.model, vertices, self.problem, self._region_vertices_or_none())
         return FitResult(params, list(self.history), metrics, self.iteration, self._reason or "running",
                          time.monotonic() - self._start_time)
@@ -620,6 +624,7 @@ def chosen_start(model, fitters: Sequence["Fitter"]) -> "Fitter":
     for fitter in fitters:
         with torch.no_grad():
             vertices = model.forward(fitter.params).vertices
+        fitter._posed = (fitter.params, vertices)
         qualities.append(start_quality(model, fitter.problem, vertices, fitter._region_vertices_or_none()))
     return fitters[choose_start([f.final_criterion for f in fitters], qualities)]
 
