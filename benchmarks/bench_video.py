@@ -5,9 +5,11 @@ in a temporary folder:
 
 - rate: a ``--rate-frames``-frame 1920x1080 video, read forward (playback),
   stepped back one frame at a time, and at random frames (scrubbing); frames
-  per second of decoded RGB frames, target >= 25 (issue 16); then the scrub
-  and the random frames shown by the window's image view and timeline
-  (offscreen Qt): decoded, shown and painted.
+  per second of decoded RGB frames, target >= 25 (issue 16); then playback,
+  the scrub and the random frames shown by the window's image view and
+  timeline (offscreen Qt): decoded, shown and painted, read directly and
+  through ``ReadAhead`` (the timeline's reader: the next frames decoded in a
+  thread); ``--busy`` keeps another core busy with a second process.
 - memory: a ``--memory-frames``-frame video at ``--memory-size`` read through
   once with the frame source's cache; RSS before and after (flat: the cache
   holds at most 32 frames).
@@ -23,7 +25,7 @@ in a temporary folder:
   return their start unchanged, the reprojection error (``--per-frame``:
   each frame's).
 
-    .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--memory-frames 10000] [--memory-size 640x360]
+    .venv/bin/python benchmarks/bench_video.py [--rate-frames 120] [--busy] [--memory-frames 10000] [--memory-size 640x360]
         [--fit-frames 12] [--whole] [--per-frame] [--warm-lr-scale S] [--carry none|state|scale] [--pose-anchor W]
 """
 
@@ -32,13 +34,15 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from contactlab.video.frames import open_frames, write_video
+from contactlab.video.frames import ReadAhead, open_frames, write_video
 from measure import rss_mb
 
 RATE_TARGET = 25.0
@@ -78,12 +82,14 @@ def rate(frames, indices) -> tuple[float, float]:
     return len(indices) / (time.perf_counter() - start), 1000 * (time.process_time() - cpu) / len(indices)
 
 
-def bench_rate(folder: Path, count: int) -> None:
-    path = folder / "rate.mp4"
+def write_rate_video(path: Path, count: int) -> None:
     start = time.perf_counter()
     codec = write_video(path, synthetic_frames(count, 1920, 1080), fps=25)
     print(f"1080p video: {count} frames, {codec}, written in {time.perf_counter() - start:.1f} s, "
           f"{path.stat().st_size / 1e6:.1f} MB")
+
+
+def bench_rate(path: Path, count: int) -> None:
     rng = random.Random(0)
     plans = {
         "forward (playback)": list(range(count)),
@@ -97,17 +103,26 @@ def bench_rate(folder: Path, count: int) -> None:
         verdict = "ok" if fps >= RATE_TARGET else "BELOW"
         print(f"  {label:20s} {fps:7.1f} frames/s decoded, {cpu_ms:5.1f} CPU ms per frame  "
               f"(target >= {RATE_TARGET:.0f}: {verdict}; load {os.getloadavg()[0]:.1f})")
-    for label in ("scrub (jumps of 1..8)", "random frames"):
-        with open_frames(path) as frames:
-            fps, cpu_ms = shown_rate(frames, plans[label])
-        verdict = "ok" if fps >= RATE_TARGET else "BELOW"
-        print(f"  {label:20s} {fps:7.1f} frames/s shown by the window's views, {cpu_ms:5.1f} CPU ms per frame  "
-              f"(target >= {RATE_TARGET:.0f}: {verdict}; load {os.getloadavg()[0]:.1f})")
+    shown = [("playback at 25 frames/s", "forward (playback)", 25.0)] + [
+        (label, label, None) for label in ("forward (playback)", "scrub (jumps of 1..8)", "random frames")]
+    for title, label, pace in shown:
+        for reader in ("direct", "read-ahead"):
+            source = open_frames(path)
+            with ReadAhead(source) if reader == "read-ahead" else source as frames:
+                fps, cpu_ms, wait_ms = shown_rate(frames, plans[label], pace)
+                ahead = f", {frames.read_ahead} read ahead" if reader == "read-ahead" else ""
+            verdict = "ok" if fps >= RATE_TARGET - (1 if pace else 0) else "BELOW"
+            print(f"  {title:23s} {fps:6.1f} frames/s shown ({reader}{ahead}): waits {wait_ms:5.1f} ms per frame "
+                  f"for it, {cpu_ms:5.1f} CPU ms per frame (both threads)  (target >= {RATE_TARGET:.0f}: {verdict}; "
+                  f"load {os.getloadavg()[0]:.1f})")
 
 
-def shown_rate(frames, indices) -> tuple[float, float]:
+def shown_rate(frames, indices, pace: float | None = None) -> tuple[float, float, float]:
     """Frames per second shown: decoded, put in the image view (ImageView.show_frame) and painted with the
-    timeline (offscreen Qt, one 1100x700 image view over the timeline, as in the window)."""
+    timeline (offscreen Qt, one 1100x700 image view over the timeline, as in the window); the CPU ms of
+    the process per frame shown; the wall ms per frame the window waits for its frame (``frames.frame``).
+    ``pace``: frames per second of a playback clock (as the window's timer: the due frame is shown, the
+    late ones skipped); None: as fast as the frames come."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtWidgets import QApplication, QVBoxLayout, QWidget
 
@@ -124,16 +139,29 @@ def shown_rate(frames, indices) -> tuple[float, float]:
     image_view.set_image(frames.frame(indices[0]))
     timeline.set_state(frames.count, indices[0], [(10, 30, [])])
     app.processEvents()
-    painted = timeline.shown
+    painted, waited, shown_at = timeline.shown, 0.0, None
     start, cpu = time.perf_counter(), time.process_time()
-    for index in indices:  # as the window does: new pixels, the cursor moved, one paint of both
-        image_view.show_frame(frames.frame(index))
+    position = 0
+    while position < len(indices):
+        index = indices[position]
+        before = time.perf_counter()
+        pixels = frames.frame(index)
+        waited += time.perf_counter() - before
+        image_view.show_frame(pixels)  # as the window does: new pixels, the cursor moved, one paint of both
         timeline.set_frame(index)
         app.processEvents()
+        if pace is None:
+            position += 1
+            continue
+        due = start + (position + 1) / pace  # the next frame's time; a late one is skipped
+        now = time.perf_counter()
+        if now < due:
+            time.sleep(due - now)
+        position = max(position + 1, int((time.perf_counter() - start) * pace))
     seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     box.close()
     shown = timeline.shown - painted  # frames actually painted
-    return shown / seconds, 1000 * cpu / max(shown, 1)
+    return shown / seconds, 1000 * cpu / max(shown, 1), 1000 * waited / max(shown, 1)
 
 
 def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
@@ -302,6 +330,7 @@ def main() -> None:
                         help="weight of warm frames' pull to the previous frame's pose (default "
                              "fit.temporal.WARM_POSE_ANCHOR)")
     parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
+    parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
     args = parser.parse_args()
     import cv2
@@ -311,7 +340,15 @@ def main() -> None:
     width, height = (int(v) for v in args.memory_size.lower().split("x"))
     with tempfile.TemporaryDirectory(prefix="bench_video.") as tmp:
         if args.rate_frames:
-            bench_rate(Path(tmp), args.rate_frames)
+            path = Path(tmp) / "rate.mp4"
+            write_rate_video(path, args.rate_frames)
+            busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None
+            try:
+                bench_rate(path, args.rate_frames)
+            finally:
+                if busy is not None:
+                    busy.kill()
+                    busy.wait()
         if args.memory_frames:
             bench_memory(Path(tmp), args.memory_frames, width, height)
     if args.fit_frames:

@@ -109,6 +109,67 @@ def test_frames_decoded_on_the_way_to_a_jump_serve_the_steps_back_without_a_seek
         assert frames.decoded() <= decoded_size
 
 
+def _until(condition, seconds: float = 10.0) -> bool:
+    import time
+
+    end = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_read_ahead_gives_the_frames_of_a_direct_decode_and_decodes_the_next_ones_in_its_thread(tmp_path):
+    import random
+
+    from contactlab.video.frames import AHEAD, CONVERTED_AHEAD, DECODED, ReadAhead, VideoFile
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(60), fps=25)
+    with open_frames(path, cache_size=60) as frames:
+        sequential = [frames.frame(k).copy() for k in range(60)]
+    with ReadAhead(VideoFile(path, cache_size=12)) as frames:
+        assert np.array_equal(frames.frame(20), sequential[20])
+        # forward: the next frames come converted, the ones after decoded, before they are asked for
+        assert _until(lambda: frames.has(20 + CONVERTED_AHEAD) and frames.source.prepared(20 + AHEAD))
+        assert not frames.has(20 + CONVERTED_AHEAD + 1)
+        assert np.array_equal(frames.frame(21), sequential[21])
+        assert frames.read_ahead >= AHEAD
+        assert np.array_equal(frames.frame(19), sequential[19])  # a step back reads ahead backwards
+        assert _until(lambda: frames.has(17))
+        rng = random.Random(3)
+        plan = list(range(60)) + list(range(59, -1, -1)) + [rng.randrange(60) for _ in range(60)]
+        plan += [min(59, max(0, 30 + rng.randint(-8, 8))) for _ in range(40)]
+        for k in plan:
+            assert np.array_equal(frames.frame(k), sequential[k]), k
+            assert frames.cached() <= 12 and frames.decoded() <= DECODED
+        thread = frames._thread
+    assert not thread.is_alive()  # closing stops the thread
+
+
+def test_read_ahead_reads_nothing_after_a_long_jump_and_keeps_memory_bounded(tmp_path):
+    from contactlab.video.frames import AHEAD, ReadAhead, VideoFile
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(200, size=(36, 48)), fps=25)
+    with ReadAhead(VideoFile(path, cache_size=6, decoded_size=10)) as frames:
+        frames.frame(0)
+        assert _until(lambda: frames.has(1))
+        frames.frame(150)  # a jump: the next request may be anywhere
+        assert _until(lambda: frames._wanted is None)
+        done = frames.read_ahead
+        frames.frame(60)
+        assert _until(lambda: frames._wanted is None) and frames.read_ahead == done
+        assert frames.ahead == min(AHEAD, 6 - 2)  # ahead stays below the RGB cache
+        for k in range(200):
+            frames.frame(k)
+            assert frames.cached() <= 6 and frames.decoded() <= 10
+        with pytest.raises(ContactLabError, match="outside the video") as error:
+            frames.frame(200)
+        assert error.value.file == str(path)
+
+
 def test_frame_folder_reads_frames_in_name_order(tmp_path):
     import cv2
 

@@ -6,6 +6,8 @@ scrubbed. A video file is indexed on open (every frame's time, the
 keyframes): stepping forward decodes on, a jump seeks to the keyframe
 before the frame (:class:`VideoFile`). Frames are RGB ``uint8`` arrays
 ``(height, width, 3)``. Videos are written with OpenCV (:func:`write_video`).
+:class:`ReadAhead` decodes the frames after the last one asked for (in the
+direction it moved) in a thread, while the caller shows that one.
 
 Bad input raises one :class:`ContactLabError` naming the file: a video
 FFmpeg cannot open, one whose last frame cannot be decoded (truncated), a
@@ -17,6 +19,7 @@ from __future__ import annotations
 import bisect
 import collections
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +29,8 @@ from contactlab.io.formats.common import IMAGE_SUFFIXES
 
 DEFAULT_CACHE = 32
 DECODED = 48  # decoded frames kept unconverted (YUV: half an RGB frame's bytes); bench_video, docs/video.md
+AHEAD = 8  # frames ReadAhead decodes past the last one asked for (fewer than the RGB cache holds)
+CONVERTED_AHEAD = 2  # of which converted to RGB too (bench_video: converting every one slows a scrub)
 
 
 class FrameSource:
@@ -71,6 +76,18 @@ class FrameSource:
 
     def cached(self) -> int:
         return len(self._cache)
+
+    def has(self, index: int) -> bool:
+        """Frame ``index`` is in the RGB cache (a :meth:`frame` of it decodes nothing)."""
+        return index in self._cache
+
+    def prepare(self, index: int) -> None:
+        """Do ahead what a later :meth:`frame` of ``index`` would do (here: all of it)."""
+        self.frame(index)
+
+    def prepared(self, index: int) -> bool:
+        """:meth:`prepare` of ``index`` has nothing left to do."""
+        return self.has(index)
 
     def close(self) -> None:
         self._cache.clear()
@@ -166,6 +183,19 @@ class VideoFile(FrameSource):
             self._seek(key)
         return self._decode_to(index)
 
+    def prepare(self, index: int) -> None:
+        """Decode frame ``index`` and keep it decoded (not converted: that is left to :meth:`frame`)."""
+        self.check_index(index)
+        if index in self._cache or index in self._decoded or not self._decoded_size:
+            return
+        key = self.keyframe_before(index)
+        if index < self._next or self._next < key or self._frames is None:
+            self._seek(key)
+        self._decode_to(index, convert=False)
+
+    def prepared(self, index: int) -> bool:
+        return index in self._cache or index in self._decoded or not self._decoded_size
+
     def decoded(self) -> int:
         """How many decoded frames (not yet converted to RGB) are kept."""
         return len(self._decoded)
@@ -180,20 +210,22 @@ class VideoFile(FrameSource):
         self._frames = self._container.decode(self._stream)
         self._next = key
 
-    def _decode_to(self, index: int) -> np.ndarray:
+    def _decode_to(self, index: int, convert: bool = True) -> np.ndarray | None:
         """Decode on to ``index`` and return it as RGB; the frames before are kept decoded (not converted,
         :data:`DECODED` at most): the next request of one of them (a step back, a scrub near the jump) only
-        converts it."""
+        converts it. ``convert=False``: ``index`` is kept decoded too, nothing returned."""
         while True:
             k = self._next
             frame = self._next_frame(index)
-            if self._next > index:
+            if self._next > index and convert:
                 return frame.to_ndarray(format="rgb24")
             if self._decoded_size:
                 self._decoded[k] = frame
                 self._decoded.move_to_end(k)
                 if len(self._decoded) > self._decoded_size:
                     self._decoded.popitem(last=False)
+            if self._next > index:
+                return None
 
     def _next_frame(self, wanted: int):
         """The decoder's next frame (it must be frame ``self._next``; a seek that landed early decodes on)."""
@@ -252,6 +284,109 @@ class FrameFolder(FrameSource):
             raise ContactLabError(f"frame is {image.shape[1]}x{image.shape[0]}, the first is "
                                   f"{self.width}x{self.height}", file=path, field="frame")
         return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+class ReadAhead:
+    """A :class:`FrameSource` whose next frames are decoded in a thread while the caller shows the current one.
+
+    After a :meth:`frame` ``k`` that moved at most ``ahead`` frames from the one before (stepping,
+    playing, scrubbing by a drag), the thread decodes ``k + d``, ``k + 2d`` ... (``ahead`` frames; ``d``
+    the direction of that move), the first :data:`CONVERTED_AHEAD` of them to RGB and the others only
+    decoded (:meth:`FrameSource.prepare`: a scrub skips most of them, and the conversion is a third of a
+    frame's cost), one frame at a time under the source's lock, and starts over from the newest request
+    when one comes. After a longer jump nothing is read ahead (the next request is anywhere: decoding
+    on would only slow it). A request of a frame read ahead costs a cache look-up or its conversion;
+    any other costs what the source costs (a jump: a seek and the decoding from its keyframe) plus at
+    most the one frame the thread is decoding. PyAV releases the GIL while decoding and converting, so
+    the thread runs on another core when one is free. Memory is the source's (its caches are bounded;
+    ``ahead`` is below their sizes, so frames read ahead are not pushed out before they are shown).
+    Errors of frames read ahead are dropped: the request of that frame raises its own.
+    """
+
+    def __init__(self, source: FrameSource, ahead: int = AHEAD) -> None:
+        self.source = source
+        self.ahead = max(0, min(ahead, source._cache_size - 2))
+        self.path, self.count, self.width, self.height, self.fps = (source.path, source.count, source.width,
+                                                                     source.height, source.fps)
+        self._lock = threading.Lock()  # one decoder: the caller and the thread take turns, a frame at a time
+        self._wake = threading.Condition()
+        self._wanted: tuple[int, int] | None = None  # (frame, direction) the thread reads ahead from
+        self._generation = 0  # grows with each request: the thread drops the plan of an older one
+        self._last = None
+        self._closed = False
+        self.read_ahead = 0  # frames decoded by the thread (bench_video, tests)
+        self._thread = threading.Thread(target=self._run, name="contactlab-read-ahead", daemon=True)
+        self._thread.start()
+
+    def __len__(self) -> int:
+        return self.count
+
+    def frame(self, index: int) -> np.ndarray:
+        self.source.check_index(index)
+        with self._wake:  # the thread stops its older plan before its next frame
+            self._generation += 1
+        with self._lock:
+            image = self.source.frame(index)
+        last, self._last = self._last, index
+        if last is None or abs(index - last) <= self.ahead:
+            with self._wake:
+                self._wanted = (index, -1 if last is not None and index < last else 1)
+                self._wake.notify()
+        return image
+
+    def check_index(self, index: int, field: str = "frame") -> None:
+        self.source.check_index(index, field)
+
+    def check_span(self, start: int, end: int) -> None:
+        self.source.check_span(start, end)
+
+    def cached(self) -> int:
+        return self.source.cached()
+
+    def has(self, index: int) -> bool:
+        return self.source.has(index)
+
+    def decoded(self) -> int:
+        return self.source.decoded() if hasattr(self.source, "decoded") else 0
+
+    def _run(self) -> None:
+        while True:
+            with self._wake:
+                while self._wanted is None and not self._closed:
+                    self._wake.wait()
+                if self._closed:
+                    return
+                (index, direction), generation = self._wanted, self._generation
+                self._wanted = None
+            for n in range(1, self.ahead + 1):
+                k = index + direction * n
+                if self._closed or generation != self._generation or not 0 <= k < self.count:
+                    break
+                with self._lock:
+                    if self._closed or generation != self._generation:
+                        break
+                    convert = n <= CONVERTED_AHEAD
+                    if self.source.has(k) if convert else self.source.prepared(k):
+                        continue
+                    try:
+                        self.source.frame(k) if convert else self.source.prepare(k)
+                    except ContactLabError:
+                        break
+                    self.read_ahead += 1
+
+    def close(self) -> None:
+        with self._wake:
+            self._closed = True
+            self._wake.notify()
+        self._thread.join()
+        with self._lock:
+            self.source.close()
+
+    def __enter__(self) -> "ReadAhead":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def open_frames(path: str | os.PathLike, cache_size: int = DEFAULT_CACHE) -> FrameSource:

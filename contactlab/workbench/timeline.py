@@ -2,7 +2,8 @@
 contact spans and their edits at the current frame, playback.
 
 :class:`Timeline` follows the session. A video item (``extra["video"]``, see docs/video.md) opens
-its frames (:func:`contactlab.video.item.video_frames`, read on demand) and its per-frame keypoints;
+its frames (:func:`contactlab.video.item.video_frames`, read on demand, the next ones decoded ahead in a
+thread: :class:`contactlab.video.frames.ReadAhead`) and its per-frame keypoints;
 the session's item then holds the current frame's image and its persons with that frame's
 keypoints, and ``session.frame`` makes the scene and the image overlay show that frame's fit
 (:meth:`Project.current_fit` of the frame, else the frame's reference bodies). Each span edit is a
@@ -66,7 +67,7 @@ class Timeline:
 
     def __init__(self, session, live=None, clock: Callable[[], float] = time.monotonic) -> None:
         self.session, self.live, self.clock = session, None, clock
-        self.frames = None  # contactlab.video.frames.FrameSource of the open video item
+        self.frames = None  # contactlab.video.frames.ReadAhead over the open video item's FrameSource
         self.keypoint_files: list = []
         self.count, self.fps, self.frame = 0, 25.0, 0
         self.spans: list = []
@@ -103,6 +104,7 @@ class Timeline:
 
     # -- the item ------------------------------------------------------------------
     def _item_loaded(self, _item_id: int) -> None:
+        from contactlab.video.frames import ReadAhead
         from contactlab.video.item import VIDEO_KEY, video_frames, video_keypoint_files
 
         self._close()
@@ -110,7 +112,7 @@ class Timeline:
         item = s.item.item
         if isinstance((item.extra or {}).get(VIDEO_KEY), dict):
             try:
-                self.frames = video_frames(s.project, item)
+                self.frames = ReadAhead(video_frames(s.project, item))  # the next frames decoded in a thread
                 self.keypoint_files = video_keypoint_files(s.project, item)
             except ContactLabError as exc:
                 self._close()
