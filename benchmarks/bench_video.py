@@ -201,7 +201,8 @@ def sequence_for_span(model, scheme, frames: int):
 
 def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool = False,
               per_frame: bool = False, warm_lr_scale: float | None = None, carry: str | None = None,
-              pose_anchor: float | None = None) -> None:
+              pose_anchor: float | None = None, refine: int | None = None, refine_weight: float | None = None,
+              smoothing: float | None = None, refine_lr: float | None = None) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
@@ -209,7 +210,8 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
     from contactlab.fit.temporal import (
-        WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span, joint_acceleration, unchanged_frames,
+        REFINE_ACCELERATION, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
+        joint_acceleration, unchanged_frames,
     )
 
     torch.set_num_threads(1)
@@ -241,9 +243,16 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     warm_lr_scale = WARM_LR_SCALE if warm_lr_scale is None else warm_lr_scale
     carry = carry or WARM_CARRY
     pose_anchor = WARM_POSE_ANCHOR if pose_anchor is None else pose_anchor
+    refine = REFINE_STEPS if refine is None else refine
+    refine_weight = REFINE_ACCELERATION if refine_weight is None else refine_weight
+    smoothing = SMOOTHING if smoothing is None else smoothing
+    refine_lr = REFINE_LR_SCALE if refine_lr is None else refine_lr
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
-                       carry=carry, pose_anchor=pose_anchor, progress=frame_done)
-    seconds = (marks[-1][0] - began[0]) / len(results)
+                       carry=carry, pose_anchor=pose_anchor, refine=refine, refine_weight=refine_weight,
+                       smoothing=smoothing, refine_lr_scale=refine_lr, progress=frame_done)
+    ended = (time.perf_counter(), time.process_time())
+    seconds = (ended[0] - began[0]) / len(results)
+    refine_wall, refine_cpu = ended[0] - marks[-1][0], ended[1] - marks[-1][1]
     warm = len(results) - 1
     warm_wall = (marks[-1][0] - marks[0][0]) / max(warm, 1)
     warm_cpu = (marks[-1][1] - marks[0][1]) / max(warm, 1)
@@ -273,10 +282,14 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
           f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
           f" at {warm_lr_scale:g}x the rate, Adam state carried: {carry}, pose anchor "
           f"{'the stage' + chr(39) + 's' if pose_anchor is None else f'{pose_anchor:g}'}"
-          f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}")
+          f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}; joint refinement "
+          f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x' if refine else 'none'}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
           f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
+    if refine:
+        print(f"  joint refinement: {refine_cpu:.1f} CPU-s ({refine_cpu / len(results):.2f} per frame; {refine_wall:.1f} s "
+              f"wall); warm frame + refinement {warm_cpu + refine_cpu / len(results):.2f} CPU-s per frame (target <= 0.5)")
     print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the fitted frames "
           "(target >= 95)")
     print(f"  joint acceleration {fitted * 1000:.4f} mm/frame^2, ground truth {truth * 1000:.4f} "
@@ -329,6 +342,17 @@ def main() -> None:
     parser.add_argument("--pose-anchor", type=float, default=None,
                         help="weight of warm frames' pull to the previous frame's pose (default "
                              "fit.temporal.WARM_POSE_ANCHOR)")
+    parser.add_argument("--refine", type=int, default=None,
+                        help="steps of the joint refinement of the span (fit_span's refine; 0: none; default "
+                             "fit.temporal.REFINE_STEPS)")
+    parser.add_argument("--refine-weight", type=float, default=None,
+                        help="weight of the joints' acceleration in the refinement (default "
+                             "fit.temporal.REFINE_ACCELERATION)")
+    parser.add_argument("--refine-lr", type=float, default=None,
+                        help="the refinement's learning rate, x the warm stage's (default fit.temporal.REFINE_LR_SCALE)")
+    parser.add_argument("--smoothing", type=float, default=None,
+                        help="strength of the span's smoother before the refinement (0: none; default "
+                             "fit.temporal.SMOOTHING)")
     parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
@@ -355,7 +379,8 @@ def main() -> None:
         from contactlab.fit.temporal import DEFAULT_SMOOTHNESS
 
         bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
-                  args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor)
+                  args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor, args.refine,
+                  args.refine_weight, args.smoothing, args.refine_lr)
 
 
 if __name__ == "__main__":

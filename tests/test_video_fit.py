@@ -103,3 +103,81 @@ def test_the_pose_anchor_weighs_the_pull_to_the_previous_frames_pose():
     from contactlab.fit.config import FitConfig
 
     assert default == FitConfig().stages[-1].weights["init_pose"]
+
+
+# ------------------------------------------------------------------ the joint refinement of a span
+
+
+def jittered(sequence, frames, seed=0):
+    """Per-frame results as a per-frame pass gives them: the truth with independent noise on every frame's pose
+    and placement (the keypoints' noise followed)."""
+    from contactlab.fit.fitter import FitResult
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in frames:
+        truth = sequence.params_at(k)
+        noisy = truth.replace(body_pose=truth.body_pose + torch.as_tensor(rng.normal(0, 0.03, truth.body_pose.shape),
+                                                                          dtype=truth.body_pose.dtype),
+                              transl=truth.transl + torch.as_tensor(rng.normal(0, 0.008, truth.transl.shape),
+                                                                    dtype=truth.transl.dtype))
+        out.append(FitResult(noisy, [], {}, 8, "converged", 0.0))
+    return out
+
+
+def contact_hits(anny, sequence, frames, results) -> list[bool]:
+    """PCC@5cm's hits: each annotated region pair of each frame within 5 cm."""
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.fit.metrics import region_distances
+
+    vertex_region = np.asarray(load_region_scheme("anny").vertex_region)
+    regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
+    hits = []
+    for k, result in zip(frames, results):
+        pairs = np.asarray(sequence.signatures[k], dtype=np.int64).reshape(-1, 2)
+        with torch.no_grad():
+            vertices = anny.forward(result.params).vertices
+        hits += list(region_distances(vertices[0], vertices[1], pairs, regions) < 0.05)
+    return hits
+
+
+def test_the_joint_refinement_lowers_the_acceleration_and_keeps_the_contact(anny, sequence):
+    from contactlab.fit.temporal import joint_acceleration, refine_span
+
+    frames = [k for k in range(12) if len(sequence.signatures[k])]  # the frames in contact
+    assert len(frames) >= 4
+    noisy = jittered(sequence, frames)
+    truth = joint_acceleration(anny, [sequence.params_at(k) for k in frames])
+    before = joint_acceleration(anny, [r.params for r in noisy])
+    refined = refine_span(anny, [problem(sequence, k) for k in frames], noisy, steps=4)
+    after = joint_acceleration(anny, [r.params for r in refined])
+    assert after < 0.5 * before and before > truth + 0.005  # the jitter, not the motion, is removed
+    assert np.mean(contact_hits(anny, sequence, frames, refined)) >= 0.95
+    assert all(r.metrics["refined"] == 4 and len(r.metrics["reprojection_px"]) == 2 for r in refined)
+    assert all(torch.equal(r.params.shape, n.params.shape) for r, n in zip(refined, noisy))  # shape kept
+    # no refinement: the per-frame results, unchanged
+    assert fit_span(anny, [problem(sequence, 0)], warm_config(None, 2), refine=8)[0].metrics.get("refined") is None
+
+
+def test_the_smoother_damps_noise_and_lets_a_sudden_move_through():
+    from contactlab.fit.temporal import robust_whittaker
+
+    rng = np.random.default_rng(1)
+    frames = np.arange(40)
+    move = np.where(frames < 20, 0.0, 0.3)  # a sudden 30 cm move at frame 20
+    noisy = (move + rng.normal(0, 0.005, 40))[:, None]
+    smoothed = robust_whittaker(noisy, 10.0)[:, 0]
+    assert np.abs(np.diff(smoothed, 2)[:15]).mean() < 0.3 * np.abs(np.diff(noisy[:, 0], 2)[:15]).mean()
+    assert smoothed[22] - smoothed[18] > 0.27  # the move is kept (a plain smoother spreads it over ~10 frames)
+    plain = robust_whittaker(noisy, 10.0, rounds=1)[:, 0]
+    assert plain[22] - plain[18] < smoothed[22] - smoothed[18]
+    still = np.full((10, 2), 0.7)
+    assert np.allclose(robust_whittaker(still, 10.0), still)
+
+
+def test_span_fit_refuses_a_negative_refine_in_one_line(tmp_path, capsys):
+    from contactlab.cli import main
+
+    assert main(["span", "fit", str(tmp_path / "proj"), "clip", "0", "1", "3", "--refine", "-1"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "--refine must be >= 0" in err and len(err.splitlines()) == 1

@@ -68,6 +68,9 @@ def _register_span(subparsers: argparse._SubParsersAction) -> None:
                      "(default: contactlab.fit.temporal.DEFAULT_SMOOTHNESS; 0 turns it off)")
     fit.add_argument("--warm-steps", type=int, default=None, help="steps of each warm-started frame "
                      "(default: fit.temporal.WARM_STEPS; 0: the full schedule)")
+    fit.add_argument("--refine", type=int, default=None, metavar="STEPS", help="after the frames, smooth the span "
+                     "and refine all its frames together for STEPS steps (keypoints, contact and the joints' "
+                     "acceleration; default: fit.temporal.REFINE_STEPS; 0: frame by frame only)")
     fit.set_defaults(func=run_span_fit)
     for action in sub.choices.values():
         add_user_option(action)
@@ -172,6 +175,8 @@ def run_span_fit(args: argparse.Namespace) -> int:
         smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
         if smoothness < 0:
             raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
+        if args.refine is not None and args.refine < 0:
+            raise ContactLabError(f"--refine must be >= 0, got {args.refine}", field="--refine")
         with open_project(args.project) as project:
             pair = _open_pair(project, args)
             span = span_at(pair_spans(pair), args.frame, required=True)
@@ -181,7 +186,7 @@ def run_span_fit(args: argparse.Namespace) -> int:
             # the span's first frame starts from its current fit (or the frame before's): a refit continues
             problems[0].init_params = frame_warm_start(project, pair, span.start, model)
             start = time.monotonic()
-            results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps,
+            results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps, refine=args.refine,
                                progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
             seconds = (time.monotonic() - start) / len(results)
             ids = (pair.annotation.person_a, pair.annotation.person_b)
@@ -190,8 +195,10 @@ def run_span_fit(args: argparse.Namespace) -> int:
                     metrics = {k: float(v) for k, v in result.metrics.items() if isinstance(v, (int, float))}
                     project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
                                     metrics | {"frame": frame, "span": [span.start, span.end], "smoothness": smoothness})
+            refined = results[0].metrics.get("refined")
             acceleration = joint_acceleration(model, [r.params for r in results])
-        print(f"fitted frames {span.start}..{span.end}: {seconds:.2f} s per frame, "
+        how = f", the span refined together ({refined:g} steps)" if refined else ""
+        print(f"fitted frames {span.start}..{span.end}{how}: {seconds:.2f} s per frame, "
               f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
         return 0
     finally:

@@ -26,6 +26,17 @@ measured there ("Where the acceleration comes from"); they are off by
 default: the frames they set moving follow the keypoints' noise (many times
 the truth's acceleration on a held span), and no setting tried meets the
 targets on every bench sequence.
+
+The per-frame pass cannot tell the keypoints' noise (independent per frame)
+from the bodies' motion (smooth over frames): :func:`refine_span` does, over
+the whole span. It optimises every frame's pose and placement together, from
+the per-frame results, on the sum of the frames' own terms (keypoints,
+contact, penetration: each frame's Fitter's total) plus a penalty on the
+joints' acceleration (the second difference over frames of the BODY_25
+joints, Huber: quadratic up to :data:`ACCELERATION_SCALE`, linear beyond, so
+a real sudden move is let through), one batched body forward and backward of
+all frames per step; the best iterate of the joint criterion is kept.
+``fit_span(..., refine=N)`` runs it after the per-frame pass.
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from contactlab.body.params import BodyParams
 from contactlab.fit.config import FitConfig
 from contactlab.fit.fitter import FitResult, Fitter
 from contactlab.fit.problem import FitProblem
@@ -85,13 +97,24 @@ def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale:
     return dataclasses.replace(config, stages=[stage], penetration_ramp=0, window=min(config.window, WARM_WINDOW))
 
 
+# joint refinement of the whole span (refine_span): weight of the joints' acceleration (m/frame^2, squared,
+# mean over joints and frames), Huber scale, steps, learning rate x the warm stage's. bench_video, docs/video.md
+SMOOTHING = 10.0  # strength of smooth_span before the refinement (0: none)
+ROBUST_SIGMAS = 3.0  # a second difference beyond this many times a channel's noise is a move, not noise
+REFINE_ACCELERATION = 1000.0
+ACCELERATION_SCALE = 0.03
+REFINE_STEPS = 8
+REFINE_LR_SCALE = 0.05
+
 CARRIES = ("none", "state", "scale")
 
 
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
              smoothness: float = DEFAULT_SMOOTHNESS, warm_steps: int | None = None,
              warm_lr_scale: float = WARM_LR_SCALE, carry: str | None = None,
-             pose_anchor: float | None = WARM_POSE_ANCHOR,
+             pose_anchor: float | None = WARM_POSE_ANCHOR, refine: int | None = 0,
+             refine_weight: float = REFINE_ACCELERATION, smoothing: float = SMOOTHING,
+             refine_lr_scale: float = REFINE_LR_SCALE,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
@@ -100,7 +123,8 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
     from the previous frame's: ``"none"`` (a fresh optimizer), ``"state"`` (moments and step count: it goes
     on), ``"scale"`` (the second moments and step count, the first moments zeroed: each parameter's step
     follows its gradient's scale, no momentum carried over); None: :data:`WARM_CARRY` (bench_video
-    --carry). ``pose_anchor``: :func:`warm_config`."""
+    --carry). ``pose_anchor``: :func:`warm_config`. ``refine``: steps of :func:`refine_span` after the
+    per-frame pass (0: none; None: :data:`REFINE_STEPS`), at acceleration weight ``refine_weight``."""
     warm_steps = WARM_STEPS if warm_steps is None else warm_steps
     carry = carry or WARM_CARRY
     if carry not in CARRIES:
@@ -128,7 +152,120 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
             previous.append(model.forward(result.params).vertices.detach())
         if progress is not None:
             progress(frame, result)
+    refine = REFINE_STEPS if refine is None else refine
+    if refine > 0 and len(results) >= 3:
+        results = refine_span(model, problems, results, config, steps=refine, acceleration=refine_weight,
+                              smoothing=smoothing, lr_scale=refine_lr_scale)
     return results
+
+
+def refine_span(model, problems: list[FitProblem], results: list[FitResult], config: FitConfig | None = None, *,
+                steps: int = REFINE_STEPS, acceleration: float = REFINE_ACCELERATION,
+                lr_scale: float = REFINE_LR_SCALE, scale: float = ACCELERATION_SCALE,
+                smoothing: float = SMOOTHING) -> list[FitResult]:
+    """Every frame's pose and placement optimised together from ``results`` (see the module docstring).
+
+    Each frame's own terms are its Fitter's (the warm stage of ``config``, shape fixed); the penalty is
+    ``acceleration`` x the mean Huber(``scale``) of the joints' second difference. Adam at ``lr_scale`` of
+    the stage's rate, ``steps`` steps; the best iterate of the joint criterion (the frames' criteria
+    summed, plus the penalty) is kept, so the result is never worse than ``results`` by that criterion.
+    Returns one result per frame (``metrics["refined"]``: the steps made)."""
+    stage_config = warm_config(config, max_steps=max(steps, 1))
+    fitters = [Fitter(model, dataclasses.replace(problem, init_params=result.params), stage_config)
+               for problem, result in zip(problems, results)]
+    start = smooth_span([r.params for r in results], smoothing) if smoothing > 0 else [r.params for r in results]
+    start = BodyParams.cat(start)
+    people = results[0].params.batch_size
+    leaves = {name: getattr(start, name).detach().clone().requires_grad_(True)
+              for name in ("global_orient", "transl", "body_pose")}
+    lr = stage_config.stages[0].lr
+    optimizer = torch.optim.Adam(list(leaves.values()), lr=lr * lr_scale)
+    best: tuple[float, dict[str, torch.Tensor]] | None = None
+    for _step in range(steps + 1):  # the last pass only scores the last step
+        optimizer.zero_grad(set_to_none=True)
+        params = start.replace(**leaves)
+        vertices = model.forward(params).vertices
+        total, criterion = vertices.new_zeros(()), 0.0
+        for t, fitter in enumerate(fitters):
+            frame = slice(t * people, (t + 1) * people)
+            losses, frame_total = fitter._step_losses(vertices[frame], params.select(frame))
+            total, criterion = total + frame_total, criterion + losses["criterion"]
+        joints = model.keypoints(vertices, "body25").reshape(len(fitters), people, -1, 3)
+        penalty = acceleration * huber(joints[2:] - 2 * joints[1:-1] + joints[:-2], scale).mean()
+        criterion += float(penalty.detach())
+        if best is None or criterion < best[0]:
+            best = (criterion, {name: leaf.detach().clone() for name, leaf in leaves.items()})
+        if _step == steps or not torch.isfinite(total + penalty):
+            break
+        (total + penalty).backward()
+        optimizer.step()
+    from contactlab.fit.metrics import fit_summary
+
+    refined = start.replace(**best[1])
+    with torch.no_grad():
+        vertices = model.forward(refined).vertices
+    out = []
+    for t, (problem, result) in enumerate(zip(problems, results)):
+        frame = slice(t * people, (t + 1) * people)
+        metrics = fit_summary(model, vertices[frame], problem, None)
+        out.append(dataclasses.replace(result, params=refined.select(frame).detach(), metrics=metrics | {"refined": steps}))
+    return out
+
+
+def smooth_span(params_per_frame: list[BodyParams], strength: float = SMOOTHING) -> list[BodyParams]:
+    """The frames' poses and placements smoothed over the span, robustly (shape kept).
+
+    Every channel (each pose angle, each coordinate of the placement, the orientation as a rotation from
+    the first frame's) is the minimiser of sum (x - y)^2 + ``strength`` sum w (second difference of x)^2
+    (a Whittaker smoother: it damps the frame-to-frame noise and keeps the slow motion), with w from three
+    rounds of Huber weights: a smoothed second difference beyond :data:`ROBUST_SIGMAS` times the channel's
+    usual one (1.48 x its median absolute deviation) is a real move and weighs less."""
+    from scipy.spatial.transform import Rotation
+
+    frames = len(params_per_frame)
+    stacked = BodyParams.cat(params_per_frame)
+    people = params_per_frame[0].batch_size
+    orient = stacked.global_orient.detach().cpu().double().numpy().reshape(frames, people, 3)
+    first = Rotation.from_rotvec(orient[0])
+    relative = np.stack([(first.inv() * Rotation.from_rotvec(o)).as_rotvec() for o in orient])
+    transl = stacked.transl.detach().cpu().double().numpy().reshape(frames, -1)
+    pose = stacked.body_pose.detach().cpu().double().numpy()
+    channels = np.concatenate([relative.reshape(frames, -1), transl, pose.reshape(frames, -1)], axis=1)
+    smoothed = robust_whittaker(channels, strength)
+    n_orient, n_transl = relative.reshape(frames, -1).shape[1], transl.shape[1]
+    relative = smoothed[:, :n_orient].reshape(frames, people, 3)
+    orient = np.stack([(first * Rotation.from_rotvec(r)).as_rotvec() for r in relative])
+    like = stacked.transl
+    tensor = lambda a, shape: torch.as_tensor(a, dtype=like.dtype, device=like.device).reshape(shape)  # noqa: E731
+    out = stacked.replace(global_orient=tensor(orient, stacked.global_orient.shape),
+                          transl=tensor(smoothed[:, n_orient:n_orient + n_transl], stacked.transl.shape),
+                          body_pose=tensor(smoothed[:, n_orient + n_transl:], stacked.body_pose.shape),
+                          shape=stacked.shape.detach().clone())
+    return [out.select(slice(t * people, (t + 1) * people)) for t in range(frames)]
+
+
+def robust_whittaker(values: np.ndarray, strength: float, rounds: int = 3) -> np.ndarray:
+    """Each column of ``values`` (frames, channels) smoothed (see :func:`smooth_span`)."""
+    frames = len(values)
+    if frames < 3 or strength <= 0:
+        return values.copy()
+    second = np.diff(np.eye(frames), 2, axis=0)  # (frames - 2, frames)
+    weights = np.ones((frames - 2, values.shape[1]))
+    out = values.copy()
+    for _round in range(rounds):
+        for c in range(values.shape[1]):
+            system = np.eye(frames) + strength * second.T @ (weights[:, c, None] * second)
+            out[:, c] = np.linalg.solve(system, values[:, c])
+        curvature = second @ out
+        spread = 1.4826 * np.median(np.abs(curvature - np.median(curvature, axis=0)), axis=0) + 1e-12
+        weights = np.minimum(1.0, ROBUST_SIGMAS * spread / np.maximum(np.abs(curvature), 1e-12))
+    return out
+
+
+def huber(difference: torch.Tensor, scale: float) -> torch.Tensor:
+    """Huber of the vectors' norms (m): quadratic up to ``scale``, linear beyond (same value and slope there)."""
+    norm = (difference.pow(2).sum(-1) + 1e-12).sqrt()
+    return torch.where(norm <= scale, norm.pow(2), 2 * scale * norm - scale ** 2)
 
 
 def carried_state(state: dict, carry: str) -> dict | None:
