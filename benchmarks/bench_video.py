@@ -202,7 +202,7 @@ def sequence_for_span(model, scheme, frames: int):
 def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool = False,
               per_frame: bool = False, warm_lr_scale: float | None = None, carry: str | None = None,
               pose_anchor: float | None = None, refine: int | None = None, refine_weight: float | None = None,
-              smoothing: float | None = None, refine_lr: float | None = None) -> None:
+              smoothing: float | None = None, refine_lr: float | None = None, refine_basis: float | None = None) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
@@ -210,7 +210,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
     from contactlab.fit.temporal import (
-        REFINE_ACCELERATION, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
+        REFINE_ACCELERATION, REFINE_BASIS, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
         joint_acceleration, unchanged_frames,
     )
 
@@ -247,9 +247,11 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     refine_weight = REFINE_ACCELERATION if refine_weight is None else refine_weight
     smoothing = SMOOTHING if smoothing is None else smoothing
     refine_lr = REFINE_LR_SCALE if refine_lr is None else refine_lr
+    refine_basis = REFINE_BASIS if refine_basis is None else refine_basis
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
                        carry=carry, pose_anchor=pose_anchor, refine=refine, refine_weight=refine_weight,
-                       smoothing=smoothing, refine_lr_scale=refine_lr, progress=frame_done)
+                       smoothing=smoothing, refine_lr_scale=refine_lr, refine_basis=refine_basis,
+                       progress=frame_done)
     ended = (time.perf_counter(), time.process_time())
     seconds = (ended[0] - began[0]) / len(results)
     refine_wall, refine_cpu = ended[0] - marks[-1][0], ended[1] - marks[-1][1]
@@ -283,7 +285,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
           f" at {warm_lr_scale:g}x the rate, Adam state carried: {carry}, pose anchor "
           f"{'the stage' + chr(39) + 's' if pose_anchor is None else f'{pose_anchor:g}'}"
           f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}; joint refinement "
-          f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x' if refine else 'none'}")
+          f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x, basis {refine_basis:g}' if refine else 'none'}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
           f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
@@ -350,6 +352,9 @@ def main() -> None:
                              "fit.temporal.REFINE_ACCELERATION)")
     parser.add_argument("--refine-lr", type=float, default=None,
                         help="the refinement's learning rate, x the warm stage's (default fit.temporal.REFINE_LR_SCALE)")
+    parser.add_argument("--refine-basis", type=float, default=None,
+                        help="strength of the smoother the refinement's steps go through (default "
+                             "fit.temporal.REFINE_BASIS)")
     parser.add_argument("--smoothing", type=float, default=None,
                         help="strength of the span's smoother before the refinement (0: none; default "
                              "fit.temporal.SMOOTHING)")
@@ -380,7 +385,7 @@ def main() -> None:
 
         bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
                   args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor, args.refine,
-                  args.refine_weight, args.smoothing, args.refine_lr)
+                  args.refine_weight, args.smoothing, args.refine_lr, args.refine_basis)
 
 
 if __name__ == "__main__":

@@ -409,3 +409,36 @@ def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
         bench.review.set_active(False)
         assert bench.run("undo") and project.current_fit(pair, 3) is None
         live.shutdown()
+
+
+def test_the_windows_span_fit_fits_and_refines_the_span_at_the_current_frame(tmp_path, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.video.spans import Span, pair_spans
+    from contactlab.workbench.commands import Workbench
+
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        span = pair_spans(pair)[0]
+        # three frames: enough for the refinement, short for a test
+        project.set_pair_extra(pair.id, "spans", [Span(span.start, span.start + 2, span.signature).to_dict()])
+        bench = Workbench.create(project)
+        session, timeline = bench.session, bench.timeline
+        session.set_model(anny, load_region_scheme("anny"))
+        session.open_item(pair.item_id)
+        messages = []
+        session.message.connect(lambda text, _ms: messages.append(text))
+        timeline.seek(0 if span.start > 0 else 6)
+        assert timeline.span_fit_job() is None and "no contact span" in messages[-1]  # outside every span
+        timeline.seek(span.start + 1)
+        reference = session.bodies[1].copy()
+        work, done = timeline.span_fit_job()
+        text = done(work())  # the window runs work in a thread, done on its own
+        assert text.startswith(f"fitted frames {span.start}..{span.start + 2}, refined together")
+        fits = project.frame_fits(pair.id)
+        assert sorted(fits) == [span.start, span.start + 1, span.start + 2]
+        assert all(f.metrics["refined"] > 0 and f.metrics["span"] == [span.start, span.start + 2]
+                   for f in fits.values())
+        assert not np.allclose(session.bodies[1], reference)  # the scene shows the frame's new fit
+        bench.live.shutdown()

@@ -186,7 +186,7 @@ class MainWindow(QMainWindow):
         slots.update({
             "edit_description": self._type_description, "edit_comment": self._type_comment,
             "import": self.open_import_dialog, "export": self.open_export_dialog,
-            "relink_images": self.relink_images, "detect_keypoints": self.detect_keypoints,
+            "relink_images": self.relink_images, "detect_keypoints": self.detect_keypoints, "span_fit": self.fit_span,
             "undo": self._undo, "redo": self._redo, "deselect": self._escape, "shortcuts": self._edit_shortcuts,
             "live_fit": lambda: self.live.set_live(self.actions["live_fit"].isChecked()),
             "review_mode": lambda: self.set_review_mode(self.actions["review_mode"].isChecked()),
@@ -685,6 +685,17 @@ class MainWindow(QMainWindow):
         item_id = self.item.item.id
         self.statusBar().showMessage(f"Detecting keypoints of {self.item.item.name}...")
         self._start_job("detect", lambda: run_detect(self.project.location, item_id), self._detected)
+
+    def fit_span(self) -> None:
+        """Video > Fit the span: the span at the current frame fitted in a thread (Timeline.span_fit_job)."""
+        if self._job_running():
+            return
+        job = self.bench.timeline.span_fit_job()
+        if job is None:
+            return
+        work, done = job
+        self.statusBar().showMessage("Fitting the contact span...")
+        self._start_job("the span fit", work, lambda outcome: self._job_done(done(outcome)))
 
     def _job_running(self) -> bool:
         """True (and said) while an Item-menu job runs: one at a time."""

@@ -159,50 +159,33 @@ def run_span_set(args: argparse.Namespace) -> int:
 
 
 def run_span_fit(args: argparse.Namespace) -> int:
-    import time
-
-    import torch
-
     from contactlab.body import load_body_model
-    from contactlab.fit.temporal import (
-        DEFAULT_SMOOTHNESS, fit_span, frame_warm_start, joint_acceleration, span_problems,
-    )
+    from contactlab.fit.temporal import DEFAULT_SMOOTHNESS, fit_pair_span, joint_acceleration
+
+    smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
+    if smoothness < 0:
+        raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
+    if args.refine is not None and args.refine < 0:
+        raise ContactLabError(f"--refine must be >= 0, got {args.refine}", field="--refine")
+    with open_project(args.project) as project:
+        pair = _open_pair(project, args)
+        first = pair_span_start(pair, args.frame)  # no span there: said before the model loads
+        model = load_body_model(project.body_model)
+        span, results, seconds = fit_pair_span(
+            project, pair, args.frame, model, smoothness=smoothness, warm_steps=args.warm_steps, refine=args.refine,
+            progress=lambda k, r: print(f"frame {first + k}: {r.iterations} steps, {r.reason}"))
+        acceleration = joint_acceleration(model, [r.params for r in results])
+    refined = results[0].metrics.get("refined")
+    how = f", the span refined together ({refined:g} steps)" if refined else ""
+    print(f"fitted frames {span.start}..{span.end}{how}: {seconds:.2f} s per frame, "
+          f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
+    return 0
+
+
+def pair_span_start(pair, frame: int) -> int:
     from contactlab.video.spans import pair_spans, span_at
 
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # one thread, as every fit here; restored for an in-process caller
-    try:
-        smoothness = DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness
-        if smoothness < 0:
-            raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
-        if args.refine is not None and args.refine < 0:
-            raise ContactLabError(f"--refine must be >= 0, got {args.refine}", field="--refine")
-        with open_project(args.project) as project:
-            pair = _open_pair(project, args)
-            span = span_at(pair_spans(pair), args.frame, required=True)
-            item = project.item(pair.item_id)
-            problems = span_problems(project, item, pair, span.start, span.end)
-            model = load_body_model(project.body_model)
-            # the span's first frame starts from its current fit (or the frame before's): a refit continues
-            problems[0].init_params = frame_warm_start(project, pair, span.start, model)
-            start = time.monotonic()
-            results = fit_span(model, problems, smoothness=smoothness, warm_steps=args.warm_steps, refine=args.refine,
-                               progress=lambda k, r: print(f"frame {span.start + k}: {r.iterations} steps, {r.reason}"))
-            seconds = (time.monotonic() - start) / len(results)
-            ids = (pair.annotation.person_a, pair.annotation.person_b)
-            with project.edits():
-                for frame, result in enumerate(results, start=span.start):
-                    metrics = {k: float(v) for k, v in result.metrics.items() if isinstance(v, (int, float))}
-                    project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
-                                    metrics | {"frame": frame, "span": [span.start, span.end], "smoothness": smoothness})
-            refined = results[0].metrics.get("refined")
-            acceleration = joint_acceleration(model, [r.params for r in results])
-        how = f", the span refined together ({refined:g} steps)" if refined else ""
-        print(f"fitted frames {span.start}..{span.end}{how}: {seconds:.2f} s per frame, "
-              f"joint acceleration {acceleration * 1000:.1f} mm/frame^2")
-        return 0
-    finally:
-        torch.set_num_threads(threads)
+    return span_at(pair_spans(pair), frame, required=True).start
 
 
 def run_span_list(args: argparse.Namespace) -> int:

@@ -35,8 +35,14 @@ contact, penetration: each frame's Fitter's total) plus a penalty on the
 joints' acceleration (the second difference over frames of the BODY_25
 joints, Huber: quadratic up to :data:`ACCELERATION_SCALE`, linear beyond, so
 a real sudden move is let through), one batched body forward and backward of
-all frames per step; the best iterate of the joint criterion is kept.
-``fit_span(..., refine=N)`` runs it after the per-frame pass.
+all frames per step; the best iterate of the joint criterion is kept. It
+starts from the per-frame results smoothed over the span (:func:`smooth_span`,
+a robust Whittaker smoother), and its steps are made through the smoother's
+matrix, so each step is a correction smooth over the frames (a plain Adam step
+moves every parameter of every frame by about the rate: a jitter of its own).
+``fit_span(..., refine=N)`` runs it after the per-frame pass;
+:func:`fit_pair_span` is ``contactlab span fit`` and the window's Video > Fit
+the span.
 """
 
 from __future__ import annotations
@@ -99,12 +105,16 @@ def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale:
 
 # joint refinement of the whole span (refine_span): weight of the joints' acceleration (m/frame^2, squared,
 # mean over joints and frames), Huber scale, steps, learning rate x the warm stage's. bench_video, docs/video.md
+# ("The span refined together"), 24-frame whole handshake: none 3.28x the truth's acceleration, PCC 100 %;
+# smoothing only 1.08x, 90 %; plain Adam steps (no smooth basis) 12 at 0.25: 1.91x, 75 %; smooth basis, 4
+# steps at 0.1: 0.96x, 100 %, 0.10 CPU-s per frame (at 0.25: 0.95x, 90 %)
 SMOOTHING = 10.0  # strength of smooth_span before the refinement (0: none)
 ROBUST_SIGMAS = 3.0  # a second difference beyond this many times a channel's noise is a move, not noise
 REFINE_ACCELERATION = 1000.0
 ACCELERATION_SCALE = 0.03
-REFINE_STEPS = 8
-REFINE_LR_SCALE = 0.05
+REFINE_STEPS = 4
+REFINE_BASIS = 10.0  # strength of the smoother matrix the refinement's steps go through
+REFINE_LR_SCALE = 0.1
 
 CARRIES = ("none", "state", "scale")
 
@@ -114,7 +124,7 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
              warm_lr_scale: float = WARM_LR_SCALE, carry: str | None = None,
              pose_anchor: float | None = WARM_POSE_ANCHOR, refine: int | None = 0,
              refine_weight: float = REFINE_ACCELERATION, smoothing: float = SMOOTHING,
-             refine_lr_scale: float = REFINE_LR_SCALE,
+             refine_lr_scale: float = REFINE_LR_SCALE, refine_basis: float = REFINE_BASIS,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
@@ -155,20 +165,21 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
     refine = REFINE_STEPS if refine is None else refine
     if refine > 0 and len(results) >= 3:
         results = refine_span(model, problems, results, config, steps=refine, acceleration=refine_weight,
-                              smoothing=smoothing, lr_scale=refine_lr_scale)
+                              smoothing=smoothing, lr_scale=refine_lr_scale, basis=refine_basis)
     return results
 
 
 def refine_span(model, problems: list[FitProblem], results: list[FitResult], config: FitConfig | None = None, *,
                 steps: int = REFINE_STEPS, acceleration: float = REFINE_ACCELERATION,
                 lr_scale: float = REFINE_LR_SCALE, scale: float = ACCELERATION_SCALE,
-                smoothing: float = SMOOTHING) -> list[FitResult]:
+                smoothing: float = SMOOTHING, basis: float = REFINE_BASIS) -> list[FitResult]:
     """Every frame's pose and placement optimised together from ``results`` (see the module docstring).
 
     Each frame's own terms are its Fitter's (the warm stage of ``config``, shape fixed); the penalty is
-    ``acceleration`` x the mean Huber(``scale``) of the joints' second difference. Adam at ``lr_scale`` of
-    the stage's rate, ``steps`` steps; the best iterate of the joint criterion (the frames' criteria
-    summed, plus the penalty) is kept, so the result is never worse than ``results`` by that criterion.
+    ``acceleration`` x the mean Huber(``scale``) of the joints' second difference. The start is
+    :func:`smooth_span` of ``results`` (``smoothing``: its strength, 0 none); Adam at ``lr_scale`` of the
+    stage's rate steps a correction applied through :func:`smoother_matrix`, ``steps`` steps; the best iterate of the joint criterion (the frames' criteria
+    summed, plus the penalty) is kept, so the result is never worse than its start (the smoothed results).
     Returns one result per frame (``metrics["refined"]``: the steps made)."""
     stage_config = warm_config(config, max_steps=max(steps, 1))
     fitters = [Fitter(model, dataclasses.replace(problem, init_params=result.params), stage_config)
@@ -176,14 +187,24 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     start = smooth_span([r.params for r in results], smoothing) if smoothing > 0 else [r.params for r in results]
     start = BodyParams.cat(start)
     people = results[0].params.batch_size
-    leaves = {name: getattr(start, name).detach().clone().requires_grad_(True)
-              for name in ("global_orient", "transl", "body_pose")}
+    names = ("global_orient", "transl", "body_pose")
+    # the step is made on z and applied through the smoother's matrix: a correction smooth over the frames
+    # (Adam's first steps, about the rate on every parameter, would otherwise add a jitter of the rate)
+    frames = len(results)
+    basis = torch.as_tensor(smoother_matrix(frames, basis), dtype=start.transl.dtype)
+    leaves = {name: torch.zeros_like(getattr(start, name)).requires_grad_(True) for name in names}
+
+    def corrected() -> dict[str, torch.Tensor]:
+        return {name: getattr(start, name) + (basis @ z.reshape(frames, -1)).reshape(z.shape)
+                for name, z in leaves.items()}
+
     lr = stage_config.stages[0].lr
     optimizer = torch.optim.Adam(list(leaves.values()), lr=lr * lr_scale)
     best: tuple[float, dict[str, torch.Tensor]] | None = None
     for _step in range(steps + 1):  # the last pass only scores the last step
         optimizer.zero_grad(set_to_none=True)
-        params = start.replace(**leaves)
+        tensors = corrected()
+        params = start.replace(**tensors)
         vertices = model.forward(params).vertices
         total, criterion = vertices.new_zeros(()), 0.0
         for t, fitter in enumerate(fitters):
@@ -194,7 +215,7 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
         penalty = acceleration * huber(joints[2:] - 2 * joints[1:-1] + joints[:-2], scale).mean()
         criterion += float(penalty.detach())
         if best is None or criterion < best[0]:
-            best = (criterion, {name: leaf.detach().clone() for name, leaf in leaves.items()})
+            best = (criterion, {name: value.detach().clone() for name, value in tensors.items()})
         if _step == steps or not torch.isfinite(total + penalty):
             break
         (total + penalty).backward()
@@ -242,6 +263,12 @@ def smooth_span(params_per_frame: list[BodyParams], strength: float = SMOOTHING)
                           body_pose=tensor(smoothed[:, n_orient + n_transl:], stacked.body_pose.shape),
                           shape=stacked.shape.detach().clone())
     return [out.select(slice(t * people, (t + 1) * people)) for t in range(frames)]
+
+
+def smoother_matrix(frames: int, strength: float) -> np.ndarray:
+    """(I + strength D'D)^-1, D the second difference over ``frames``: the plain Whittaker smoother."""
+    second = np.diff(np.eye(frames), 2, axis=0)
+    return np.linalg.inv(np.eye(frames) + strength * second.T @ second)
 
 
 def robust_whittaker(values: np.ndarray, strength: float, rounds: int = 3) -> np.ndarray:
@@ -322,6 +349,43 @@ def span_problems(project, item, pair, start: int, end: int) -> list[FitProblem]
             layout="body25", region_pairs=np.asarray(signature, dtype=np.int64).reshape(-1, 2),
             entry=f"{item.name} frame {frame}"))
     return problems
+
+
+def fit_pair_span(project, pair, frame: int, model, *, smoothness: float = DEFAULT_SMOOTHNESS,
+                  warm_steps: int | None = None, refine: int | None = None,
+                  progress: Callable[[int, FitResult], None] | None = None):
+    """Fit the span of ``pair`` (a video item's) covering ``frame`` and store one fit per frame (kind ``fit``,
+    ``metrics["frame"]``, ``metrics["span"]``), in one transaction after the last frame; the span's first frame
+    starts from its current fit (or the frame before's), so a refit continues. ``refine``: :func:`fit_span`'s
+    (None: :data:`REFINE_STEPS`). Returns (the span, the results, wall seconds per frame)."""
+    import time
+
+    from contactlab.errors import ContactLabError
+    from contactlab.video.spans import pair_spans, span_at
+
+    if smoothness < 0:
+        raise ContactLabError(f"--smoothness must be >= 0, got {smoothness}", field="--smoothness")
+    if refine is not None and refine < 0:
+        raise ContactLabError(f"--refine must be >= 0, got {refine}", field="--refine")
+    span = span_at(pair_spans(pair), frame, required=True)
+    problems = span_problems(project, project.item(pair.item_id), pair, span.start, span.end)
+    problems[0].init_params = frame_warm_start(project, pair, span.start, model)
+    start = time.monotonic()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread, as every fit here; restored for an in-process caller
+    try:
+        results = fit_span(model, problems, smoothness=smoothness, warm_steps=warm_steps, refine=refine,
+                           progress=progress)
+    finally:
+        torch.set_num_threads(threads)
+    seconds = (time.monotonic() - start) / len(results)
+    ids = (pair.annotation.person_a, pair.annotation.person_b)
+    with project.edits():
+        for k, result in enumerate(results, start=span.start):
+            metrics = {n: float(v) for n, v in result.metrics.items() if isinstance(v, (int, float))}
+            project.add_fit(pair.id, {ids[0]: result.params.select(0), ids[1]: result.params.select(1)},
+                            metrics | {"frame": k, "span": [span.start, span.end], "smoothness": smoothness})
+    return span, results, seconds
 
 
 def frame_warm_start(project, pair, frame: int, model=None):

@@ -108,3 +108,4 @@ VIEW_ACTIONS = ("import", "export", "relink_images", "detect_keypoints", "shortc
                                                                              "description", "fit", "review")),
                 "annotator_name", "adjudicate")
 VIEW_ACTIONS += ("draw_box", "pair_persons", "hide_other_persons", "frame_pair")  # the image view's own
+VIEW_ACTIONS += ("span_fit",)  # a background job of the window (Timeline.span_fit_job)

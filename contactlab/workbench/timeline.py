@@ -374,6 +374,38 @@ class Timeline:
             return True
         return False
 
+    # -- fitting the span ------------------------------------------------------------------------
+    def span_fit_job(self):
+        """Video > Fit the span: ``(work, done)`` that fit the span at the current frame and store one fit per
+        frame, as ``contactlab span fit`` does (:func:`contactlab.fit.temporal.fit_pair_span`, with its default
+        refinement), ``work`` off the window's thread on its own connection; ``done`` shows the new fits and
+        returns the status text. None (said in the status bar) when there is nothing to fit yet."""
+        from contactlab.fit.temporal import fit_pair_span
+        from contactlab.io.store import Project
+
+        s = self.session
+        if not self.active or s.pair_key is None or self.span_here() is None:
+            s.message.emit(f"no contact span of the open pair covers frame {self.frame}", 5000)
+            return None
+        if s.model is None:
+            s.message.emit("the body model is still loading", 5000)
+            return None
+        location, pair_id, frame, model = s.project.location, s.pair_key, self.frame, s.model
+
+        def work():
+            with Project.open(location) as project:
+                span, results, seconds = fit_pair_span(project, project.pair(pair_id), frame, model)
+            return span, seconds, results[0].metrics.get("refined")
+
+        def done(outcome) -> str:
+            span, seconds, refined = outcome
+            s.show_stored()  # the frame's new current fit
+            self._pose_ahead()
+            how = f", refined together ({refined:g} steps)" if refined else ""
+            return f"fitted frames {span.start}..{span.end}{how}: {seconds:.2f} s per frame"
+
+        return work, done
+
     # -- fitting the current frame -------------------------------------------------------------
     def _frame_problem(self, pair_key: int):
         """The current frame's fit problem, warm-started from that frame's fit, else the previous one's."""
