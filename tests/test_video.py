@@ -109,6 +109,67 @@ def test_frames_decoded_on_the_way_to_a_jump_serve_the_steps_back_without_a_seek
         assert frames.decoded() <= decoded_size
 
 
+def _until(condition, seconds: float = 10.0) -> bool:
+    import time
+
+    end = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_read_ahead_gives_the_frames_of_a_direct_decode_and_decodes_the_next_ones_in_its_thread(tmp_path):
+    import random
+
+    from contactlab.video.frames import AHEAD, CONVERTED_AHEAD, DECODED, ReadAhead, VideoFile
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(60), fps=25)
+    with open_frames(path, cache_size=60) as frames:
+        sequential = [frames.frame(k).copy() for k in range(60)]
+    with ReadAhead(VideoFile(path, cache_size=12)) as frames:
+        assert np.array_equal(frames.frame(20), sequential[20])
+        # forward: the next frames come converted, the ones after decoded, before they are asked for
+        assert _until(lambda: frames.has(20 + CONVERTED_AHEAD) and frames.source.prepared(20 + AHEAD))
+        assert not frames.has(20 + CONVERTED_AHEAD + 1)
+        assert np.array_equal(frames.frame(21), sequential[21])
+        assert frames.read_ahead >= AHEAD
+        assert np.array_equal(frames.frame(19), sequential[19])  # a step back reads ahead backwards
+        assert _until(lambda: frames.has(17))
+        rng = random.Random(3)
+        plan = list(range(60)) + list(range(59, -1, -1)) + [rng.randrange(60) for _ in range(60)]
+        plan += [min(59, max(0, 30 + rng.randint(-8, 8))) for _ in range(40)]
+        for k in plan:
+            assert np.array_equal(frames.frame(k), sequential[k]), k
+            assert frames.cached() <= 12 and frames.decoded() <= DECODED
+        thread = frames._thread
+    assert not thread.is_alive()  # closing stops the thread
+
+
+def test_read_ahead_reads_nothing_after_a_long_jump_and_keeps_memory_bounded(tmp_path):
+    from contactlab.video.frames import AHEAD, ReadAhead, VideoFile
+
+    path = tmp_path / "long.mp4"
+    write_video(path, moving_frames(200, size=(36, 48)), fps=25)
+    with ReadAhead(VideoFile(path, cache_size=6, decoded_size=10)) as frames:
+        frames.frame(0)
+        assert _until(lambda: frames.has(1))
+        frames.frame(150)  # a jump: the next request may be anywhere
+        assert _until(lambda: frames._wanted is None)
+        done = frames.read_ahead
+        frames.frame(60)
+        assert _until(lambda: frames._wanted is None) and frames.read_ahead == done
+        assert frames.ahead == min(AHEAD, 6 - 2)  # ahead stays below the RGB cache
+        for k in range(200):
+            frames.frame(k)
+            assert frames.cached() <= 6 and frames.decoded() <= 10
+        with pytest.raises(ContactLabError, match="outside the video") as error:
+            frames.frame(200)
+        assert error.value.file == str(path)
+
+
 def test_frame_folder_reads_frames_in_name_order(tmp_path):
     import cv2
 
@@ -348,3 +409,36 @@ def test_refit_of_the_current_frame_is_kept_as_that_frames_fit(tmp_path, anny):
         bench.review.set_active(False)
         assert bench.run("undo") and project.current_fit(pair, 3) is None
         live.shutdown()
+
+
+def test_the_windows_span_fit_fits_and_refines_the_span_at_the_current_frame(tmp_path, anny):
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.video.spans import Span, pair_spans
+    from contactlab.workbench.commands import Workbench
+
+    project_dir = tmp_path / "proj"
+    assert run("synth", project_dir, "--video", "--frames", 7, "--scenes", 1, "--kinds", "handshake") == 0
+    with Project.open(project_dir) as project:
+        pair = project.pairs()[0]
+        span = pair_spans(pair)[0]
+        # three frames: enough for the refinement, short for a test
+        project.set_pair_extra(pair.id, "spans", [Span(span.start, span.start + 2, span.signature).to_dict()])
+        bench = Workbench.create(project)
+        session, timeline = bench.session, bench.timeline
+        session.set_model(anny, load_region_scheme("anny"))
+        session.open_item(pair.item_id)
+        messages = []
+        session.message.connect(lambda text, _ms: messages.append(text))
+        timeline.seek(0 if span.start > 0 else 6)
+        assert timeline.span_fit_job() is None and "no contact span" in messages[-1]  # outside every span
+        timeline.seek(span.start + 1)
+        reference = session.bodies[1].copy()
+        work, done = timeline.span_fit_job()
+        text = done(work())  # the window runs work in a thread, done on its own
+        assert text.startswith(f"fitted frames {span.start}..{span.start + 2}, refined together")
+        fits = project.frame_fits(pair.id)
+        assert sorted(fits) == [span.start, span.start + 1, span.start + 2]
+        assert all(f.metrics["refined"] > 0 and f.metrics["span"] == [span.start, span.start + 2]
+                   for f in fits.values())
+        assert not np.allclose(session.bodies[1], reference)  # the scene shows the frame's new fit
+        bench.live.shutdown()
