@@ -154,3 +154,25 @@ def _reprojection(anny, params, scene) -> float:
     with torch.no_grad():
         projected = scene.camera.project(anny.keypoints(anny.forward(params).vertices, "body25"))
     return float(np.mean([np.nanmean(metrics.reprojection_errors(projected[p], scene.keypoints[p])) for p in range(2)]))
+
+
+def test_learning_rate_decays_over_each_stage(anny, scene, regions):
+    from contactlab.fit.config import StageConfig
+
+    stage = StageConfig("s", ("transl",), lr=0.03, max_steps=80, min_steps=40, weights={}, lr_final=0.2)
+    rates = [stage.lr_at(n) for n in range(0, 81, 10)]
+    assert rates[0] == pytest.approx(0.03) and rates[-1] == pytest.approx(0.006)
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    assert stage.lr_at(200) == pytest.approx(0.006)  # past the cap: the floor
+    config = FitConfig()
+    for s in config.stages:
+        s.max_steps, s.min_steps, s.lr_final = 6, 6, 0.2
+    fitter = Fitter(anny, perturbed_problem(scene, anny), config, region_vertices=regions[0])
+    transl = next(g for g in fitter._optimizer.param_groups if g["name"] == "transl")
+    seen, adam_step = [], fitter._optimizer.step
+    fitter._optimizer.step = lambda: (seen.append(transl["lr"]), adam_step())  # the rate each step is made at
+    for _ in range(9):
+        fitter.step()
+    first, second = config.stages
+    assert seen[:6] == pytest.approx([first.lr_at(n) for n in range(6)])
+    assert seen[6:] == pytest.approx([second.lr_at(n) for n in range(3)])  # a new stage starts at its own rate

@@ -16,6 +16,7 @@ Global orientation is optimised in both stages, learning rates are 0.03 /
 from __future__ import annotations
 
 import dataclasses
+import math
 
 TERMS = ("keypoints", "pose_prior", "init_pose", "shape", "contact", "facets", "penetration", "ground", "upright")
 
@@ -30,6 +31,14 @@ class StageConfig:
     max_steps: int
     min_steps: int
     weights: dict[str, float]
+    lr_final: float = 1.0  # the learning rate at the step cap, x lr: a cosine decay over the stage (1: constant)
+
+    def lr_at(self, step: int) -> float:
+        """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap)."""
+        if self.lr_final == 1.0 or self.max_steps <= 0:
+            return self.lr
+        done = min(step, self.max_steps) / self.max_steps
+        return self.lr * (self.lr_final + (1.0 - self.lr_final) * 0.5 * (1.0 + math.cos(math.pi * done)))
 
 
 def default_stages() -> list[StageConfig]:

@@ -178,6 +178,7 @@ class Fitter:
         ramp_done = self._penetration_ramp() >= 1.0
         if ramp_done:
             self._keep_best(snapshot, losses)
+        self._set_learning_rates(self.config.stages[self._stage_index])  # the stage's decay at this step
         self._optimizer.step()
         self._project_shape()
         self.iteration += 1
@@ -345,7 +346,7 @@ class Fitter:
 
     def _set_learning_rates(self, stage) -> None:
         for group in self._optimizer.param_groups:
-            group["lr"] = stage.lr if group["name"] in stage.params else 0.0
+            group["lr"] = stage.lr_at(self._stage_steps) if group["name"] in stage.params else 0.0
 
     def _apply_pending(self) -> None:
         with self._lock:
