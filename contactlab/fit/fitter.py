@@ -149,7 +149,7 @@ class Fitter:
             return None
         params = self._current_params()
         vertices = self.model.forward(params).vertices
-        losses, total = self._step_losses(vertices, params)
+        losses, total = self.step_losses(vertices, params)
         if self.done:  # diverged
             return self._event(vertices, losses, params)
         total.backward()
@@ -165,8 +165,10 @@ class Fitter:
         self._optimizer.zero_grad(set_to_none=True)
         return True
 
-    def _step_losses(self, vertices: torch.Tensor, params: BodyParams) -> tuple[dict[str, float], torch.Tensor]:
-        """This step's losses and total of ``vertices`` (of ``params``); a total that is not finite ends the fit."""
+    def step_losses(self, vertices: torch.Tensor, params: BodyParams) -> tuple[dict[str, float], torch.Tensor]:
+        """This step's losses and total of ``vertices`` (of ``params``) at the fitter's current stage; a total
+        that is not finite ends the fit. Public for callers that pose several fitters' bodies in one batch
+        (:func:`step_together`, ``fit.temporal.refine_span``)."""
         losses, total = self._losses(vertices, params, self.config.stages[self._stage_index])
         if not torch.isfinite(total):
             self._reason = "diverged"
@@ -672,7 +674,7 @@ def step_together(fitters: Sequence["Fitter"]) -> list[tuple["Fitter", ProgressE
         vertices = batch[0].model.forward(BodyParams.cat(params)).vertices
         stepped, totals = [], []
         for fitter, own, chunk in zip(batch, params, torch.split(vertices, [p.batch_size for p in params])):
-            losses, total = fitter._step_losses(chunk, own)
+            losses, total = fitter.step_losses(chunk, own)
             if fitter.done:  # diverged: no step
                 events[id(fitter)] = fitter._event(chunk, losses, own)
             else:

@@ -209,7 +209,7 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
         total, criterion = vertices.new_zeros(()), 0.0
         for t, fitter in enumerate(fitters):
             frame = slice(t * people, (t + 1) * people)
-            losses, frame_total = fitter._step_losses(vertices[frame], params.select(frame))
+            losses, frame_total = fitter.step_losses(vertices[frame], params.select(frame))
             total, criterion = total + frame_total, criterion + losses["criterion"]
         joints = model.keypoints(vertices, "body25").reshape(len(fitters), people, -1, 3)
         penalty = acceleration * huber(joints[2:] - 2 * joints[1:-1] + joints[:-2], scale).mean()
