@@ -32,6 +32,14 @@ def problem(video, frame, init=None):
                       entry=f"frame {frame}", init_params=init)
 
 
+def stepped_frame(anny, sequence, config, steps: int = 6) -> Fitter:
+    """Frame 1's fitter, started at the truth, after ``steps`` steps: the previous frame of a warm start."""
+    fitter = Fitter(anny, problem(sequence, 1, sequence.params_at(1)), config)
+    for _ in range(steps):
+        fitter.step()
+    return fitter
+
+
 def first_step(fitter: Fitter) -> torch.Tensor:
     """How far the first step moves each body-pose parameter."""
     before = fitter.params.body_pose.clone()
@@ -42,9 +50,7 @@ def first_step(fitter: Fitter) -> torch.Tensor:
 def test_a_warm_frame_goes_on_with_the_previous_frames_optimizer(anny, sequence):
     config = warm_config(None, 8)
     lr = config.stages[0].lr
-    previous = Fitter(anny, problem(sequence, 1, sequence.params_at(1)), config)
-    for _ in range(6):
-        previous.step()
+    previous = stepped_frame(anny, sequence, config)
     start = previous.params
     fresh = first_step(Fitter(anny, problem(sequence, 2, start), config))
     carried = Fitter(anny, problem(sequence, 2, start), config)
@@ -78,9 +84,7 @@ def test_warm_frames_of_a_moving_sequence_follow_it(anny, sequence):
 def test_carrying_the_gradient_scale_starts_a_warm_frame_without_momentum(anny, sequence):
     config = warm_config(None, 8)
     lr = config.stages[0].lr
-    previous = Fitter(anny, problem(sequence, 1, sequence.params_at(1)), config)
-    for _ in range(6):
-        previous.step()
+    previous = stepped_frame(anny, sequence, config)
     state = previous.optimizer_state()
     moments = {k: v["exp_avg_sq"].clone() for k, v in state["state"].items()}
     scale = carried_state(state, "scale")
