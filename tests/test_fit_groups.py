@@ -134,9 +134,12 @@ def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses
     pruned = fit_from_best_start(anny, problem, config, region_vertices=regions, callback=counted(pruned_events),
                                  pruning=StartPruning(after=after, since=0, margin=margin))
     assert len(pruned_events) < len(full_events)  # the start far behind stopped after `after` steps
+    # The same start's fit: equal up to float order (a batch of fewer starts may take other CPU
+    # kernels: bit-for-bit on one machine, last-bit differences on an AVX-512 one); another start
+    # would differ by centimetres and radians.
     for name in ("transl", "body_pose", "shape", "global_orient"):
-        assert torch.equal(getattr(pruned.params, name), getattr(full.params, name))
-        assert torch.equal(getattr(full.params, name), getattr(fitters[winner].params, name))
+        torch.testing.assert_close(getattr(pruned.params, name), getattr(full.params, name), atol=1e-4, rtol=0)
+        torch.testing.assert_close(getattr(full.params, name), getattr(fitters[winner].params, name), atol=1e-4, rtol=0)
 
 
 def _starts(anny, problem, config, regions):
