@@ -1,6 +1,6 @@
 """The fit on the real FlickrCI3D sample, as a user runs it; prints the issue-10 figures.
 
-    python benchmarks/bench_real.py [--keypoints openpose,vitpose] [--noise-runs 5] [--synth 6]
+    python benchmarks/bench_real.py [--keypoints openpose,vitpose] [--noise-runs 5] [--synth 6] [--synth-detail]
 
 For each keypoint set: a fresh project (``contactlab import`` of the
 signature with its images, then of the keypoints), ``contactlab fit
@@ -16,7 +16,8 @@ signature with its images, then of the keypoints), ``contactlab fit
 
 ``--noise-runs N``: N more fits with N(0, 0.5 px) keypoint noise (seeds
 1..N), the spread of the pooled PCC at 5 cm. ``--synth N``: N synthetic
-scenes fitted from their keypoints only: PCC at 5 cm and PA-MPJPE.
+scenes fitted from their keypoints only: PCC at 5 cm and PA-MPJPE
+(``--synth-detail``: also per person, per kind and per COCO-17 joint).
 Needs ../shared/fixtures/flickrci3d-signatures-sample.
 """
 
@@ -208,7 +209,10 @@ def render_fit(project_dir: Path, model, item_name: str, out: Path) -> None:
     print(f"rendered {item_name} with {len(bodies)} fitted bodies to {out}")
 
 
-def bench_synth(count: int, model, scheme) -> None:
+def bench_synth(count: int, model, scheme, detail: bool = False) -> None:
+    """``count`` synthetic scenes (kinds in turn, seeds 0..count-1) fitted from their keypoints as
+    ``contactlab fit`` does; with ``detail`` also PA-MPJPE per person, per kind and per COCO-17 joint."""
+    from contactlab.body.keypoints import COCO17
     from contactlab.fit import metrics
     from contactlab.fit.fitter import fit_from_best_start
     from contactlab.fit.problem import FitProblem
@@ -217,9 +221,10 @@ def bench_synth(count: int, model, scheme) -> None:
 
     regions = [scheme.region_vertices(r) for r in range(75)]
     kinds = sorted(KINDS)
-    all_distances, pa = [], []
+    all_distances, pa, per_joint, by_kind = [], [], [], {}
     for n in range(count):
-        scene = generate_scene(model, kinds[n % len(kinds)], n, scheme, render=False)
+        kind = kinds[n % len(kinds)]
+        scene = generate_scene(model, kind, n, scheme, render=False)
         problem = FitProblem(keypoints=[scene.keypoints[0], scene.keypoints[1]], camera=scene.camera,
                              region_pairs=np.asarray(scene.contacts.region_pairs),
                              facet_pairs=np.asarray(scene.contacts.facet_pairs))
@@ -230,12 +235,23 @@ def bench_synth(count: int, model, scheme) -> None:
             joints, true_joints = model.keypoints(fitted, "coco17"), model.keypoints(truth, "coco17")
         d = metrics.region_distances(fitted[0], fitted[1], np.asarray(scene.contacts.region_pairs), regions)
         all_distances.append(d)
-        pa.append(np.mean([metrics.pa_mpjpe(joints[p], true_joints[p]) for p in range(2)]))
-        print(f"  synth {kinds[n % len(kinds)]:12s} PCC@5 {100 * (d < 0.05).mean():5.1f}  PA-MPJPE {pa[-1]:5.1f} mm  "
-              f"{result.iterations} steps {result.seconds:.1f} s")
+        errors = [metrics.pa_mpjpe_per_joint(joints[p], true_joints[p]) for p in range(2)]
+        per_joint += errors
+        pa.append(float(np.mean([e.mean() for e in errors])))
+        by_kind.setdefault(kind, []).append(pa[-1])
+        print(f"  synth {kind:17s} seed {n:2d} PCC@5 {100 * (d < 0.05).mean():5.1f}  PA-MPJPE {pa[-1]:5.1f} mm"
+              + (f" (persons {errors[0].mean():.1f} / {errors[1].mean():.1f}; depth fitted / true "
+                 f"{result.params.transl[0, 2]:.2f} / {scene.params.transl[0, 2]:.2f}, "
+                 f"{result.params.transl[1, 2]:.2f} / {scene.params.transl[1, 2]:.2f} m)" if detail else "")
+              + f"  {result.iterations} steps {result.seconds:.1f} s")
     pooled = np.concatenate(all_distances)
     print(f"synthetic, {count} scenes from keypoints only: PCC@5 {100 * (pooled < 0.05).mean():.1f} % pooled, "
-          f"PA-MPJPE {np.mean(pa):.1f} mm")
+          f"PA-MPJPE {np.mean(pa):.1f} mm (load average {os.getloadavg()[0]:.1f})")
+    if detail:
+        print("  PA-MPJPE per kind (mm): " + ", ".join(f"{k} {np.mean(v):.1f}" for k, v in by_kind.items()))
+        mean_joint = np.mean(per_joint, axis=0)
+        print("  PA-MPJPE per COCO-17 joint over the persons (mm): "
+              + ", ".join(f"{name} {e:.0f}" for name, e in zip(COCO17, mean_joint)))
 
 
 def main() -> None:
@@ -243,6 +259,8 @@ def main() -> None:
     parser.add_argument("--keypoints", default="openpose,vitpose")
     parser.add_argument("--noise-runs", type=int, default=5)
     parser.add_argument("--synth", type=int, default=6, metavar="N")
+    parser.add_argument("--synth-detail", action="store_true",
+                        help="print the synthetic PA-MPJPE per person, per kind and per COCO-17 joint")
     parser.add_argument("--render", metavar="ITEM:PNG", help="also render the first keypoint set's fit of ITEM over its photo")
     args = parser.parse_args()
     if not SAMPLE.is_dir():
@@ -260,7 +278,7 @@ def main() -> None:
     for n, keypoints in enumerate(k for k in args.keypoints.split(",") if k):
         bench_real(keypoints, args.noise_runs, model, scheme, render if n == 0 else None)
     if args.synth:
-        bench_synth(args.synth, model, scheme)
+        bench_synth(args.synth, model, scheme, args.synth_detail)
 
 
 if __name__ == "__main__":

@@ -125,3 +125,28 @@ def test_a_read_only_project_reviews_without_storing(scene_at, anny, monkeypatch
     monkeypatch.setattr(project, "read_only", True)
     views = review_fits(project, anny, load_region_scheme("anny"), load_proxy(anny), pair_id)
     assert views["after"].label == f"fit {fit_id}" and project.fit_measures([fit_id]) == {}
+
+
+def test_pa_mpjpe_aligns_rotation_translation_and_scale_but_not_a_mirror_image():
+    """The synthetic scenes' PA-MPJPE: a fit of the right pose at the wrong size, place and orientation
+    scores 0; a left-right mirror image (which no rotation reaches) does not; the alignment is the best one."""
+    from scipy.spatial.transform import Rotation
+
+    from contactlab.fit import metrics
+
+    rng = np.random.default_rng(3)
+    truth = rng.normal(0.0, 0.3, (17, 3))
+    moved = 0.6 * truth @ Rotation.from_rotvec([0.4, 2.5, -0.3]).as_matrix().T + [0.2, -1.0, 4.0]
+    assert metrics.pa_mpjpe(moved, truth) == pytest.approx(0.0, abs=1e-6)
+    mirrored = truth * [-1.0, 1.0, 1.0]
+    assert metrics.pa_mpjpe(mirrored, truth) > 50.0
+    noisy = moved + rng.normal(0.0, 0.02, moved.shape)
+    per_joint = metrics.pa_mpjpe_per_joint(noisy, truth)
+    assert per_joint.shape == (17,) and per_joint.mean() == pytest.approx(metrics.pa_mpjpe(noisy, truth))
+    aligned = metrics.procrustes_align(noisy, truth)
+    best = ((aligned - truth) ** 2).sum()
+    centre = aligned.mean(0)
+    for _ in range(20):  # no nearby similarity transform fits better (least squares)
+        turn = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix()
+        other = (aligned - centre) @ turn.T * rng.uniform(0.98, 1.02) + centre + rng.normal(0.0, 0.002, 3)
+        assert ((other - truth) ** 2).sum() >= best - 1e-12

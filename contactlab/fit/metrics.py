@@ -243,10 +243,16 @@ def mpjpe(joints, truth) -> float:
     return float(np.linalg.norm((j - j.mean(0)) - (t - t.mean(0)), axis=-1).mean() * 1000.0)
 
 
-def pa_mpjpe(joints, truth) -> float:
-    """Procrustes-aligned MPJPE (mm) of one person."""
+def pa_mpjpe_per_joint(joints, truth) -> np.ndarray:
+    """(J,) error (mm) of each joint of one person after the similarity transform (rotation, translation,
+    scale; no reflection) that best fits all its ``joints`` to ``truth``."""
     j, t = _np(joints), _np(truth)
-    return float(np.linalg.norm(procrustes_align(j, t) - t, axis=-1).mean() * 1000.0)
+    return np.linalg.norm(procrustes_align(j, t) - t, axis=-1) * 1000.0
+
+
+def pa_mpjpe(joints, truth) -> float:
+    """Procrustes-aligned MPJPE (mm) of one person: the mean of :func:`pa_mpjpe_per_joint`."""
+    return float(pa_mpjpe_per_joint(joints, truth).mean())
 
 
 def pair_pa_mpjpe(joints_pair, truth_pair) -> float:
