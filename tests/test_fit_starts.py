@@ -94,3 +94,28 @@ def test_the_kept_start_is_posed_once_and_its_result_is_of_its_best_iterate(anny
     result = kept.result()
     assert not forwards and result.params is kept.params
     assert result.metrics == expected
+
+
+def test_a_depth_order_start_puts_a_smaller_body_in_contact_near_the_front_one_not_at_its_own_depth_guess(anny):
+    """A child beside an adult: its torso is short, so its depth from the neutral body's torso is far
+    too great (the synthetic child and adult started 1.5 m behind); a (front, back) start caps the gap."""
+    from contactlab.fit.camera import Camera
+    from contactlab.fit.init import DEPTH_ORDER_GAP, DEPTH_ORDER_MAX_GAP, initial_params, orientation_from_yaw
+
+    camera = Camera.default(800, 800)
+    bodies = anny.neutral_params(2)
+    bodies.global_orient[:] = orientation_from_yaw(0.0).float()
+    bodies.transl[:, 2] = 4.0
+    bodies.transl[:, 0] = torch.tensor([-0.4, 0.4])
+    with torch.no_grad():
+        kp = camera.project(anny.keypoints(anny.forward(bodies).vertices, "body25")).numpy()
+    centre = kp[1].mean(0)
+    kp[1] = centre + 0.6 * (kp[1] - centre)  # person 1 looks 0.6 x the size at the same depth
+    keypoints = [np.concatenate([k, np.ones((25, 1))], 1) for k in kp]
+    guessed = initial_params(anny, keypoints, ["body25"] * 2, camera).transl[:, 2]
+    assert guessed[1] - guessed[0] > 2.0  # each person's own guess: 6.7 m against 4
+    behind = initial_params(anny, keypoints, ["body25"] * 2, camera, depth_order=((0, 1),)).transl[:, 2]
+    assert behind[0] == pytest.approx(float(guessed[0]))
+    assert behind[1] - behind[0] == pytest.approx(DEPTH_ORDER_MAX_GAP, abs=1e-4)
+    in_front = initial_params(anny, keypoints, ["body25"] * 2, camera, depth_order=((1, 0),)).transl[:, 2]
+    assert DEPTH_ORDER_GAP - 1e-4 <= in_front[0] - in_front[1] <= DEPTH_ORDER_MAX_GAP + 1e-4

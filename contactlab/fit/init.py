@@ -73,6 +73,10 @@ def orientation_from_yaw(yaw: float) -> torch.Tensor:
 
 
 DEPTH_ORDER_GAP = 0.25  # m between a hinted front person and the one behind
+# m: the most a person of a (front, back) pair starts behind the front one. The pair is in
+# contact, and a depth from the torso length is too far for a smaller body (a child seen
+# as the neutral adult started 1.5 m behind the adult whose hand it holds).
+DEPTH_ORDER_MAX_GAP = 0.75
 
 
 def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera,
@@ -81,7 +85,9 @@ def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camer
 
     ``flip_facing`` turns the listed persons by 180 degrees from the guess;
     each ``(front, back)`` of ``depth_order`` puts ``front`` at least
-    :data:`DEPTH_ORDER_GAP` nearer the camera than ``back`` (the annotator's hints).
+    :data:`DEPTH_ORDER_GAP` and ``back`` at most :data:`DEPTH_ORDER_MAX_GAP`
+    behind ``front`` (the annotator's hints, and the starts of ``fit.fitter``:
+    every pair in contact with either in front).
     """
     params = model.neutral_params(len(keypoints))
     with torch.no_grad():
@@ -119,12 +125,15 @@ def ambiguous_facing(model, keypoints: list[np.ndarray], layouts: list[str], cam
 
 
 def _ordered(depths: list[float], depth_order: tuple[tuple[int, int], ...]) -> list[float]:
-    """Depths with each hinted front person moved in front of its back person."""
+    """Depths with each hinted front person moved in front of its back person, and the back
+    person no further than :data:`DEPTH_ORDER_MAX_GAP` behind (the nearer guess is kept: a
+    torso seen shorter, smaller or foreshortened, only ever makes a guess too far)."""
     depths = list(depths)
     for front, back in depth_order:
         if depths[front] > depths[back] - DEPTH_ORDER_GAP:
             middle = (depths[front] + depths[back]) / 2
             depths[front], depths[back] = middle - DEPTH_ORDER_GAP / 2, middle + DEPTH_ORDER_GAP / 2
+        depths[back] = min(depths[back], depths[front] + DEPTH_ORDER_MAX_GAP)
     return depths
 
 
