@@ -76,7 +76,7 @@ DEPTH_ORDER_GAP = 0.25  # m between a hinted front person and the one behind
 # m: the most a person of a (front, back) pair starts behind the front one. The pair is in
 # contact, and a depth from the torso length is too far for a smaller body (a child seen
 # as the neutral adult started 1.5 m behind the adult whose hand it holds).
-DEPTH_ORDER_MAX_GAP = 0.75
+DEPTH_ORDER_MAX_GAP = 1.0
 
 
 def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera,
