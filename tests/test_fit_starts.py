@@ -6,7 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-import roma
 import torch
 
 from contactlab.fit.starts import SELECTION, StartQuality, choose_start, start_quality
@@ -120,30 +119,3 @@ def test_a_depth_order_start_puts_a_smaller_body_in_contact_near_the_front_one_n
     assert behind[1] - behind[0] == pytest.approx(DEPTH_ORDER_MAX_GAP, abs=1e-4)
     in_front = initial_params(anny, keypoints, ["body25"] * 2, camera, depth_order=((1, 0),)).transl[:, 2]
     assert DEPTH_ORDER_GAP - 1e-4 <= in_front[0] - in_front[1] <= DEPTH_ORDER_MAX_GAP + 1e-4
-
-
-def test_the_other_facing_of_a_person_seen_obliquely_keeps_the_face_on_the_side_the_nose_is_seen(anny):
-    """The facing start of a person turned 60 degrees is the one turned 120 (towards the camera
-    instead of away: the nose still on the same side), not 240; without a nose it is turned round."""
-    from contactlab.fit.camera import Camera
-    from contactlab.fit.init import initial_params, orientation_from_yaw
-
-    camera = Camera.default(800, 800)
-    bodies = anny.neutral_params(2)
-    bodies.global_orient[:] = orientation_from_yaw(np.radians(60.0)).float()
-    bodies.transl[:, 2] = 4.0
-    bodies.transl[:, 0] = torch.tensor([-0.5, 0.5])
-    with torch.no_grad():
-        kp = camera.project(anny.keypoints(anny.forward(bodies).vertices, "body25")).numpy()
-    keypoints = [np.concatenate([k, np.ones((25, 1))], 1) for k in kp]
-    keypoints[1][0] = 0.0  # person 1 without a nose
-
-    def yaw(params, person):  # about the body's vertical axis, from the front-facing flip
-        relative = roma.rotvec_to_rotmat(orientation_from_yaw(0.0)).T @ roma.rotvec_to_rotmat(params.global_orient[person].double())
-        return float(np.degrees(np.arctan2(float(relative[0, 2]), float(relative[2, 2]))))
-
-    plain = initial_params(anny, keypoints, ["body25"] * 2, camera)
-    flipped = initial_params(anny, keypoints, ["body25"] * 2, camera, flip_facing=(0, 1))
-    assert 40.0 < yaw(plain, 0) < 70.0  # the guess from the shoulder width (52)
-    assert yaw(flipped, 0) == pytest.approx(180.0 - yaw(plain, 0), abs=1e-3)
-    assert (yaw(flipped, 1) - yaw(plain, 1)) % 360.0 == pytest.approx(180.0, abs=1e-3)

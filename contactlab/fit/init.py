@@ -83,8 +83,7 @@ def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camer
                    flip_facing: tuple[int, ...] = (), depth_order: tuple[tuple[int, int], ...] = ()) -> BodyParams:
     """Start parameters for each person from its (K, 3) keypoints (pixels + confidence).
 
-    ``flip_facing`` gives the listed persons the other facing (:func:`_flipped`: 180 degrees
-    from a frontal guess, mirrored towards or away from the camera from an oblique one);
+    ``flip_facing`` turns the listed persons by 180 degrees from the guess;
     each ``(front, back)`` of ``depth_order`` puts ``front`` at least
     :data:`DEPTH_ORDER_GAP` and ``back`` at most :data:`DEPTH_ORDER_MAX_GAP`
     behind ``front`` (the annotator's hints, and the starts of ``fit.fitter``:
@@ -99,23 +98,12 @@ def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camer
     guesses = [_depth(kp, torso_3d, widths_3d, focal) for kp in body25]
     depths = _ordered([g[0] for g in guesses], depth_order)
     for person, kp in enumerate(body25):
-        yaw = _facing_yaw(kp, guesses[person][1])
-        yaw = _flipped(yaw, kp) if person in flip_facing else yaw
+        yaw = _facing_yaw(kp, guesses[person][1]) + (math.pi if person in flip_facing else 0.0)
         orient = orientation_from_yaw(yaw)
         rotated = rest @ roma.rotvec_to_rotmat(orient).numpy().T
         params.global_orient[person] = orient.to(params.global_orient.dtype)
         params.transl[person] = torch.as_tensor(_translation(kp, rotated, depths[person], camera), dtype=params.transl.dtype)
     return params
-
-
-def _flipped(yaw: float, kp: np.ndarray) -> float:
-    """The other facing the keypoints allow: towards the camera instead of away (or back), the face
-    still turned to the side the nose is seen on (pi - yaw); without a nose, turned round (yaw + pi).
-
-    Turned round, a person seen in profile faces the wrong way in the image, and the fit twisted or
-    bent the spine by 90-150 degrees to bring the face back (synthetic hand on shoulder, 176 mm).
-    """
-    return math.pi - yaw if _point(kp, "nose") is not None else yaw + math.pi
 
 
 AMBIGUOUS_WIDTH = 0.6  # shoulders narrower than this share of a frontal view: facing is a guess
