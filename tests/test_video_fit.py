@@ -185,3 +185,58 @@ def test_span_fit_refuses_a_negative_refine_in_one_line(tmp_path, capsys):
     assert main(["span", "fit", str(tmp_path / "proj"), "clip", "0", "1", "3", "--refine", "-1"]) == 1
     err = capsys.readouterr().err.strip()
     assert "--refine must be >= 0" in err and len(err.splitlines()) == 1
+
+
+def tracks(moving: bool, frames: int = 40, seed: int = 2):
+    """Problems of one person whose 25 keypoints stand still (2 px noise) or come 150 px in on a cosine ramp."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(100, 500, (25, 2))
+    ramp = 150 * (1 - np.cos(np.pi * np.clip(np.arange(frames) / (frames / 2), 0, 1))) / 2 if moving else \
+        np.zeros(frames)
+    out = []
+    for t in range(frames):
+        points = base + rng.normal(0, 2.0, (25, 2)) + [ramp[t], 0]
+        out.append(FitProblem(keypoints=[np.column_stack([points, np.ones(25)])], camera=None, layout="body25"))
+    return out
+
+
+def test_the_keypoints_choose_a_strong_smoother_when_still_and_a_weak_one_when_moving():
+    from contactlab.fit.temporal import STRENGTH_GRID, keypoint_strength
+
+    still, moving = keypoint_strength(tracks(False), 0), keypoint_strength(tracks(True), 0)
+    assert still >= 1e4 and moving <= 100  # noise alone: about a straight line; the ramp: a smoother following it
+    assert still in STRENGTH_GRID and moving in STRENGTH_GRID
+    unconfident = tracks(False)
+    for p in unconfident:
+        p.keypoints[0][:, 2] = 0.0
+    assert keypoint_strength(unconfident, 0) == 0.0 and keypoint_strength(tracks(False)[:3], 0) == 0.0
+
+
+def test_the_smoother_takes_one_strength_per_column():
+    from contactlab.fit.temporal import robust_whittaker
+
+    rng = np.random.default_rng(3)
+    noisy = rng.normal(0, 0.01, (30, 2))
+    both = robust_whittaker(noisy, [10.0, 1e6])
+    assert np.allclose(both[:, 0], robust_whittaker(noisy[:, :1], 10.0)[:, 0])
+    assert np.abs(np.diff(both[:, 1], 2)).max() < 1e-3 * np.abs(np.diff(both[:, 0], 2)).max()  # about a line
+    assert np.array_equal(robust_whittaker(noisy, [0.0, 0.0]), noisy)
+
+
+def test_a_person_whose_keypoints_stand_still_is_held_to_a_smooth_path(anny, sequence):
+    from contactlab.fit.temporal import REFINE_BASIS, joint_acceleration, keypoint_strength, refine_span
+
+    frames = list(range(12))
+    problems = [problem(sequence, k) for k in frames]
+    assert keypoint_strength(problems, 0) > 100 * REFINE_BASIS  # A stands still: its keypoints only have noise
+    assert keypoint_strength(problems, 1) < keypoint_strength(problems, 0)  # B comes in and leaves
+    noisy = jittered(sequence, frames, seed=1)
+    fixed = refine_span(anny, problems, noisy, steps=0, data_strength=False)  # the smoothing only
+    held = refine_span(anny, problems, noisy, steps=0)
+
+    def acceleration(results, person):
+        return joint_acceleration(anny, [r.params.select(slice(person, person + 1)) for r in results])
+
+    assert acceleration(held, 0) < 0.2 * acceleration(fixed, 0)
+    # B's keypoints choose a weaker smoother than the default: its 4-frame approach is followed more closely
+    assert keypoint_strength(problems, 1) < REFINE_BASIS and acceleration(held, 1) > acceleration(fixed, 1)

@@ -115,6 +115,15 @@ ACCELERATION_SCALE = 0.03
 REFINE_STEPS = 4
 REFINE_BASIS = 10.0  # strength of the smoother matrix the refinement's steps go through
 REFINE_LR_SCALE = 0.1
+# the smoothers' strengths from the data (refine_span's data_strength): each person's from the generalised
+# cross-validation of its 2D keypoint tracks over the span (keypoint_strength), at least MIN_STRENGTH; bench_video,
+# docs/video.md "Strengths from the keypoints": held 100-frame span 14.6x -> 0.04x the truth's acceleration; the
+# whole 24 / 30-frame sequences at a floor of 0.1: 1.12x / 1.53x, of 3: 0.88x / 1.16x, of 10: 0.70x / 0.87x but PCC
+# 90 / 85.7 % (fixed 10: 100 / 92.9 %)
+DATA_STRENGTH = True
+MIN_STRENGTH = 3.0
+STRENGTH_GRID = np.logspace(-1, 8, 37)  # strengths the cross-validation chooses from
+TRACK_CONFIDENCE = 0.1  # a keypoint track counts when confident above this in every frame of the span
 
 CARRIES = ("none", "state", "scale")
 
@@ -125,7 +134,7 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
              pose_anchor: float | None = WARM_POSE_ANCHOR, refine: int | None = 0,
              refine_weight: float = REFINE_ACCELERATION, smoothing: float = SMOOTHING,
              refine_lr_scale: float = REFINE_LR_SCALE, refine_basis: float = REFINE_BASIS,
-             progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
+             data_strength: bool = DATA_STRENGTH, progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
     ``warm_steps`` caps the warm-started frames' schedule (:func:`warm_config`; None: :data:`WARM_STEPS`;
@@ -134,7 +143,8 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
     on), ``"scale"`` (the second moments and step count, the first moments zeroed: each parameter's step
     follows its gradient's scale, no momentum carried over); None: :data:`WARM_CARRY` (bench_video
     --carry). ``pose_anchor``: :func:`warm_config`. ``refine``: steps of :func:`refine_span` after the
-    per-frame pass (0: none; None: :data:`REFINE_STEPS`), at acceleration weight ``refine_weight``."""
+    per-frame pass (0: none; None: :data:`REFINE_STEPS`), at acceleration weight ``refine_weight``;
+    ``data_strength``: :func:`refine_span`'s."""
     warm_steps = WARM_STEPS if warm_steps is None else warm_steps
     carry = carry or WARM_CARRY
     if carry not in CARRIES:
@@ -165,14 +175,16 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
     refine = REFINE_STEPS if refine is None else refine
     if refine > 0 and len(results) >= 3:
         results = refine_span(model, problems, results, config, steps=refine, acceleration=refine_weight,
-                              smoothing=smoothing, lr_scale=refine_lr_scale, basis=refine_basis)
+                              smoothing=smoothing, lr_scale=refine_lr_scale, basis=refine_basis,
+                              data_strength=data_strength)
     return results
 
 
 def refine_span(model, problems: list[FitProblem], results: list[FitResult], config: FitConfig | None = None, *,
                 steps: int = REFINE_STEPS, acceleration: float = REFINE_ACCELERATION,
                 lr_scale: float = REFINE_LR_SCALE, scale: float = ACCELERATION_SCALE,
-                smoothing: float = SMOOTHING, basis: float = REFINE_BASIS) -> list[FitResult]:
+                smoothing: float = SMOOTHING, basis: float = REFINE_BASIS,
+                data_strength: bool = DATA_STRENGTH) -> list[FitResult]:
     """Every frame's pose and placement optimised together from ``results`` (see the module docstring).
 
     Each frame's own terms are its Fitter's (the warm stage of ``config``, shape fixed); the penalty is
@@ -180,22 +192,30 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     :func:`smooth_span` of ``results`` (``smoothing``: its strength, 0 none); Adam at ``lr_scale`` of the
     stage's rate steps a correction applied through :func:`smoother_matrix`, ``steps`` steps; the best iterate of the joint criterion (the frames' criteria
     summed, plus the penalty) is kept, so the result is never worse than its start (the smoothed results).
-    Returns one result per frame (``metrics["refined"]``: the steps made)."""
+    ``data_strength``: each person's ``smoothing`` and ``basis`` are its keypoints' own strength
+    (:func:`keypoint_strength`, at least :data:`MIN_STRENGTH`; the given ones for a person without a confident
+    track): a person whose keypoints move within their noise is held to a smooth (in the limit straight) path,
+    one who moves gets a smoother that follows the move. Returns one result per frame (``metrics["refined"]``: the steps made)."""
     stage_config = warm_config(config, max_steps=max(steps, 1))
     fitters = [Fitter(model, dataclasses.replace(problem, init_params=result.params), stage_config)
                for problem, result in zip(problems, results)]
-    start = smooth_span([r.params for r in results], smoothing) if smoothing > 0 else [r.params for r in results]
-    start = BodyParams.cat(start)
     people = results[0].params.batch_size
+    own = [keypoint_strength(problems, p) if data_strength else 0.0 for p in range(people)]
+    own = [max(MIN_STRENGTH, s) if s > 0 else None for s in own]  # None: no confident track, the given ones
+    basis = [s or basis for s in own]
+    smoothing = [s or smoothing for s in own] if smoothing > 0 else [0.0] * people
+    start = smooth_span([r.params for r in results], smoothing) if max(smoothing) > 0 else [r.params for r in results]
+    start = BodyParams.cat(start)
     names = ("global_orient", "transl", "body_pose")
-    # the step is made on z and applied through the smoother's matrix: a correction smooth over the frames
-    # (Adam's first steps, about the rate on every parameter, would otherwise add a jitter of the rate)
+    # the step is made on z and applied through the smoother's matrix (each person's): a correction smooth over
+    # the frames (Adam's first steps, about the rate on every parameter, would otherwise add a jitter of the rate)
     frames = len(results)
-    basis = torch.as_tensor(smoother_matrix(frames, basis), dtype=start.transl.dtype)
+    bases = torch.as_tensor(np.stack([smoother_matrix(frames, b) for b in basis]), dtype=start.transl.dtype)
     leaves = {name: torch.zeros_like(getattr(start, name)).requires_grad_(True) for name in names}
 
     def corrected() -> dict[str, torch.Tensor]:
-        return {name: getattr(start, name) + (basis @ z.reshape(frames, -1)).reshape(z.shape)
+        return {name: getattr(start, name)
+                + torch.einsum("pts,spc->tpc", bases, z.reshape(frames, people, -1)).reshape(z.shape)
                 for name, z in leaves.items()}
 
     lr = stage_config.stages[0].lr
@@ -233,14 +253,15 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     return out
 
 
-def smooth_span(params_per_frame: list[BodyParams], strength: float = SMOOTHING) -> list[BodyParams]:
+def smooth_span(params_per_frame: list[BodyParams], strength: float | list[float] = SMOOTHING) -> list[BodyParams]:
     """The frames' poses and placements smoothed over the span, robustly (shape kept).
 
     Every channel (each pose angle, each coordinate of the placement, the orientation as a rotation from
     the first frame's) is the minimiser of sum (x - y)^2 + ``strength`` sum w (second difference of x)^2
     (a Whittaker smoother: it damps the frame-to-frame noise and keeps the slow motion), with w from three
     rounds of Huber weights: a smoothed second difference beyond :data:`ROBUST_SIGMAS` times the channel's
-    usual one (1.48 x its median absolute deviation) is a real move and weighs less."""
+    usual one (1.48 x its median absolute deviation) is a real move and weighs less. ``strength``: one for
+    everyone, or one per person."""
     from scipy.spatial.transform import Rotation
 
     frames = len(params_per_frame)
@@ -252,8 +273,11 @@ def smooth_span(params_per_frame: list[BodyParams], strength: float = SMOOTHING)
     transl = stacked.transl.detach().cpu().double().numpy().reshape(frames, -1)
     pose = stacked.body_pose.detach().cpu().double().numpy()
     channels = np.concatenate([relative.reshape(frames, -1), transl, pose.reshape(frames, -1)], axis=1)
-    smoothed = robust_whittaker(channels, strength)
     n_orient, n_transl = relative.reshape(frames, -1).shape[1], transl.shape[1]
+    per_person = np.broadcast_to(np.asarray(strength, dtype=np.float64), (people,))
+    columns = np.concatenate([np.repeat(per_person, block.shape[1] // people)
+                              for block in (relative.reshape(frames, -1), transl, pose.reshape(frames, -1))])
+    smoothed = robust_whittaker(channels, columns)
     relative = smoothed[:, :n_orient].reshape(frames, people, 3)
     orient = np.stack([(first * Rotation.from_rotvec(r)).as_rotvec() for r in relative])
     like = stacked.transl
@@ -271,22 +295,50 @@ def smoother_matrix(frames: int, strength: float) -> np.ndarray:
     return np.linalg.inv(np.eye(frames) + strength * second.T @ second)
 
 
-def robust_whittaker(values: np.ndarray, strength: float, rounds: int = 3) -> np.ndarray:
-    """Each column of ``values`` (frames, channels) smoothed (see :func:`smooth_span`)."""
+def robust_whittaker(values: np.ndarray, strength, rounds: int = 3) -> np.ndarray:
+    """Each column of ``values`` (frames, channels) smoothed (see :func:`smooth_span`); ``strength``: one for
+    every column or one per column (0: the column is kept)."""
     frames = len(values)
-    if frames < 3 or strength <= 0:
+    strength = np.broadcast_to(np.asarray(strength, dtype=np.float64), (values.shape[1],))
+    if frames < 3 or not (strength > 0).any():
         return values.copy()
     second = np.diff(np.eye(frames), 2, axis=0)  # (frames - 2, frames)
     weights = np.ones((frames - 2, values.shape[1]))
     out = values.copy()
     for _round in range(rounds):
-        for c in range(values.shape[1]):
-            system = np.eye(frames) + strength * second.T @ (weights[:, c, None] * second)
+        for c in np.flatnonzero(strength > 0):
+            system = np.eye(frames) + strength[c] * second.T @ (weights[:, c, None] * second)
             out[:, c] = np.linalg.solve(system, values[:, c])
         curvature = second @ out
         spread = 1.4826 * np.median(np.abs(curvature - np.median(curvature, axis=0)), axis=0) + 1e-12
         weights = np.minimum(1.0, ROBUST_SIGMAS * spread / np.maximum(np.abs(curvature), 1e-12))
     return out
+
+
+def keypoint_strength(problems: list[FitProblem], person: int, grid: np.ndarray = STRENGTH_GRID) -> float:
+    """The Whittaker strength (as :func:`smoother_matrix`'s) that the generalised cross-validation chooses for
+    ``person``'s 2D keypoint tracks over the frames, one strength for all: the one minimising frames x RSS /
+    (frames - trace of the smoother)^2 over ``grid``. A track is a keypoint's x and y confident above
+    :data:`TRACK_CONFIDENCE` in at least half the frames; its other frames are interpolated from its neighbours
+    (a few missing points per frame; the exact weighted smoother per track costs seconds on 100 frames).
+    Keypoints that move within their noise choose the strongest (a straight line fits them as well as any
+    path), a real move a weaker one. 0.0 when fewer than 4 frames or no track."""
+    frames = len(problems)
+    points = np.stack([np.asarray(p.keypoints[person], dtype=np.float64) for p in problems])  # (T, K, 3)
+    observed = points[..., 2] > TRACK_CONFIDENCE
+    kept = np.flatnonzero(observed.sum(axis=0) >= max(4, frames // 2))
+    if frames < 4 or not len(kept):
+        return 0.0
+    time = np.arange(frames)
+    tracks = np.stack([np.interp(time, time[observed[:, k]], points[observed[:, k], k, axis])
+                       for k in kept for axis in (0, 1)], axis=1)  # (T, 2 K')
+    second = np.diff(np.eye(frames), 2, axis=0)
+    eigenvalues, vectors = np.linalg.eigh(second.T @ second)
+    power = ((vectors.T @ tracks) ** 2).sum(axis=1)  # the tracks' energy per eigenvector
+    gains = 1.0 / (1.0 + np.outer(grid, np.maximum(eigenvalues, 0.0)))  # (grid, T): the smoother's, per eigenvector
+    rss = ((1.0 - gains) ** 2 * power).sum(axis=1)
+    score = frames * rss / (frames - gains.sum(axis=1)) ** 2
+    return float(grid[int(np.argmin(score))])
 
 
 def huber(difference: torch.Tensor, scale: float) -> torch.Tensor:
