@@ -184,13 +184,13 @@ def bench_memory(folder: Path, count: int, width: int, height: int) -> None:
     print(f"  RSS {before:.0f} MB before; {trail}")
 
 
-def sequence_for_span(model, scheme, frames: int):
+def sequence_for_span(model, scheme, frames: int, seed: int = 0):
     """A synthetic handshake sequence whose contact span has at least ``frames`` frames (the span is
     about 0.4 of the sequence: the hold and the ends of both ramps)."""
     from contactlab.synth.scene import generate_scene
     from contactlab.synth.video import generate_video_scene
 
-    scene = generate_scene(model, "handshake", 0, scheme=scheme, render=False)
+    scene = generate_scene(model, "handshake", seed, scheme=scheme, render=False)
     count = max(3, int(2.6 * frames) + 3)
     while True:
         video = generate_video_scene(model, scene, count, scheme=scheme, render=False)
@@ -202,7 +202,8 @@ def sequence_for_span(model, scheme, frames: int):
 def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool = False,
               per_frame: bool = False, warm_lr_scale: float | None = None, carry: str | None = None,
               pose_anchor: float | None = None, refine: int | None = None, refine_weight: float | None = None,
-              smoothing: float | None = None, refine_lr: float | None = None, refine_basis: float | None = None) -> None:
+              smoothing: float | None = None, refine_lr: float | None = None, refine_basis: float | None = None,
+              data_strength: bool = True, seed: int = 0) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
@@ -211,7 +212,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     from contactlab.fit.problem import FitProblem
     from contactlab.fit.temporal import (
         REFINE_ACCELERATION, REFINE_BASIS, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
-        joint_acceleration, unchanged_frames,
+        joint_acceleration, keypoint_strength, unchanged_frames,
     )
 
     torch.set_num_threads(1)
@@ -220,11 +221,11 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
         from contactlab.synth.scene import generate_scene
         from contactlab.synth.video import generate_video_scene
 
-        scene = generate_scene(model, "handshake", 0, scheme=scheme, render=False)
+        scene = generate_scene(model, "handshake", seed, scheme=scheme, render=False)
         video = generate_video_scene(model, scene, count, scheme=scheme, render=False)
         frames = range(count)
     else:
-        video = sequence_for_span(model, scheme, count)
+        video = sequence_for_span(model, scheme, count, seed)
         if video.span is None:
             print("  fit: the sequence has no contact span")
             return
@@ -251,7 +252,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
                        carry=carry, pose_anchor=pose_anchor, refine=refine, refine_weight=refine_weight,
                        smoothing=smoothing, refine_lr_scale=refine_lr, refine_basis=refine_basis,
-                       progress=frame_done)
+                       data_strength=data_strength, progress=frame_done)
     ended = (time.perf_counter(), time.process_time())
     seconds = (ended[0] - began[0]) / len(results)
     refine_wall, refine_cpu = ended[0] - marks[-1][0], ended[1] - marks[-1][1]
@@ -260,14 +261,14 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     warm_cpu = (marks[-1][1] - marks[0][1]) / max(warm, 1)
     vertex_region = np.asarray(scheme.vertex_region)
     regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
-    hits = []
+    hits, frame_hits, frame_distances = [], [], []
     for k, result in zip(frames, results):
         with torch.no_grad():
             vertices = model.forward(result.params).vertices
         pairs = np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2)
-        if not len(pairs):
-            continue
-        hits += list(region_distances(vertices[0], vertices[1], pairs, regions) < 0.05)
+        frame_distances.append(region_distances(vertices[0], vertices[1], pairs, regions) if len(pairs) else np.zeros(0))
+        frame_hits.append(list(frame_distances[-1] < 0.05))
+        hits += frame_hits[-1]
     with torch.no_grad():  # how the joints' motion from the span's first frame follows the ground truth's
         fitted_joints = torch.stack([model.keypoints(model.forward(r.params), "body25") for r in results])
         true_joints = torch.stack([model.keypoints(model.forward(video.params_at(k)), "body25") for k in frames])
@@ -277,15 +278,17 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     truth = joint_acceleration(model, [video.params_at(k) for k in frames])
     ratio = fitted / truth if truth > 0 else float("inf")
     steps = [r.iterations for r in results]
+    strengths = ("fixed" if not data_strength else
+                 "from the keypoints " + ", ".join(f"{keypoint_strength(problems, p):.3g}" for p in range(2)))
     where = "the whole sequence" if whole else f"the contact span {video.span[0]}..{video.span[1]}"
-    print(f"fit: frames {frames[0]}..{frames[-1]} ({count}) of {where} "
+    print(f"fit: frames {frames[0]}..{frames[-1]} ({count}) of {where} (seed {seed}) "
           f"of a {len(video.offsets)}-frame handshake (load {load:.1f} at the start, {os.getloadavg()[0]:.1f} at "
           f"the end), warm-started frames: "
           f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
           f" at {warm_lr_scale:g}x the rate, Adam state carried: {carry}, pose anchor "
           f"{'the stage' + chr(39) + 's' if pose_anchor is None else f'{pose_anchor:g}'}"
           f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}; joint refinement "
-          f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x, basis {refine_basis:g}' if refine else 'none'}")
+          f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x, basis {refine_basis:g}, strengths {strengths}' if refine else 'none'}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
           f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
@@ -323,7 +326,9 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
                                        f"{1000 * float(truth_steps[i - 1]):5.1f}){'  unchanged' if unchanged[i - 1] else ''}")
             accel = "" if i < 2 else (f", acceleration {1000 * frame_acceleration[i]:6.2f} (truth "
                                       f"{1000 * truth_acceleration[i]:5.2f})")
-            print(f"    frame {k:4d}: reprojection {reprojection[i]:5.1f} px, motion off the truth's "
+            contact = (f", contact {sum(frame_hits[i])} / {len(frame_hits[i])} ("
+                       + ", ".join(f"{100 * d:.1f}" for d in frame_distances[i]) + " cm)") if frame_hits[i] else ""
+            print(f"    frame {k:4d}{contact}: reprojection {reprojection[i]:5.1f} px, motion off the truth's "
                   f"{1000 * float(motion[i]):5.1f} mm, {steps[i]} steps{accel}  {moved}")
 
 
@@ -358,6 +363,11 @@ def main() -> None:
     parser.add_argument("--smoothing", type=float, default=None,
                         help="strength of the span's smoother before the refinement (0: none; default "
                              "fit.temporal.SMOOTHING)")
+    parser.add_argument("--fixed-strength", action="store_true",
+                        help="the refinement's smoothers at --smoothing / --refine-basis for everyone, not raised to "
+                             "each person's keypoints' own strength (fit.temporal.keypoint_strength)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the synthetic handshake (its poses, camera and keypoint noise)")
     parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
@@ -385,7 +395,8 @@ def main() -> None:
 
         bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
                   args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor, args.refine,
-                  args.refine_weight, args.smoothing, args.refine_lr, args.refine_basis)
+                  args.refine_weight, args.smoothing, args.refine_lr, args.refine_basis, not args.fixed_strength,
+                  args.seed)
 
 
 if __name__ == "__main__":
