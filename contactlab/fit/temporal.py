@@ -40,6 +40,11 @@ starts from the per-frame results smoothed over the span (:func:`smooth_span`,
 a robust Whittaker smoother), and its steps are made through the smoother's
 matrix, so each step is a correction smooth over the frames (a plain Adam step
 moves every parameter of every frame by about the rate: a jitter of its own).
+Both smoothers' strengths are each person's own, chosen from its 2D keypoint
+tracks over the span by generalised cross-validation (:func:`keypoint_strength`):
+keypoints that move only within their noise choose a smoother so strong that
+the person is held to a straight path (a held span stays still), a real move
+a weak one that follows it.
 ``fit_span(..., refine=N)`` runs it after the per-frame pass;
 :func:`fit_pair_span` is ``contactlab span fit`` and the window's Video > Fit
 the span.
