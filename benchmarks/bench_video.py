@@ -266,7 +266,8 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
         with torch.no_grad():
             vertices = model.forward(result.params).vertices
         pairs = np.asarray(video.signatures[k], dtype=np.int64).reshape(-1, 2)
-        frame_distances.append(region_distances(vertices[0], vertices[1], pairs, regions) if len(pairs) else np.zeros(0))
+        distances = region_distances(vertices[0], vertices[1], pairs, regions) if len(pairs) else np.zeros(0)
+        frame_distances.append(distances)
         frame_hits.append(list(frame_distances[-1] < 0.05))
         hits += frame_hits[-1]
     with torch.no_grad():  # how the joints' motion from the span's first frame follows the ground truth's

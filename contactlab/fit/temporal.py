@@ -113,12 +113,12 @@ def warm_config(config: FitConfig | None, max_steps: int = WARM_STEPS, lr_scale:
 # ("The span refined together"), 24-frame whole handshake: none 3.28x the truth's acceleration, PCC 100 %;
 # smoothing only 1.08x, 90 %; plain Adam steps (no smooth basis) 12 at 0.25: 1.91x, 75 %; smooth basis, 4
 # steps at 0.1: 0.96x, 100 %, 0.10 CPU-s per frame (at 0.25: 0.95x, 90 %)
-SMOOTHING = 10.0  # strength of smooth_span before the refinement (0: none)
+SMOOTHING = 10.0  # strength of smooth_span before the refinement (0: none; a person's own from its keypoints first)
 ROBUST_SIGMAS = 3.0  # a second difference beyond this many times a channel's noise is a move, not noise
 REFINE_ACCELERATION = 1000.0
 ACCELERATION_SCALE = 0.03
 REFINE_STEPS = 4
-REFINE_BASIS = 10.0  # strength of the smoother matrix the refinement's steps go through
+REFINE_BASIS = 10.0  # strength of the smoother matrix the refinement's steps go through (as SMOOTHING)
 REFINE_LR_SCALE = 0.1
 # the smoothers' strengths from the data (refine_span's data_strength): each person's from the generalised
 # cross-validation of its 2D keypoint tracks over the span (keypoint_strength), at least MIN_STRENGTH; bench_video,
@@ -139,7 +139,8 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
              pose_anchor: float | None = WARM_POSE_ANCHOR, refine: int | None = 0,
              refine_weight: float = REFINE_ACCELERATION, smoothing: float = SMOOTHING,
              refine_lr_scale: float = REFINE_LR_SCALE, refine_basis: float = REFINE_BASIS,
-             data_strength: bool = DATA_STRENGTH, progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
+             data_strength: bool = DATA_STRENGTH,
+             progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
     ``warm_steps`` caps the warm-started frames' schedule (:func:`warm_config`; None: :data:`WARM_STEPS`;
@@ -200,7 +201,8 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     ``data_strength``: each person's ``smoothing`` and ``basis`` are its keypoints' own strength
     (:func:`keypoint_strength`, at least :data:`MIN_STRENGTH`; the given ones for a person without a confident
     track): a person whose keypoints move within their noise is held to a smooth (in the limit straight) path,
-    one who moves gets a smoother that follows the move. Returns one result per frame (``metrics["refined"]``: the steps made)."""
+    one who moves gets a smoother that follows the move. Returns one result per frame (``metrics["refined"]``:
+    the steps made)."""
     stage_config = warm_config(config, max_steps=max(steps, 1))
     fitters = [Fitter(model, dataclasses.replace(problem, init_params=result.params), stage_config)
                for problem, result in zip(problems, results)]
