@@ -240,3 +240,80 @@ def test_a_person_whose_keypoints_stand_still_is_held_to_a_smooth_path(anny, seq
     assert acceleration(held, 0) < 0.2 * acceleration(fixed, 0)
     # B's keypoints choose a weaker smoother than the default: its 4-frame approach is followed more closely
     assert keypoint_strength(problems, 1) < REFINE_BASIS and acceleration(held, 1) > acceleration(fixed, 1)
+
+
+# ------------------------------------------------------------------ contact frames that arrive late
+
+
+def region_gap(anny, video, frame, params) -> float:
+    from contactlab.annotate.regions import load_region_scheme
+    from contactlab.fit.metrics import region_distances
+
+    vertex_region = np.asarray(load_region_scheme("anny").vertex_region)
+    regions = [np.flatnonzero(vertex_region == r) for r in range(75)]
+    with torch.no_grad():
+        vertices = anny.forward(params).vertices
+    pairs = np.asarray(video.signatures[frame], dtype=np.int64).reshape(-1, 2)
+    return float(region_distances(vertices[0], vertices[1], pairs, regions).max())
+
+
+def test_a_warm_frame_whose_contact_is_open_goes_on_until_it_is_made(anny, sequence):
+    from contactlab.fit.temporal import CONTACT_TOLERANCE, run_warm_frame
+
+    # frame 3 is the first frame in contact; it starts from frame 1's bodies, B 30 cm short of it (a lagging
+    # approach); after 8 steps its contact is within 2 cm (the term's vertex subset), so a tolerance of 5 mm
+    # holds it open
+    assert not len(sequence.signatures[2]) and len(sequence.signatures[3])
+    config = warm_config(None, 8 * 4)
+
+    def fitted(rounds, tolerance):
+        fitter = Fitter(anny, problem(sequence, 3, sequence.params_at(1)), config)
+        return run_warm_frame(fitter, 8, rounds, tolerance)
+
+    def lowest(result):
+        return min(h["criterion"] for h in result.history)
+
+    once, made, going = fitted(0, 0.005), fitted(3, CONTACT_TOLERANCE), fitted(3, 0.005)
+    assert once.iterations == 8 and made.iterations == 8  # the contact made: the warm schedule's steps, as before
+    assert made.reason == "max_steps" and torch.equal(made.params.transl, once.params.transl)
+    # it goes on, keeps its best iterate, and stops once a block of steps no longer lowers it (before the cap)
+    assert 8 < going.iterations < 32 and lowest(going) <= lowest(once)
+    assert region_gap(anny, sequence, 3, going.params) < 0.05
+    # a frame without contact stops at the warm schedule's steps, as before
+    free = run_warm_frame(Fitter(anny, problem(sequence, 2, sequence.params_at(1)), config), 8, 3, 0.005)
+    assert free.iterations == 8
+
+
+def test_the_frames_before_a_first_contact_are_fitted_again_backwards_from_it(anny, sequence):
+    from contactlab.fit.fitter import FitResult
+    from contactlab.fit.temporal import SUBSET_VERTICES, backward_pass, contact_starts
+
+    problems = [problem(sequence, k) for k in range(5)]
+    assert contact_starts(problems) == [3]
+    # a forward pass that lags: frames 1 and 2 still where frame 0 was (B 30 and 10 cm behind), contact at 3
+    lagging = [sequence.params_at(0)] * 3 + [sequence.params_at(3), sequence.params_at(4)]
+    forward = [FitResult(p, [], {}, 8, "max_steps", 0.0) for p in lagging]
+    count = anny.forward(anny.neutral_params(1)).vertices.shape[1]
+    subset = torch.as_tensor(np.linspace(0, count - 1, SUBSET_VERTICES).astype(np.int64))
+    out = backward_pass(anny, problems, forward, warm_config(None, 8), 10.0, subset)
+    assert out[3] is forward[3] and out[4] is forward[4]  # the frames in contact are kept
+    assert out[2].metrics.get("backward")
+
+    def off(params, k):  # B's placement off the truth's (m)
+        return float((params.transl[1] - sequence.params_at(k).transl[1]).norm())
+
+    assert off(out[2].params, 2) < 0.5 * off(lagging[2], 2)
+
+
+def test_a_frame_weighing_more_is_followed_more_closely_by_the_smoother():
+    from contactlab.fit.temporal import robust_whittaker
+
+    rng = np.random.default_rng(4)
+    values = rng.normal(0, 0.01, (20, 1))
+    values[12:] += 0.1  # a step: the smoother rounds it off
+    plain = robust_whittaker(values, 3.0)[:, 0]
+    weights = np.ones(20)
+    weights[12] = 10.0
+    pinned = robust_whittaker(values, 3.0, frame_weights=weights)[:, 0]
+    assert abs(pinned[12] - values[12, 0]) < 0.5 * abs(plain[12] - values[12, 0])
+    assert np.allclose(robust_whittaker(values, 3.0, frame_weights=np.ones(20)), robust_whittaker(values, 3.0))

@@ -27,6 +27,14 @@ default: the frames they set moving follow the keypoints' noise (many times
 the truth's acceleration on a held span), and no setting tried meets the
 targets on every bench sequence.
 
+The forward pass comes into a contact late: the frames of the approach lag the keypoints (10-15 cm, in depth)
+and the first frame with an annotated contact starts from that lag. :func:`backward_pass` fits the frames
+before each first contact frame again backwards from it (where the contact fixes where the bodies are), and
+the refinement's smoothing weighs the frames with contact more than those without (``contact_weight``), so
+the smoothing does not open the contact at the ends of a span (docs/video.md "Contact frames that arrive
+late"). :func:`run_warm_frame` can also let a frame whose contact is open go on (``contact_rounds``; off by
+default: no gain once the backward pass runs).
+
 The per-frame pass cannot tell the keypoints' noise (independent per frame)
 from the bodies' motion (smooth over frames): :func:`refine_span` does, over
 the whole span. It optimises every frame's pose and placement together, from
@@ -131,6 +139,15 @@ STRENGTH_GRID = np.logspace(-1, 8, 37)  # strengths the cross-validation chooses
 TRACK_CONFIDENCE = 0.1  # a keypoint track counts when confident above this in every frame of the span
 
 CARRIES = ("none", "state", "scale")
+# a warm frame whose annotated contact is open by more than CONTACT_TOLERANCE (m, the contact term's farthest region
+# pair on its vertex subset: a made contact, 3 cm over all vertices, is 5-6 cm there) goes on for at most
+# CONTACT_ROUNDS more warm schedules (run_warm_frame); bench_video: docs/video.md "Contact frames that arrive late"
+CONTACT_TOLERANCE = 0.07
+CONTACT_ROUNDS = 0  # bench_video: 3 gave the same PCC once the backward pass runs (docs/video.md)
+# the frames before a span's first contact frame fitted again backwards from it (backward_pass)
+BACKWARD = True
+# the weight of a frame with an annotated contact in refine_span's smoothing of its start (the others: 1)
+CONTACT_WEIGHT = 10.0
 
 
 def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None, *,
@@ -139,7 +156,9 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
              pose_anchor: float | None = WARM_POSE_ANCHOR, refine: int | None = 0,
              refine_weight: float = REFINE_ACCELERATION, smoothing: float = SMOOTHING,
              refine_lr_scale: float = REFINE_LR_SCALE, refine_basis: float = REFINE_BASIS,
-             data_strength: bool = DATA_STRENGTH,
+             data_strength: bool = DATA_STRENGTH, contact_rounds: int = CONTACT_ROUNDS,
+             contact_tolerance: float = CONTACT_TOLERANCE, backward: bool = BACKWARD,
+             contact_weight: float = CONTACT_WEIGHT,
              progress: Callable[[int, FitResult], None] | None = None) -> list[FitResult]:
     """Fit the frames' problems in order, each warm-started from the previous result (see module docstring).
 
@@ -150,12 +169,16 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
     follows its gradient's scale, no momentum carried over); None: :data:`WARM_CARRY` (bench_video
     --carry). ``pose_anchor``: :func:`warm_config`. ``refine``: steps of :func:`refine_span` after the
     per-frame pass (0: none; None: :data:`REFINE_STEPS`), at acceleration weight ``refine_weight``;
-    ``data_strength``: :func:`refine_span`'s."""
+    ``data_strength``, ``contact_weight``: :func:`refine_span`'s. ``contact_rounds``, ``contact_tolerance``:
+    :func:`run_warm_frame`'s (0 rounds: every warm frame stops at ``warm_steps``). ``backward``: run
+    :func:`backward_pass` after the forward pass (before the refinement)."""
     warm_steps = WARM_STEPS if warm_steps is None else warm_steps
     carry = carry or WARM_CARRY
     if carry not in CARRIES:
         raise ValueError(f"carry must be one of {CARRIES}, got {carry!r}")
-    later = warm_config(config, warm_steps, warm_lr_scale, pose_anchor) if warm_steps > 0 else config
+    # the warm schedule's cap raised for the frames whose contact stays open (run_warm_frame stops the others)
+    cap = warm_steps * (1 + max(contact_rounds, 0))
+    later = warm_config(config, cap, warm_lr_scale, pose_anchor) if warm_steps > 0 else config
     with torch.no_grad():
         count = model.forward(model.neutral_params(1)).vertices.shape[1]
     subset = torch.as_tensor(np.linspace(0, count - 1, min(count, SUBSET_VERTICES)).astype(np.int64))
@@ -171,18 +194,92 @@ def fit_span(model, problems: list[FitProblem], config: FitConfig | None = None,
         fitter = Fitter(model, problem, later if results else config, extra_terms=extra)
         if state is not None:
             fitter.load_optimizer_state(state)
-        result = fitter.run()
+        if results and warm_steps > 0:
+            result = run_warm_frame(fitter, warm_steps, max(contact_rounds, 0), contact_tolerance)
+        else:
+            result = fitter.run()
         state = carried_state(fitter.optimizer_state(), carry)
         results.append(result)
         with torch.no_grad():
             previous.append(model.forward(result.params).vertices.detach())
         if progress is not None:
             progress(frame, result)
+    if backward and warm_steps > 0:
+        results = backward_pass(model, problems, results, warm_config(config, warm_steps, warm_lr_scale, pose_anchor),
+                                smoothness, subset)
     refine = REFINE_STEPS if refine is None else refine
     if refine > 0 and len(results) >= 3:
         results = refine_span(model, problems, results, config, steps=refine, acceleration=refine_weight,
                               smoothing=smoothing, lr_scale=refine_lr_scale, basis=refine_basis,
-                              data_strength=data_strength)
+                              data_strength=data_strength, contact_weight=contact_weight)
+    return results
+
+
+def best_step(fitter: Fitter) -> dict[str, float]:
+    """The losses of the fitter's best iterate so far (its step of lowest criterion; the start's when no step
+    beat it)."""
+    return fitter.history[int(np.argmin([h["criterion"] for h in fitter.history]))]
+
+
+def run_warm_frame(fitter: Fitter, steps: int, rounds: int, tolerance: float) -> FitResult:
+    """Run a warm frame's ``fitter`` (its schedule capped at ``steps`` x (1 + ``rounds``) steps) for ``steps``
+    steps, then on, ``steps`` at a time, at most ``rounds`` times, while its annotated contact is open (the best
+    iterate's farthest region pair, the Fitter's ``contact_max``, beyond ``tolerance``) and the steps before
+    lowered the best criterion (a frame that returns its start stops as before); the converged stop still ends
+    it earlier. One optimisation: its Adam goes on. The contact frames at the ends of a span start from a frame
+    without contact: 8 steps close 1-3 cm of a 10-15 cm gap (docs/video.md "Contact frames that arrive late")."""
+    best = np.inf
+    for block in range(1, rounds + 2):
+        if fitter.advance(until=block * steps):
+            return fitter.result()
+        losses = best_step(fitter)
+        if losses.get("contact_max", 0.0) <= tolerance or losses["criterion"] >= best:
+            break
+        best = losses["criterion"]
+    fitter.cancel()  # the schedule ends here: the best iterate, as at the step cap
+    return dataclasses.replace(fitter.run(), reason="max_steps")
+
+
+def contact_starts(problems: list[FitProblem]) -> list[int]:
+    """The frames (after the first) whose signature begins a contact: the frame before has none."""
+    return [t for t in range(1, len(problems))
+            if len(problems[t].region_pairs) and not len(problems[t - 1].region_pairs)]
+
+
+def frame_criterion(model, problem: FitProblem, config: FitConfig, params: BodyParams) -> float:
+    """``params``' criterion on the frame's own terms (keypoints, contact, penetration, priors; no temporal
+    term), at the warm stage's weights."""
+    fitter = Fitter(model, dataclasses.replace(problem, init_params=params), config)
+    with torch.no_grad():
+        losses, _total = fitter.step_losses(model.forward(fitter.params).vertices, fitter.params)
+    return losses["criterion"]
+
+
+def backward_pass(model, problems: list[FitProblem], results: list[FitResult], config: FitConfig,
+                  smoothness: float, subset: torch.Tensor) -> list[FitResult]:
+    """The frames before each first contact frame fitted again, backwards: each warm-started from the frame
+    after it (the temporal term predicting from the two after), down to the previous contact (or the first
+    frame); a frame keeps its backward fit when that scores at least as well on its own terms
+    (:func:`frame_criterion`) as the forward one, and the pass stops at the first frame where it does not.
+    The forward pass comes into a contact late (the approach lags the keypoints by 10-15 cm); from the
+    contact frame, where the contact fixes where the bodies are, the approach is followed back."""
+    results = list(results)
+    starts = contact_starts(problems)
+    for start in starts:
+        with torch.no_grad():
+            after = [model.forward(results[start].params).vertices.detach()]
+        for k in range(start - 1, -1, -1):
+            if len(problems[k].region_pairs):
+                break
+            extra = {"temporal": (smoothness, smoothness_term(after[-2:], subset))} if smoothness > 0 else {}
+            problem = dataclasses.replace(problems[k], init_params=results[k + 1].params)
+            fitted = Fitter(model, problem, config, extra_terms=extra).run()
+            if frame_criterion(model, problems[k], config, fitted.params) > \
+                    frame_criterion(model, problems[k], config, results[k].params):
+                break
+            results[k] = dataclasses.replace(fitted, metrics=fitted.metrics | {"backward": True})
+            with torch.no_grad():
+                after.append(model.forward(fitted.params).vertices.detach())
     return results
 
 
@@ -190,7 +287,7 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
                 steps: int = REFINE_STEPS, acceleration: float = REFINE_ACCELERATION,
                 lr_scale: float = REFINE_LR_SCALE, scale: float = ACCELERATION_SCALE,
                 smoothing: float = SMOOTHING, basis: float = REFINE_BASIS,
-                data_strength: bool = DATA_STRENGTH) -> list[FitResult]:
+                data_strength: bool = DATA_STRENGTH, contact_weight: float = CONTACT_WEIGHT) -> list[FitResult]:
     """Every frame's pose and placement optimised together from ``results`` (see the module docstring).
 
     Each frame's own terms are its Fitter's (the warm stage of ``config``, shape fixed); the penalty is
@@ -201,8 +298,11 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     ``data_strength``: each person's ``smoothing`` and ``basis`` are its keypoints' own strength
     (:func:`keypoint_strength`, at least :data:`MIN_STRENGTH`; the given ones for a person without a confident
     track): a person whose keypoints move within their noise is held to a smooth (in the limit straight) path,
-    one who moves gets a smoother that follows the move. Returns one result per frame (``metrics["refined"]``:
-    the steps made)."""
+    one who moves gets a smoother that follows the move. ``contact_weight``: how much more a frame with an
+    annotated contact weighs than one without in the start's smoothing (:func:`robust_whittaker`'s
+    ``frame_weights``). Returns one result per frame (``metrics["refined"]``: the steps made)."""
+    if contact_weight <= 0:
+        raise ValueError(f"contact_weight must be > 0, got {contact_weight}")
     stage_config = warm_config(config, max_steps=max(steps, 1))
     fitters = [Fitter(model, dataclasses.replace(problem, init_params=result.params), stage_config)
                for problem, result in zip(problems, results)]
@@ -211,7 +311,13 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     own = [max(MIN_STRENGTH, s) if s > 0 else None for s in own]  # None: no confident track, the given ones
     basis = [s or basis for s in own]
     smoothing = [s or smoothing for s in own] if smoothing > 0 else [0.0] * people
-    start = smooth_span([r.params for r in results], smoothing) if max(smoothing) > 0 else [r.params for r in results]
+    # a frame with an annotated contact is pinned by it (where the bodies are relative to each other): the smoother
+    # follows it more closely than a frame without, which takes the smoothing (relative: a span whose frames all
+    # have contact, or none, is smoothed as before)
+    pinned = np.asarray([contact_weight if len(p.region_pairs) else 1.0 for p in problems])
+    pinned = pinned / pinned.min()
+    start = (smooth_span([r.params for r in results], smoothing, pinned) if max(smoothing) > 0
+             else [r.params for r in results])
     start = BodyParams.cat(start)
     names = ("global_orient", "transl", "body_pose")
     # the step is made on z and applied through the smoother's matrix (each person's): a correction smooth over
@@ -260,7 +366,8 @@ def refine_span(model, problems: list[FitProblem], results: list[FitResult], con
     return out
 
 
-def smooth_span(params_per_frame: list[BodyParams], strength: float | list[float] = SMOOTHING) -> list[BodyParams]:
+def smooth_span(params_per_frame: list[BodyParams], strength: float | list[float] = SMOOTHING,
+                frame_weights=None) -> list[BodyParams]:
     """The frames' poses and placements smoothed over the span, robustly (shape kept).
 
     Every channel (each pose angle, each coordinate of the placement, the orientation as a rotation from
@@ -268,7 +375,7 @@ def smooth_span(params_per_frame: list[BodyParams], strength: float | list[float
     (a Whittaker smoother: it damps the frame-to-frame noise and keeps the slow motion), with w from three
     rounds of Huber weights: a smoothed second difference beyond :data:`ROBUST_SIGMAS` times the channel's
     usual one (1.48 x its median absolute deviation) is a real move and weighs less. ``strength``: one for
-    everyone, or one per person."""
+    everyone, or one per person; ``frame_weights``: :func:`robust_whittaker`'s."""
     from scipy.spatial.transform import Rotation
 
     frames = len(params_per_frame)
@@ -284,7 +391,7 @@ def smooth_span(params_per_frame: list[BodyParams], strength: float | list[float
     per_person = np.broadcast_to(np.asarray(strength, dtype=np.float64), (people,))
     columns = np.concatenate([np.repeat(per_person, block.shape[1] // people)
                               for block in (relative.reshape(frames, -1), transl, pose.reshape(frames, -1))])
-    smoothed = robust_whittaker(channels, columns)
+    smoothed = robust_whittaker(channels, columns, frame_weights=frame_weights)
     relative = smoothed[:, :n_orient].reshape(frames, people, 3)
     orient = np.stack([(first * Rotation.from_rotvec(r)).as_rotvec() for r in relative])
     like = stacked.transl
@@ -302,10 +409,12 @@ def smoother_matrix(frames: int, strength: float) -> np.ndarray:
     return np.linalg.inv(np.eye(frames) + strength * second.T @ second)
 
 
-def robust_whittaker(values: np.ndarray, strength, rounds: int = 3) -> np.ndarray:
+def robust_whittaker(values: np.ndarray, strength, rounds: int = 3, frame_weights=None) -> np.ndarray:
     """Each column of ``values`` (frames, channels) smoothed (see :func:`smooth_span`); ``strength``: one for
-    every column or one per column (0: the column is kept)."""
+    every column or one per column (0: the column is kept); ``frame_weights`` (frames,): each frame's weight
+    of its data term, sum v (x - y)^2 (None: 1 everywhere; a frame weighing more is followed more closely)."""
     frames = len(values)
+    data = np.ones(frames) if frame_weights is None else np.asarray(frame_weights, dtype=np.float64)
     strength = np.broadcast_to(np.asarray(strength, dtype=np.float64), (values.shape[1],))
     if frames < 3 or not (strength > 0).any():
         return values.copy()
@@ -314,8 +423,8 @@ def robust_whittaker(values: np.ndarray, strength, rounds: int = 3) -> np.ndarra
     out = values.copy()
     for _round in range(rounds):
         for c in np.flatnonzero(strength > 0):
-            system = np.eye(frames) + strength[c] * second.T @ (weights[:, c, None] * second)
-            out[:, c] = np.linalg.solve(system, values[:, c])
+            system = np.diag(data) + strength[c] * second.T @ (weights[:, c, None] * second)
+            out[:, c] = np.linalg.solve(system, data * values[:, c])
         curvature = second @ out
         spread = 1.4826 * np.median(np.abs(curvature - np.median(curvature, axis=0)), axis=0) + 1e-12
         weights = np.minimum(1.0, ROBUST_SIGMAS * spread / np.maximum(np.abs(curvature), 1e-12))
