@@ -203,7 +203,9 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
               per_frame: bool = False, warm_lr_scale: float | None = None, carry: str | None = None,
               pose_anchor: float | None = None, refine: int | None = None, refine_weight: float | None = None,
               smoothing: float | None = None, refine_lr: float | None = None, refine_basis: float | None = None,
-              data_strength: bool = True, seed: int = 0) -> None:
+              data_strength: bool = True, seed: int = 0, contact_rounds: int | None = None,
+              contact_tolerance: float | None = None, backward: bool | None = None,
+              contact_weight: float | None = None) -> None:
     import torch
 
     from contactlab.annotate.regions import load_region_scheme
@@ -211,7 +213,7 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     from contactlab.fit.metrics import region_distances
     from contactlab.fit.problem import FitProblem
     from contactlab.fit.temporal import (
-        REFINE_ACCELERATION, REFINE_BASIS, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
+        BACKWARD, CONTACT_ROUNDS, CONTACT_TOLERANCE, CONTACT_WEIGHT, REFINE_ACCELERATION, REFINE_BASIS, REFINE_LR_SCALE, REFINE_STEPS, SMOOTHING, WARM_CARRY, WARM_LR_SCALE, WARM_POSE_ANCHOR, WARM_STEPS, fit_span,
         joint_acceleration, keypoint_strength, unchanged_frames,
     )
 
@@ -249,10 +251,16 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
     smoothing = SMOOTHING if smoothing is None else smoothing
     refine_lr = REFINE_LR_SCALE if refine_lr is None else refine_lr
     refine_basis = REFINE_BASIS if refine_basis is None else refine_basis
+    contact_rounds = CONTACT_ROUNDS if contact_rounds is None else contact_rounds
+    backward = BACKWARD if backward is None else backward
+    contact_weight = CONTACT_WEIGHT if contact_weight is None else contact_weight
+    contact_tolerance = CONTACT_TOLERANCE if contact_tolerance is None else contact_tolerance
     results = fit_span(model, problems, warm_steps=warm_steps, smoothness=smoothness, warm_lr_scale=warm_lr_scale,
                        carry=carry, pose_anchor=pose_anchor, refine=refine, refine_weight=refine_weight,
                        smoothing=smoothing, refine_lr_scale=refine_lr, refine_basis=refine_basis,
-                       data_strength=data_strength, progress=frame_done)
+                       data_strength=data_strength, contact_rounds=contact_rounds,
+                       contact_tolerance=contact_tolerance, backward=backward,
+                       contact_weight=contact_weight, progress=frame_done)
     ended = (time.perf_counter(), time.process_time())
     seconds = (ended[0] - began[0]) / len(results)
     refine_wall, refine_cpu = ended[0] - marks[-1][0], ended[1] - marks[-1][1]
@@ -288,13 +296,15 @@ def bench_fit(count: int, warm_steps: int | None, smoothness: float, whole: bool
           f"{'the full schedule' if warm_steps == 0 else f'at most {warm_steps or WARM_STEPS} steps'}"
           f" at {warm_lr_scale:g}x the rate, Adam state carried: {carry}, pose anchor "
           f"{'the stage' + chr(39) + 's' if pose_anchor is None else f'{pose_anchor:g}'}"
-          f", smoothness {smoothness:g}; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}; joint refinement "
+          f", smoothness {smoothness:g}, open contact: at most {contact_rounds} more rounds beyond "
+          f"{100 * contact_tolerance:g} cm, backward pass from contact: {'yes' if backward else 'no'}, contact frames weigh {contact_weight:g} in the "
+          f"refinement's smoothing; steps per frame {steps[0]} then {np.mean(steps[1:]):.1f}; joint refinement "
           f"of the span: {f'{refine} steps, acceleration weight {refine_weight:g}, smoothing {smoothing:g}, rate {refine_lr:g}x, basis {refine_basis:g}, strengths {strengths}' if refine else 'none'}")
     print(f"  warm-started frames: {warm_wall:.2f} s per frame wall, {warm_cpu:.2f} CPU-s per frame "
           f"(target <= 0.5 on one core: {'ok' if warm_cpu <= 0.5 else 'ABOVE'}); all frames {seconds:.2f} s per frame"
           f" wall (the first frame, fitted cold: {marks[0][0] - began[0]:.1f} s)")
-    if refine:
-        print(f"  joint refinement: {refine_cpu:.1f} CPU-s ({refine_cpu / len(results):.2f} per frame; {refine_wall:.1f} s "
+    if refine or backward:
+        print(f"  after the per-frame pass (backward pass, joint refinement): {refine_cpu:.1f} CPU-s ({refine_cpu / len(results):.2f} per frame; {refine_wall:.1f} s "
               f"wall); warm frame + refinement {warm_cpu + refine_cpu / len(results):.2f} CPU-s per frame (target <= 0.5)")
     print(f"  PCC@5cm {100 * np.mean(hits):.1f} % over the {len(hits)} region pairs of the fitted frames "
           "(target >= 95)")
@@ -369,6 +379,18 @@ def main() -> None:
                              "each person's keypoints' own strength (fit.temporal.keypoint_strength)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the synthetic handshake (its poses, camera and keypoint noise)")
+    parser.add_argument("--contact-rounds", type=int, default=None,
+                        help="more warm schedules for a frame whose contact is open (fit_span's contact_rounds; 0: "
+                             "none; default fit.temporal.CONTACT_ROUNDS)")
+    parser.add_argument("--contact-tolerance", type=float, default=None,
+                        help="a frame's contact is open beyond this region-pair distance, m (default "
+                             "fit.temporal.CONTACT_TOLERANCE)")
+    parser.add_argument("--backward", choices=("yes", "no"), default=None,
+                        help="fit the frames before a first contact frame again backwards from it (fit_span's "
+                             "backward; default fit.temporal.BACKWARD)")
+    parser.add_argument("--contact-weight", type=float, default=None,
+                        help="weight of the frames with contact in the refinement's smoothing (default "
+                             "fit.temporal.CONTACT_WEIGHT; 1: as the others)")
     parser.add_argument("--per-frame", action="store_true", help="print each fitted frame's figures")
     parser.add_argument("--busy", action="store_true", help="keep another core busy with a second process")
     parser.add_argument("--warm-steps", type=int, default=None, help="steps of a warm-started frame (0: the full schedule)")
@@ -397,7 +419,8 @@ def main() -> None:
         bench_fit(args.fit_frames, args.warm_steps, DEFAULT_SMOOTHNESS if args.smoothness is None else args.smoothness,
                   args.whole, args.per_frame, args.warm_lr_scale, args.carry, args.pose_anchor, args.refine,
                   args.refine_weight, args.smoothing, args.refine_lr, args.refine_basis, not args.fixed_strength,
-                  args.seed)
+                  args.seed, args.contact_rounds, args.contact_tolerance,
+                  None if args.backward is None else args.backward == "yes", args.contact_weight)
 
 
 if __name__ == "__main__":
