@@ -227,7 +227,7 @@ def run_warm_frame(fitter: Fitter, steps: int, rounds: int, tolerance: float) ->
     iterate's farthest region pair, the Fitter's ``contact_max``, beyond ``tolerance``) and the steps before
     lowered the best criterion (a frame that returns its start stops as before); the converged stop still ends
     it earlier. One optimisation: its Adam goes on. The contact frames at the ends of a span start from a frame
-    without contact: 8 steps close 1-3 cm of a 10-15 cm gap (docs/video.md "Contact frames that arrive late")."""
+    without contact: 8 steps leave it 9-12 cm open on the bench (docs/video.md "Contact frames that arrive late")."""
     best = np.inf
     for block in range(1, rounds + 2):
         if fitter.advance(until=block * steps):
