@@ -64,6 +64,31 @@ def test_full_mesh_penetration_metric_both_directions_and_outside_contact(anny):
     assert not outside[0].any() and (outside <= depths).all()
 
 
+def test_penetration_depth_is_the_distance_to_the_other_surface_not_to_its_nearest_vertex(anny):
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    vertices = np.asarray(_two_bodies(anny, 0.3), dtype=np.float64)
+    faces = np.asarray(anny.faces)
+    depths = metrics.penetration_depths(vertices, faces)
+    inside = np.flatnonzero(depths[0] > 0)[::25]  # a sample, against every face of the other body
+    points, corners = vertices[0][inside], vertices[1][faces]
+    exact = [np.linalg.norm(p - trimesh.triangles.closest_point(corners, np.repeat(p[None], len(corners), 0)), axis=1).min()
+             for p in points]
+    assert np.allclose(depths[0, inside], exact, atol=1e-9)
+    to_vertex = cKDTree(vertices[1]).query(points)[0]
+    assert (depths[0, inside] <= to_vertex + 1e-12).all() and (depths[0, inside] < to_vertex - 1e-4).mean() > 0.5
+
+
+def test_surface_distances_of_points_off_one_triangle():
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5]])
+    faces = np.array([[0, 1, 2]])
+    points = np.array([[0.2, 0.2, 0.3], [2.0, 0.0, 0.0], [0.5, 0.5, 1.0]])
+    bound = np.linalg.norm(points[:, None] - vertices[None, :3], axis=-1).min(1)
+    got = metrics.surface_distances(points, vertices, faces, bound)
+    assert np.allclose(got, [0.3, 1.0, 1.0])
+
+
 def test_vitpose_neck_and_mid_hip_are_derived():
     kp = np.zeros((25, 3))
     kp[I["left_shoulder"]] = (110, 100, 0.9)

@@ -128,16 +128,20 @@ def interpenetration(vertices, faces: np.ndarray, proxy, voxel: float = 0.01, ma
 
 
 def penetration_depths(vertices, faces: np.ndarray, proxy=None, radius: float = NEAR_RADIUS_M) -> np.ndarray:
-    """(2, V): for each vertex inside the other body, its distance to the other body's vertices.
+    """(2, V): for each vertex inside the other body, its depth: the distance to the other body's surface.
 
     The one inside test of the project (evaluate, bench_real, the live fit's
     numbers, the review heat map): candidates are the vertices within
     ``radius`` of the other body that lie behind its surface (against the
     normal of its nearest vertex); the generalised winding number of the
     other body's full mesh (``faces``, at least :data:`INSIDE_WINDING`)
-    decides which of them are inside. ``proxy`` is not used any more (the
-    proxy's winding number missed shallow overlaps the full mesh has); it is
-    accepted so older callers keep working.
+    decides which of them are inside. The depth is the exact distance to the
+    nearest point of the other body's triangles (:func:`surface_distances`),
+    not to its nearest vertex: with Anny's edges of 0.5-1.5 cm the vertex
+    distance added up to 0.8 cm to a shallow overlap (docs/fitting.md,
+    seventh pass). ``proxy`` is not used any more (the proxy's winding number
+    missed shallow overlaps the full mesh has); it is accepted so older
+    callers keep working.
     """
     from scipy.spatial import cKDTree
 
@@ -151,8 +155,42 @@ def penetration_depths(vertices, faces: np.ndarray, proxy=None, radius: float = 
         if behind.size == 0:
             continue
         inside = behind[full_mesh_winding(v[a][behind], v[b], faces) >= INSIDE_WINDING]
-        depths[a, inside] = distance[inside]
+        depths[a, inside] = surface_distances(v[a][inside], v[b], faces, distance[inside])
     return depths
+
+
+def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, bound: np.ndarray,
+                      chunk: int = 64) -> np.ndarray:
+    """(N,) exact distance of (N, 3) points to the nearest point of the mesh's triangles.
+
+    ``bound`` (N,) is an upper bound of each distance (the distance to the
+    nearest vertex): only faces whose centroid lies within ``bound`` + the
+    largest centroid-to-corner distance can hold a nearer point, so those are
+    the candidates (a KD-tree over the centroids).
+    """
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=np.float64)
+    out = np.asarray(bound, dtype=np.float64).copy()
+    if len(points) == 0:
+        return out
+    corners = vertices[faces]  # (F, 3, 3)
+    centroids = corners.mean(1)
+    reach = float(np.linalg.norm(corners - centroids[:, None], axis=-1).max())
+    tree = cKDTree(centroids)
+    for start in range(0, len(points), chunk):
+        part = slice(start, start + chunk)
+        near = tree.query_ball_point(points[part], out[part] + reach)
+        owner = np.repeat(np.arange(len(near)), [len(n) for n in near])
+        face = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
+        if face.size == 0:
+            continue
+        d = np.linalg.norm(points[part][owner] - trimesh.triangles.closest_point(corners[face], points[part][owner]), axis=-1)
+        best = out[part].copy()
+        np.minimum.at(best, owner, d)
+        out[part] = best
+    return out
 
 
 INSIDE_WINDING = 0.5
