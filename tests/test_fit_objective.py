@@ -50,6 +50,47 @@ def test_overlap_is_allowed_inside_annotated_regions_only(anny):
     assert float(soft(vertices)[0]) < float(strict(vertices)[0])
 
 
+def test_surface_overlap_reports_the_deepest_depth_outside_the_annotated_regions(anny):
+    faces = torch.as_tensor(np.asarray(anny.faces))
+    vertices = _two_bodies(anny, 0.3)
+    strict = terms.SurfaceOverlap([(0, 1)], {}, faces, 0.05, 0.01, 0.0, 1)
+    strict(vertices)
+    assert 0.005 < strict.deepest_outside < 0.05
+    everywhere = {(0, 1): np.ones(anny.num_vertices, bool), (1, 0): np.ones(anny.num_vertices, bool)}
+    soft = terms.SurfaceOverlap([(0, 1)], everywhere, faces, 0.05, 0.01, 0.0, 1)
+    soft(vertices)
+    assert soft.deepest_outside == 0.0  # every vertex in an annotated region: nothing outside
+
+
+def test_best_key_is_the_criterion_up_to_the_knee_and_grows_with_the_depth_beyond():
+    from contactlab.fit.config import FitConfig
+
+    config = FitConfig(best_deep_knee=0.006, best_deep_scale=0.02)
+    assert config.best_key(0.3, 0.0) == config.best_key(0.3, 0.006) == 0.3
+    assert config.best_key(0.3, 0.016) == pytest.approx(0.45)
+    assert config.best_key(0.2, 0.016) < config.best_key(0.3, 0.016)
+
+
+def test_the_best_iterate_minimises_the_key_over_the_last_stage(anny):
+    """The kept iterate is the last stage's step of least FitConfig.best_key (criterion and the loss's
+    deepest depth outside contact, both recorded in the history)."""
+    import dataclasses
+
+    from fit_scene import make_scene, perturbed_problem, short_config, stand_in_regions
+
+    from contactlab.fit.fitter import Fitter
+
+    regions, vertex_region = stand_in_regions(anny)
+    scene = make_scene(anny, regions, vertex_region, seed=1)
+    config = dataclasses.replace(short_config(4, 8), penetration_ramp=0)
+    fitter = Fitter(anny, perturbed_problem(scene, anny, seed=2), config, region_vertices=regions)
+    fitter.run()
+    last = [h for h in fitter.history if h["stage"] == len(config.stages) - 1]
+    keys = [config.best_key(h["criterion"], h["deepest_outside"]) for h in last]
+    assert any(h["deepest_outside"] > 0 for h in fitter.history)
+    assert fitter._best[2] == min(keys) and fitter.final_criterion == last[int(np.argmin(keys))]["criterion"]
+
+
 def test_full_mesh_penetration_metric_both_directions_and_outside_contact(anny):
     from contactlab.annotate.regions import load_region_scheme
 
@@ -195,7 +236,7 @@ def test_surface_overlap_depths_use_the_full_mesh_normals_of_the_nearest_vertice
     moved = start + 0.01 * torch.randn(start.shape, generator=torch.Generator().manual_seed(1))
     value, count = overlap(moved)
     expected, expected_count = moved.new_zeros(()), 0
-    for (a, b), (points, nearest, limit, _, _) in overlap._matches.items():
+    for (a, b), (points, nearest, limit, *_) in overlap._matches.items():
         normals = terms.vertex_normals(moved[b], faces)[nearest]
         excess = torch.relu(-((moved[a, points] - moved[b, nearest]) * normals).sum(-1) - limit)
         expected, expected_count = expected + excess.sum(), expected_count + int((excess > 0).sum())

@@ -82,6 +82,10 @@ class FitConfig:
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.
+        best_deep_knee, best_deep_scale: the best iterate of the last stage is
+            the one of least :meth:`best_key`: its criterion, x (1 + the loss's
+            deepest depth outside the annotated regions beyond the knee, per
+            the scale): of two close iterates the one less deep is kept.
         evidence_pull: extra weight of the pull to a natural pose for bones
             whose keypoints are missing (x (1 - evidence)).
         threads: torch threads while :meth:`Fitter.run` runs (restored after);
@@ -107,7 +111,14 @@ class FitConfig:
     clearance: float = 0.002
     evidence_pull: float = 30.0
     best_tolerance: float = 1e-3
+    best_deep_knee: float = 0.006
+    best_deep_scale: float = 0.02
     threads: int | None = 1
+
+    def best_key(self, criterion: float, deepest_outside: float) -> float:
+        """What the best iterate of the last stage minimises: the criterion, x (1 + the loss's deepest depth
+        outside the annotated regions beyond ``best_deep_knee``, per ``best_deep_scale``)."""
+        return criterion * (1.0 + max(0.0, deepest_outside - self.best_deep_knee) / self.best_deep_scale)
 
     def stage_weights(self, stage: StageConfig, overrides: dict[str, float]) -> dict[str, float]:
         """The stage's weights with ``{"term": w}`` and ``{"stageN.term": w}`` overrides applied."""

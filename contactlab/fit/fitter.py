@@ -7,7 +7,8 @@ and lowers the learning rate; it never starts a fresh optimizer).
 :meth:`Fitter.step` makes one optimisation step; :meth:`Fitter.run` steps
 until every stage has converged (or was cancelled) and calls
 ``callback(ProgressEvent)`` every ``every_n`` steps. The result is the best
-iterate of the last stage by its weights (full penetration weight), so no
+iterate of the last stage by its weights (full penetration weight) and its
+deepest overlap outside contact (:meth:`FitConfig.best_key`), so no
 result depends on where a step cap cut an oscillation. :meth:`cancel`
 and :meth:`restart` may be called from another thread; they take effect
 before the next step. The fitter knows nothing of widgets, threads or the
@@ -300,7 +301,7 @@ class Fitter:
         self.history: list[dict[str, float]] = []
         self._reason = ""
         self._last_losses: dict[str, float] = {}
-        self._best: tuple[float, BodyParams] | None = None
+        self._best: tuple[float, BodyParams, float] | None = None  # criterion, parameters, key (FitConfig.best_key)
         self._optimizer = torch.optim.Adam([{"params": [self._tensors[n]], "name": n, "lr": 0.0} for n in FIELDS])
         self._enter_stage(0)
 
@@ -374,8 +375,9 @@ class Fitter:
         losses["criterion"] = float(sum(self._final_weights.get(n, 0.0) * v for n, v in losses.items() if n in values))
         if self._overlap_count is not None:
             losses["overlap_vertices"] = float(self._overlap_count)
-        if "contact_max" in self._extras:
-            losses["contact_max"] = self._extras["contact_max"]
+        for name in ("contact_max", "deepest_outside"):
+            if name in self._extras:
+                losses[name] = self._extras[name]
         return losses, total
 
     def _penetration_ramp(self) -> float:
@@ -386,11 +388,12 @@ class Fitter:
         return float(cfg.penetration_start ** (1.0 - self.iteration / cfg.penetration_ramp))
 
     def _keep_best(self, params: BodyParams, losses: dict[str, float]) -> None:
-        """Remember the best iterate of the last stage by the final weights."""
+        """Remember the best iterate of the last stage by the final weights and the deepest overlap (best_key)."""
         if self._stage_index != len(self.config.stages) - 1:
             return
-        if self._best is None or losses["criterion"] < self._best[0]:
-            self._best = (losses["criterion"], params)
+        key = self.config.best_key(losses["criterion"], losses.get("deepest_outside", 0.0))
+        if self._best is None or key < self._best[2]:
+            self._best = (losses["criterion"], params, key)
 
     def _term_values(self, vertices: torch.Tensor, params: BodyParams) -> dict[str, torch.Tensor]:
         w, cfg, values = self._weights, self.config, {}
@@ -415,6 +418,7 @@ class Fitter:
             overlap = self._surface_overlap()
             excess, self._overlap_count = overlap(vertices)
             values["penetration"] = excess / cfg.penetration_unit
+            self._extras["deepest_outside"] = overlap.deepest_outside
         elif w.get("penetration"):
             proxy = self._proxy_mesh()
             posed = proxy.posed(vertices)

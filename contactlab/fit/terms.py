@@ -273,6 +273,7 @@ class SurfaceOverlap:
         self.allowed = allowed  # (a, b) -> bool (V,) of A's vertices in its contact regions with B
         self.faces = faces
         self.radius, self.allowance, self.clearance, self.refresh = radius, allowance, clearance, max(1, refresh)
+        self.deepest_outside = 0.0  # m: the last call's deepest depth of a vertex outside the annotated regions
         self._calls = 0
         self._matches: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
@@ -281,8 +282,8 @@ class SurfaceOverlap:
         if self._calls % self.refresh == 0:
             self._match(vertices.detach())
         self._calls += 1
-        total, count = vertices.new_zeros(()), 0
-        for (a, b), (points, nearest, limit, corners, inverse) in self._matches.items():
+        total, count, self.deepest_outside = vertices.new_zeros(()), 0, 0.0
+        for (a, b), (points, nearest, limit, corners, inverse, outside) in self._matches.items():
             if points.numel() == 0:
                 continue
             normals = _corner_normals(vertices[b].detach(), corners)[inverse]
@@ -290,6 +291,8 @@ class SurfaceOverlap:
             excess = torch.relu(depth - limit)
             total = total + excess.sum()
             count += int((excess.detach() > 0).sum())
+            if bool(outside.any()):
+                self.deepest_outside = max(self.deepest_outside, float(depth.detach()[outside].max()))
         return total, count
 
     def _corners(self, nearest: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -313,18 +316,17 @@ class SurfaceOverlap:
             near = [np.flatnonzero(((v[p] >= low) & (v[p] <= high)).all(-1)) for p in (a, b)]
             for (p, q), points, targets in (((a, b), near[0], near[1]), ((b, a), near[1], near[0])):
                 if len(points) == 0 or len(targets) == 0:
-                    self._matches[(p, q)] = (torch.zeros(0, dtype=torch.long),) * 2 + (torch.zeros(0),) + (None,) * 2
+                    self._matches[(p, q)] = (torch.zeros(0, dtype=torch.long),) * 2 + (torch.zeros(0),) + (None,) * 3
                     continue
                 distance, nearest = cKDTree(v[q][targets], balanced_tree=False, compact_nodes=False).query(v[p][points], distance_upper_bound=self.radius)
                 close = distance < self.radius
                 points, nearest = points[close], targets[nearest[close]]
                 allowed = self.allowed.get((p, q))
-                limit = np.full(len(points), -self.clearance)
-                if allowed is not None:
-                    limit[allowed[points]] = self.allowance
+                in_contact = allowed[points] if allowed is not None else np.zeros(len(points), dtype=bool)
+                limit = np.where(in_contact, self.allowance, -self.clearance)
                 nearest = torch.as_tensor(nearest)
                 self._matches[(p, q)] = (torch.as_tensor(points), nearest, torch.as_tensor(limit, dtype=vertices.dtype),
-                                         *self._corners(nearest))
+                                         *self._corners(nearest), torch.as_tensor(~in_contact))
 
 
 def _corner_normals(vertices: torch.Tensor, corners: torch.Tensor) -> torch.Tensor:
