@@ -176,3 +176,15 @@ def test_learning_rate_decays_over_each_stage(anny, scene, regions):
     first, second = config.stages
     assert seen[:6] == pytest.approx([first.lr_at(n) for n in range(6)])
     assert seen[6:] == pytest.approx([second.lr_at(n) for n in range(3)])  # a new stage starts at its own rate
+
+
+def test_a_stage_keypoint_sigma_replaces_the_fit_wide_one(anny, scene, regions):
+    def first_keypoint_loss(config: FitConfig) -> float:
+        fitter = Fitter(anny, perturbed_problem(scene, anny), config, region_vertices=regions[0])
+        fitter.step()
+        return fitter.history[0]["keypoints"]
+
+    staged = FitConfig()
+    staged.stages[0].keypoint_sigma = 20.0
+    assert first_keypoint_loss(staged) == pytest.approx(first_keypoint_loss(FitConfig(keypoint_sigma=20.0)))
+    assert first_keypoint_loss(staged) != pytest.approx(first_keypoint_loss(FitConfig()))

@@ -32,6 +32,7 @@ class StageConfig:
     min_steps: int
     weights: dict[str, float]
     lr_final: float = 1.0  # the learning rate at the step cap, x lr: a cosine decay over the stage (1: constant)
+    keypoint_sigma: float | None = None  # the stage's Geman-McClure scale (px); None: FitConfig.keypoint_sigma
 
     def lr_at(self, step: int) -> float:
         """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap)."""

@@ -452,6 +452,7 @@ class Fitter:
 
     def _keypoint_term(self, vertices: torch.Tensor) -> torch.Tensor:
         camera, cfg = self.problem.camera, self.config
+        sigma = self.config.stages[self._stage_index].keypoint_sigma or cfg.keypoint_sigma
         layouts = self.problem.layouts
         groups: dict[str, list[int]] = {}
         for p, layout in enumerate(layouts):
@@ -461,7 +462,7 @@ class Fitter:
             projected = camera.project(self.model.keypoints(vertices[people], layout))
             target = torch.stack([self._targets[p] for p in people])
             loss = loss + len(people) * terms.keypoint_loss(projected, target, self._box_sizes[people],
-                                                            cfg.box_pixels, cfg.keypoint_sigma)
+                                                            cfg.box_pixels, sigma)
         return loss  # summed over people: a person's keypoints weigh the same in a pair and in a crowded image
 
     def _project_shape(self) -> None:
