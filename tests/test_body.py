@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from contactlab.body import BodyOutput, BodyParams, ParamSpec
-from contactlab.body.keypoints import BODY25, COCO17
+from contactlab.body.keypoints import BODY25, COCO17, SHOULDER_LIFT, lift_to_skin
 from contactlab.body.proxy import (
     ProxyMesh,
     build_proxy,
@@ -159,6 +159,43 @@ def test_anny_keypoints_layouts(anny):
     torch.testing.assert_close(anny.keypoints(out.vertices, "coco17"), coco)
     with pytest.raises(ContactLabError):
         anny.keypoints(out, "h36m")
+
+
+def test_lift_to_skin_moves_the_point_towards_the_highest_vertices_above_it():
+    rest = torch.tensor([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.01, 1.002, 0.0], [0.0, 0.5, 0.0], [0.5, 2.0, 0.0]],
+                        dtype=torch.float64)
+    weights = torch.tensor([[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]], dtype=torch.float64)
+    lifted = lift_to_skin(weights, [0], rest, 0.5)
+    # the skin above vertex 0: vertices 1 and 2 (within 5 mm of the top; vertex 4 is too far sideways)
+    torch.testing.assert_close(lifted[0] @ rest, torch.tensor([0.0025, 0.5005, 0.0], dtype=torch.float64))
+    torch.testing.assert_close(lifted[1], weights[1])
+    assert float(lifted[0].sum()) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="row 1"):  # nothing above the highest vertex
+        lift_to_skin(torch.eye(5, dtype=torch.float64)[[0, 4]], [1], rest, 0.5)
+
+
+def test_anny_shoulders_lifted_towards_the_skin_follow_the_pose(anny, monkeypatch):
+    import anny as anny_package
+
+    from contactlab.body import keypoints as layouts
+
+    assert SHOULDER_LIFT == 0.0  # the default keeps Anny's own regressor
+    regressor = anny_package.KeypointsRegressor.coco(anny._model)
+    plain = regressor.regression_weights.to(anny.dtype)
+    assert anny._placed_like_detections(plain) is plain
+    monkeypatch.setattr(layouts, "SHOULDER_LIFT", 0.8)
+    lifted = anny._placed_like_detections(plain)
+    rows = [regressor.labels.index("left_shoulder"), regressor.labels.index("right_shoulder")]
+    others = [r for r in range(len(regressor.labels)) if r not in rows]
+    torch.testing.assert_close(lifted[others], plain[others])
+    rest = anny.forward(anny.neutral_params()).vertices[0]
+    rise = (lifted[rows] @ rest - plain[rows] @ rest)[:, 1]
+    assert bool(((rise > 0.02) & (rise < 0.05)).all())  # 0.8 of about 4 cm
+    params = anny.neutral_params()
+    params.body_pose[0, anny.pose_joint_names.index("clavicle.L"), 2] = 0.5  # move the left shoulder only
+    moved = anny.forward(params).vertices[0]
+    assert float((lifted[rows[0]] @ moved - lifted[rows[0]] @ rest).norm()) > 0.01
+    torch.testing.assert_close(lifted[rows[1]] @ moved, lifted[rows[1]] @ rest)
 
 
 def test_anny_forward_refuses_wrong_params(anny):

@@ -27,7 +27,8 @@ import torch
 
 from contactlab import paths
 from contactlab.body.base import BodyOutput
-from contactlab.body.keypoints import BODY25, COCO17, averaging_matrix
+from contactlab.body import keypoints as layouts
+from contactlab.body.keypoints import BODY25, COCO17, averaging_matrix, lift_to_skin
 from contactlab.body.neutral_mesh import neutral_mesh_path, write_neutral_mesh
 from contactlab.body.params import BodyParams, ParamSpec
 from contactlab.errors import ContactLabError
@@ -206,12 +207,22 @@ class AnnyBody:
         self._to_world = _TO_WORLD.to(device=self.device, dtype=dtype)
         regressor = anny.KeypointsRegressor.coco(self._model)
         self._keypoint_labels = list(regressor.labels)
-        regressor_weights = regressor.regression_weights.to(device=self.device, dtype=dtype)
+        regressor_weights = self._placed_like_detections(regressor.regression_weights.to(device=self.device, dtype=dtype))
         # Keypoint layouts as (K, V) vertex weights: layout averaging x Anny's regressor.
         self._layout_weights = {
             layout: (averaging_matrix(names, self._keypoint_labels).to(self.device, dtype) @ regressor_weights)
             for layout, names in (("coco17", COCO17), ("body25", BODY25))
         }
+
+    def _placed_like_detections(self, weights: torch.Tensor) -> torch.Tensor:
+        """Anny's regressor with its shoulders moved up towards the skin, where OpenPose's and
+        ViTPose's shoulders are (``keypoints.SHOULDER_LIFT``; read when the model is built)."""
+        if not layouts.SHOULDER_LIFT:
+            return weights
+        with torch.no_grad():
+            rest = self.forward(self.neutral_params()).vertices[0]
+        rows = [self._keypoint_labels.index(name) for name in ("left_shoulder", "right_shoulder")]
+        return lift_to_skin(weights, rows, rest, layouts.SHOULDER_LIFT)
 
     # -- interface -------------------------------------------------------
     @property

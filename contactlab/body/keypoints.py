@@ -37,6 +37,38 @@ LAYOUTS = {"coco17": COCO17, "body25": BODY25}
 # Keypoints a model may lack, given as the mean of others (BODY_25's neck and mid-hip).
 DERIVED = {"neck": ("left_shoulder", "right_shoulder"), "mid_hip": ("left_hip", "right_hip")}
 
+# Anny's regressed shoulders sit about 4 cm below the skin at the top of the shoulder,
+# lower than OpenPose's and ViTPose's shoulders on the real sample (after a fit the
+# detections' upper arm is 16 % / 4 % longer and their torso 7 % / 9 % longer than
+# Anny's: docs/fitting.md, seventh pass). The fraction of the way up to that skin
+# Anny's shoulders are moved; 0 keeps Anny's regressor: 0.8 removes the bias but
+# costs PCC on the real sample's noise runs, so it is not the default.
+SHOULDER_LIFT = 0.0
+
+
+def lift_to_skin(weights: torch.Tensor, rows: list[int], rest_vertices: torch.Tensor, fraction: float,
+                 radius: float = 0.02, band: float = 0.005) -> torch.Tensor:
+    """(K, V) keypoint vertex weights with the points of ``rows`` moved up towards the skin.
+
+    For each row, the skin straight above its point on the (V, 3) rest mesh
+    (y up) is the mean of the vertices within ``radius`` (m, horizontally)
+    that lie within ``band`` of the highest of them; the point becomes
+    ``(1 - fraction) x point + fraction x that skin``. Still a vertex
+    blend, so it follows the pose and shape as the regressed point does.
+    """
+    out = weights.clone()
+    point = weights[rows] @ rest_vertices  # (R, 3)
+    for row, (x, y, z) in zip(rows, point.tolist()):
+        near = ((rest_vertices[:, 0] - x) ** 2 + (rest_vertices[:, 2] - z) ** 2).sqrt() < radius
+        above = near & (rest_vertices[:, 1] > y)
+        if not bool(above.any()):
+            raise ValueError(f"no rest-mesh vertex above keypoint row {row}")
+        top = above & (rest_vertices[:, 1] > rest_vertices[above, 1].max() - band)
+        skin = top.to(weights.dtype) / top.sum()
+        out[row] = (1.0 - fraction) * weights[row] + fraction * skin
+    return out
+
+
 # Skeleton edges for drawing, as index pairs of each layout.
 EDGES = {
     "coco17": [
