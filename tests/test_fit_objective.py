@@ -116,7 +116,7 @@ def test_penetration_depth_is_the_distance_to_the_other_surface_not_to_its_neare
     points, corners = vertices[0][inside], vertices[1][faces]
     exact = [np.linalg.norm(p - trimesh.triangles.closest_point(corners, np.repeat(p[None], len(corners), 0)), axis=1).min()
              for p in points]
-    assert np.allclose(depths[0, inside], exact, atol=1e-9)
+    assert np.allclose(depths[0, inside], exact, rtol=0, atol=1e-6)  # the nearest triangle found in float32
     to_vertex = cKDTree(vertices[1]).query(points)[0]
     assert (depths[0, inside] <= to_vertex + 1e-12).all() and (depths[0, inside] < to_vertex - 1e-4).mean() > 0.5
 

@@ -37,6 +37,9 @@ class BodyLoader(QObject):
                 self.progress.emit("Loading the body model...")
             model = load_body_model(self.model_name, progress=self.progress.emit)
             scheme = load_region_scheme(self.model_name)
+            # The metrics' surface distances (review table, live numbers) use open3d: imported
+            # here, off the GUI thread, and not at the first review (0.4 s).
+            import open3d  # noqa: F401
         except Exception as exc:  # shown in a dialog; the window keeps running
             self.failed.emit(str(exc))
             return

@@ -159,38 +159,27 @@ def penetration_depths(vertices, faces: np.ndarray, proxy=None, radius: float = 
     return depths
 
 
-def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, bound: np.ndarray,
-                      chunk: int = 64) -> np.ndarray:
-    """(N,) exact distance of (N, 3) points to the nearest point of the mesh's triangles.
+def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """(N,) distance of (N, 3) points to the nearest point of the mesh's triangles.
 
-    ``bound`` (N,) is an upper bound of each distance (the distance to the
-    nearest vertex): only faces whose centroid lies within ``bound`` + the
-    largest centroid-to-corner distance can hold a nearer point, so those are
-    the candidates (a KD-tree over the centroids).
+    open3d's bounding-volume hierarchy finds each point's nearest point on the
+    triangles (float32: about 0.1 um at a body's coordinates); ``bound`` (N,),
+    the distance to the nearest vertex, caps it. 27 ms for 1 416 inside points
+    of two overlapping bodies; testing every face near each point (trimesh)
+    took 5-10x as long, and importing trimesh alone 1 s at a first review.
     """
-    import trimesh
-    from scipy.spatial import cKDTree
+    import open3d as o3d
 
     points = np.asarray(points, dtype=np.float64)
-    out = np.asarray(bound, dtype=np.float64).copy()
+    bound = np.asarray(bound, dtype=np.float64)
     if len(points) == 0:
-        return out
-    corners = vertices[faces]  # (F, 3, 3)
-    centroids = corners.mean(1)
-    reach = float(np.linalg.norm(corners - centroids[:, None], axis=-1).max())
-    tree = cKDTree(centroids)
-    for start in range(0, len(points), chunk):
-        part = slice(start, start + chunk)
-        near = tree.query_ball_point(points[part], out[part] + reach)
-        owner = np.repeat(np.arange(len(near)), [len(n) for n in near])
-        face = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
-        if face.size == 0:
-            continue
-        d = np.linalg.norm(points[part][owner] - trimesh.triangles.closest_point(corners[face], points[part][owner]), axis=-1)
-        best = out[part].copy()
-        np.minimum.at(best, owner, d)
-        out[part] = best
-    return out
+        return bound.copy()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)))
+    nearest = scene.compute_closest_points(o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32)))
+    on_surface = nearest["points"].numpy().astype(np.float64)
+    return np.minimum(np.linalg.norm(points - on_surface, axis=-1), bound)
 
 
 INSIDE_WINDING = 0.5
