@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_real import CONFIDENT, SAMPLE, fit_and_evaluate, imported_project, print_rows
+from bench_real import CONFIDENT, SAMPLE, fit_and_evaluate, fitted_pairs, imported_project, print_rows
 
 from contactlab.body.keypoints import BODY25
 
@@ -33,27 +33,14 @@ CUT_BY_FRAME = "girls_250416_1"
 
 def fitted_keypoints(project_dir: Path, model) -> list[dict]:
     """Per person of every fitted pair: name, (25, 3) detections, (25, 2) projected model keypoints, box height."""
-    from contactlab.body.posing import posed_vertices, stored_params
-    from contactlab.fit.camera import item_camera
-    from contactlab.io.store import Project
-
     people = []
-    with Project.open(project_dir) as project:
-        for item in project.items():
-            persons = {p.idx: p for p in project.persons(item.id)}
-            camera = item_camera(item)
-            for pair in project.pairs(item.id):
-                fit = project.current_fit(pair.id)
-                if fit is None:
-                    continue
-                ids = (pair.annotation.person_a, pair.annotation.person_b)
-                vertices = posed_vertices(model, stored_params(fit.params, ids, model))
-                for p, pid in enumerate(ids):
-                    person = persons[pid]
-                    with torch.no_grad():
-                        projected = camera.project(model.keypoints(vertices[p:p + 1], "body25"))[0].numpy()
-                    people.append({"name": f"{item.name}_{pair.ord}", "detected": np.asarray(person.keypoints, float),
-                                   "model": projected, "height": person.box[3] - person.box[1]})
+    for item, persons, camera, pair, _fit, ids, vertices in fitted_pairs(project_dir, model):
+        for p, pid in enumerate(ids):
+            person = persons[pid]
+            with torch.no_grad():
+                projected = camera.project(model.keypoints(vertices[p:p + 1], "body25"))[0].numpy()
+            people.append({"name": f"{item.name}_{pair.ord}", "detected": np.asarray(person.keypoints, float),
+                           "model": projected, "height": person.box[3] - person.box[1]})
     return people
 
 

@@ -76,44 +76,51 @@ def add_noise(project_dir: Path, sigma: float, seed: int) -> None:
                 project.update_person(person.id, keypoints=kp.tolist())
 
 
-def evaluate(project_dir: Path, model, scheme) -> dict:
-    """Per pair: region distances, penetration outside contact, reprojection % of box."""
+def fitted_pairs(project_dir: Path, model):
+    """For every pair with a current fit: (item, its persons by idx, its camera, the pair, the fit, the
+    two persons' ids, their posed (2, V, 3) vertices)."""
     from contactlab.body.posing import posed_vertices, stored_params
-    from contactlab.fit import metrics
     from contactlab.fit.camera import item_camera
     from contactlab.io.store import Project
 
-    regions = [scheme.region_vertices(r) for r in range(75)]
-    rows = {}
     with Project.open(project_dir) as project:
         for item in project.items():
             persons = {p.idx: p for p in project.persons(item.id)}
             camera = item_camera(item)
             for pair in project.pairs(item.id):
                 fit = project.current_fit(pair.id)
-                ann = pair.annotation
                 if fit is None:
                     continue
-                ids = (ann.person_a, ann.person_b)
-                vertices = posed_vertices(model, stored_params(fit.params, ids, model))
-                pairs = np.asarray(ann.region_pairs()).reshape(-1, 2)
-                distances = metrics.region_distances(vertices[0], vertices[1], pairs, regions)
-                depths = metrics.outside_contact(metrics.penetration_depths(vertices, model.faces), pairs,
-                                                 scheme.vertex_region)
-                reproj = []
-                for p, pid in enumerate(ids):
-                    person = persons[pid]
-                    target = np.asarray(person.keypoints, dtype=np.float64)
-                    with torch.no_grad():
-                        projected = camera.project(model.keypoints(vertices[p:p + 1], person.layout or "body25"))[0]
-                    errors = metrics.reprojection_errors(projected, target)
-                    confident = target[:, 2] >= CONFIDENT
-                    height = person.box[3] - person.box[1]
-                    reproj.append(100.0 * float(np.nanmean(errors[confident])) / height)
-                rows[f"{item.name}_{pair.ord}"] = {
-                    "distances": distances, "inside": int((depths > 0).sum()), "deepest_cm": 100 * float(depths.max()),
-                    "reproj_pct": float(np.mean(reproj)), "seconds": float(fit.metrics.get("seconds_per_pair", fit.metrics.get("seconds", np.nan))),
-                }
+                ids = (pair.annotation.person_a, pair.annotation.person_b)
+                yield item, persons, camera, pair, fit, ids, posed_vertices(model, stored_params(fit.params, ids, model))
+
+
+def evaluate(project_dir: Path, model, scheme) -> dict:
+    """Per pair: region distances, penetration outside contact, reprojection % of box."""
+    from contactlab.fit import metrics
+
+    regions = [scheme.region_vertices(r) for r in range(75)]
+    rows = {}
+    for item, persons, camera, pair, fit, ids, vertices in fitted_pairs(project_dir, model):
+        ann = pair.annotation
+        pairs = np.asarray(ann.region_pairs()).reshape(-1, 2)
+        distances = metrics.region_distances(vertices[0], vertices[1], pairs, regions)
+        depths = metrics.outside_contact(metrics.penetration_depths(vertices, model.faces), pairs,
+                                         scheme.vertex_region)
+        reproj = []
+        for p, pid in enumerate(ids):
+            person = persons[pid]
+            target = np.asarray(person.keypoints, dtype=np.float64)
+            with torch.no_grad():
+                projected = camera.project(model.keypoints(vertices[p:p + 1], person.layout or "body25"))[0]
+            errors = metrics.reprojection_errors(projected, target)
+            confident = target[:, 2] >= CONFIDENT
+            height = person.box[3] - person.box[1]
+            reproj.append(100.0 * float(np.nanmean(errors[confident])) / height)
+        rows[f"{item.name}_{pair.ord}"] = {
+            "distances": distances, "inside": int((depths > 0).sum()), "deepest_cm": 100 * float(depths.max()),
+            "reproj_pct": float(np.mean(reproj)), "seconds": float(fit.metrics.get("seconds_per_pair", fit.metrics.get("seconds", np.nan))),
+        }
     return rows
 
 
