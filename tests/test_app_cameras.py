@@ -61,3 +61,21 @@ def test_cameras_restored_on_reopening(qtbot, project, tmp_path):  # noqa: F811
     again = reopen(qtbot, project, settings)
     for name, view in again.cameras.views.items():
         np.testing.assert_allclose(view.camera_state(), moved[name], rtol=1e-6, atol=1e-6)
+
+
+def test_a_saved_camera_that_misses_the_bodies_is_not_restored(qtbot, project, tmp_path):  # noqa: F811
+    settings = tmp_path / "settings.ini"
+    window = open_window(qtbot, project, settings)
+    framing = {name: view.camera_state() for name, view in window.cameras.views.items()}
+    scene = window.cameras.views["scene"]
+    camera = scene.plotter.renderer.GetActiveCamera()
+    away = np.asarray(camera.GetPosition()) - np.asarray(camera.GetFocalPoint())
+    side = np.cross(away, camera.GetViewUp())
+    camera.SetFocalPoint(*(np.asarray(camera.GetFocalPoint()) + 3 * side))  # looks 3 distances to the side
+    scene.render()
+    assert not scene.sees_what_it_draws()
+    window.close()  # saves the cameras: the scene's misses the bodies (as when a project is made again)
+    again = reopen(qtbot, project, settings)
+    view = again.cameras.views["scene"]
+    assert view.sees_what_it_draws()
+    np.testing.assert_allclose(view.camera_state(), framing["scene"], rtol=1e-6, atol=1e-6)

@@ -31,10 +31,17 @@ class CameraMemory:
                 self.save(name)
 
     def restore(self, *names: str) -> list[str]:
-        """Put back the saved cameras of ``names``; returns the views restored."""
+        """Put back the saved cameras of ``names``; returns the views restored. A saved camera that does
+        not see the view's bodies (saved for other bodies: a project made again at the same path, with
+        other fits) is not restored: the view keeps its framing."""
         restored = []
         for name in names:
-            state = self.settings.camera(name)
-            if state is not None and self.views[name].set_camera_state(state):
+            view, state = self.views[name], self.settings.camera(name)
+            framing = view.camera_state()
+            if state is None or not view.set_camera_state(state):
+                continue
+            if view.sees_what_it_draws():
                 restored.append(name)
+            else:
+                view.set_camera_state(framing)
         return restored

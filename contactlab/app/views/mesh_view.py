@@ -391,6 +391,22 @@ class MeshView(QWidget):
         self.render()
         return True
 
+    def sees_what_it_draws(self) -> bool:
+        """Whether the centre of what the view draws lies in front of its camera and inside its picture
+        (True when it draws nothing: nothing to judge by)."""
+        renderer = self.plotter.renderer
+        bounds = np.asarray(renderer.ComputeVisiblePropBounds(), dtype=float)
+        if not np.all(np.isfinite(bounds)) or bounds[0] > bounds[1]:
+            return True
+        centre = (bounds[0::2] + bounds[1::2]) / 2
+        camera = renderer.GetActiveCamera()
+        if np.dot(centre - np.asarray(camera.GetPosition()), camera.GetDirectionOfProjection()) <= 0:
+            return False
+        renderer.SetWorldPoint(*centre, 1.0)
+        renderer.WorldToView()
+        x, y, _ = renderer.GetViewPoint()
+        return abs(x) <= 1.0 and abs(y) <= 1.0
+
     def link_camera(self, other: "MeshView") -> None:
         """Share one camera with ``other``: moving either moves both."""
         other.plotter.renderer.SetActiveCamera(self.plotter.renderer.GetActiveCamera())
