@@ -126,3 +126,47 @@ def test_default_camera():
     assert cam.fx == pytest.approx(1000 / (2 * np.tan(np.radians(30))))
     point = torch.tensor([[0.5, -0.25, 2.0]])
     assert torch.allclose(cam.project(point), torch.tensor([[500 + cam.fx * 0.25, 250 - cam.fy * 0.125]]))
+
+
+def test_hinge_stops_the_pull_within_the_tolerance():
+    distances = torch.tensor([0.005, 0.02, 0.05], requires_grad=True)
+    pulled = terms.hinge(distances, 0.03)
+    assert pulled.detach().tolist() == pytest.approx([0.0, 0.0, 0.02])
+    pulled.sum().backward()
+    assert distances.grad.tolist() == [0.0, 0.0, 1.0]  # no pull on a pair already within 3 cm
+    assert torch.equal(terms.hinge(distances, 0.0), distances)
+
+
+def test_soft_excess_is_quadratic_below_its_scale_and_linear_beyond():
+    excess = torch.tensor([0.0, 0.002, 0.005, 0.02], requires_grad=True)
+    cost = terms.soft_excess(excess, 0.005)
+    assert cost.detach().tolist() == pytest.approx([0.0, 0.0004, 0.0025, 0.0175])
+    cost.sum().backward()
+    assert excess.grad.tolist() == pytest.approx([0.0, 0.4, 1.0, 1.0])  # a grazing vertex pushes gently
+    assert torch.equal(terms.soft_excess(excess, 0.0), excess)
+
+
+def test_contact_and_facet_tolerances_zero_the_terms_of_nearby_regions(anny):
+    from contactlab.fit.config import FitConfig
+    from contactlab.fit.fitter import Fitter, model_regions
+
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 1.5  # side by side, B on A's left (+x)
+    with torch.no_grad():
+        vertices = anny.forward(params).vertices
+    regions = model_regions(anny)
+    mean_x = [[float(vertices[p, np.asarray(r), 0].mean()) if len(r) else np.nan for r in regions] for p in range(2)]
+    region_a, region_b = int(np.nanargmax(mean_x[0])), int(np.nanargmin(mean_x[1]))  # the facing sides
+    first = np.asarray(anny.faces)[:, 0]
+    face_a, face_b = int(np.argmax(vertices[0, first, 0].numpy())), int(np.argmin(vertices[1, first, 0].numpy()))
+    keypoints = np.tile([320.0, 240.0, 1.0], (25, 1))  # not used: the terms are evaluated on given vertices
+    problem = FitProblem(keypoints=[keypoints, keypoints.copy()], camera=Camera.default(640, 480),
+                         region_pairs=np.array([[region_a, region_b]]),
+                         facet_pairs=np.array([[face_a, face_b]]), init_params=params)
+    values = Fitter(anny, problem, region_vertices=regions)._term_values(vertices, params)
+    contact, facets = float(values["contact"]), float(values["facets"])
+    assert contact > 0.0 and facets > 0.0
+    config = FitConfig(contact_tolerance=contact / 2, facet_tolerance=facets + 0.005)
+    values = Fitter(anny, problem, config, region_vertices=regions)._term_values(vertices, params)
+    assert float(values["contact"]) == pytest.approx(contact / 2, rel=1e-5)  # pulled only by what exceeds the tolerance
+    assert float(values["facets"]) == 0.0

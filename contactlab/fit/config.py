@@ -69,6 +69,11 @@ class FitConfig:
             pixels of a person box rescaled to ``box_pixels``.
         box_pixels: the size keypoint residuals are rescaled to (published: 512).
         region_subset: vertices per region in the contact term (published: 40).
+        contact_tolerance: a region pair's subsets closer than this (m) are not
+            pulled (the term is sum(relu(d - tolerance))): at the synthetic
+            truth the 40-vertex subsets are 0.5-3 cm apart where the full
+            regions touch, and PCC is judged at 5 cm on the full regions.
+        facet_tolerance: the same for the clicked facets' centroids (0: off).
         penetration: False turns the interpenetration term off in every stage.
         penetration_radius: only vertices of A closer than this (m) to a vertex of B
             are tested for being inside B.
@@ -78,6 +83,8 @@ class FitConfig:
             winding number, the former exact test, about 10x slower).
         penetration_unit: vertices whose summed excess depth weighs like one
             correspondence's gap (the term is sum(excess) / unit).
+        penetration_soft: excess depths (m) below this cost quadratically
+            (:func:`contactlab.fit.terms.soft_excess`; 0: linear, the default).
         penetration_ramp: steps over which the penetration weight grows
             from ``penetration_start`` x to its full value.
         contact_allowance: overlap (m) allowed without cost to the vertices of
@@ -101,6 +108,8 @@ class FitConfig:
     keypoint_sigma: float = 100.0
     box_pixels: float = 512.0
     region_subset: int | None = 40
+    contact_tolerance: float = 0.0
+    facet_tolerance: float = 0.0
     penetration: bool = True
     penetration_radius: float = 0.05
     penetration_test: str = "normals"
@@ -108,6 +117,7 @@ class FitConfig:
     penetration_ramp: int = 40
     penetration_start: float = 0.3
     penetration_refresh: int = 8
+    penetration_soft: float = 0.0
     contact_allowance: float = 0.01
     clearance: float = 0.002
     evidence_pull: float = 30.0

@@ -410,10 +410,11 @@ class Fitter:
             values["shape"] = shape_prior(params.shape)
         if w.get("contact") and self._sets is not None:
             distances = terms.people_region_distances(vertices, self._region_people, self._region_pairs, self._sets)
-            values["contact"] = distances.sum()  # summed: every annotated contact pulls fully
+            values["contact"] = terms.hinge(distances, cfg.contact_tolerance).sum()  # summed: every contact pulls fully
             self._extras["contact_max"] = float(distances.detach().max())
         if w.get("facets") and len(self._facet_pairs):
-            values["facets"] = terms.people_facet_distances(vertices, self._faces, self._facet_people, self._facet_pairs).sum()
+            distances = terms.people_facet_distances(vertices, self._faces, self._facet_people, self._facet_pairs)
+            values["facets"] = terms.hinge(distances, cfg.facet_tolerance).sum()
         if w.get("penetration") and cfg.penetration_test == "normals":
             overlap = self._surface_overlap()
             excess, self._overlap_count = overlap(vertices)
@@ -445,7 +446,8 @@ class Fitter:
                         mask = allowed.setdefault((int(person), int(other)), np.zeros(len(owner), dtype=bool))
                         mask |= owner == region
             self._overlap = terms.SurfaceOverlap(problem.person_pairs(), allowed, self._faces, cfg.penetration_radius,
-                                                 cfg.contact_allowance, cfg.clearance, cfg.penetration_refresh)
+                                                 cfg.contact_allowance, cfg.clearance, cfg.penetration_refresh,
+                                                 cfg.penetration_soft)
         return self._overlap
 
     def _vertex_region(self) -> np.ndarray:

@@ -226,6 +226,13 @@ def penetration_loss(
     return total, count
 
 
+def hinge(distances: torch.Tensor, tolerance: float) -> torch.Tensor:
+    """``relu(distances - tolerance)``: no pull once a pair is within ``tolerance`` (m); 0 leaves the distances."""
+    if tolerance <= 0.0:
+        return distances
+    return torch.relu(distances - tolerance)
+
+
 def ground_loss(vertices: torch.Tensor, normal: torch.Tensor, offset: float) -> torch.Tensor:
     """Mean over people of the summed squared depth (m^2) of vertices below the plane."""
     signed = vertices @ normal + offset
@@ -268,11 +275,13 @@ class SurfaceOverlap:
     """
 
     def __init__(self, person_pairs: Sequence[tuple[int, int]], allowed: dict[tuple[int, int], np.ndarray],
-                 faces: torch.Tensor, radius: float, allowance: float, clearance: float, refresh: int) -> None:
+                 faces: torch.Tensor, radius: float, allowance: float, clearance: float, refresh: int,
+                 soft: float = 0.0) -> None:
         self.person_pairs = [tuple(p) for p in person_pairs]
         self.allowed = allowed  # (a, b) -> bool (V,) of A's vertices in its contact regions with B
         self.faces = faces
         self.radius, self.allowance, self.clearance, self.refresh = radius, allowance, clearance, max(1, refresh)
+        self.soft = soft  # m: excesses below it cost quadratically (soft_excess)
         self.deepest_outside = 0.0  # m: the last call's deepest depth of a vertex outside the annotated regions
         self._calls = 0
         self._matches: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
@@ -289,7 +298,7 @@ class SurfaceOverlap:
             normals = _corner_normals(vertices[b].detach(), corners)[inverse]
             depth = -((vertices[a, points] - vertices[b, nearest]) * normals).sum(-1)
             excess = torch.relu(depth - limit)
-            total = total + excess.sum()
+            total = total + soft_excess(excess, self.soft).sum()
             count += int((excess.detach() > 0).sum())
             if bool(outside.any()):
                 self.deepest_outside = max(self.deepest_outside, float(depth.detach()[outside].max()))
@@ -327,6 +336,17 @@ class SurfaceOverlap:
                 nearest = torch.as_tensor(nearest)
                 self._matches[(p, q)] = (torch.as_tensor(points), nearest, torch.as_tensor(limit, dtype=vertices.dtype),
                                          *self._corners(nearest), torch.as_tensor(~in_contact))
+
+
+def soft_excess(excess: torch.Tensor, soft: float) -> torch.Tensor:
+    """Huber-like cost of non-negative ``excess`` (m): ``e^2 / (2 soft)`` below ``soft``, ``e - soft / 2`` beyond.
+
+    A shallow overlap pushes back in proportion to its depth instead of at full strength, so a vertex
+    grazing the other body does not jolt the fit; ``soft`` 0 leaves the excess (linear).
+    """
+    if soft <= 0.0:
+        return excess
+    return torch.where(excess < soft, excess**2 / (2.0 * soft), excess - 0.5 * soft)
 
 
 def _corner_normals(vertices: torch.Tensor, corners: torch.Tensor) -> torch.Tensor:
