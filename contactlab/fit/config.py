@@ -8,7 +8,7 @@ step, bounded (an excess depth summed per vertex, in units of
 ``penetration_unit`` vertices) and ramped up over ``penetration_ramp``
 steps; one Adam optimizer runs through both stages (the stage change only
 freezes the shape and lowers the learning rate); contact is summed over the
-correspondences; the fit returns its best iterate by the final weights.
+correspondences beyond a 3 cm tolerance; the fit returns its best iterate by the final weights.
 Global orientation is optimised in both stages, learning rates are 0.03 /
 0.01 instead of 0.01 / 0.001.
 """
@@ -108,12 +108,12 @@ class FitConfig:
     keypoint_sigma: float = 100.0
     box_pixels: float = 512.0
     region_subset: int | None = 40
-    contact_tolerance: float = 0.0
+    contact_tolerance: float = 0.03
     facet_tolerance: float = 0.0
     penetration: bool = True
     penetration_radius: float = 0.05
     penetration_test: str = "normals"
-    penetration_unit: float = 10.0
+    penetration_unit: float = 30.0
     penetration_ramp: int = 40
     penetration_start: float = 0.3
     penetration_refresh: int = 8
