@@ -163,7 +163,8 @@ def test_contact_and_facet_tolerances_zero_the_terms_of_nearby_regions(anny):
     problem = FitProblem(keypoints=[keypoints, keypoints.copy()], camera=Camera.default(640, 480),
                          region_pairs=np.array([[region_a, region_b]]),
                          facet_pairs=np.array([[face_a, face_b]]), init_params=params)
-    values = Fitter(anny, problem, region_vertices=regions)._term_values(vertices, params)
+    untolerant = FitConfig(contact_tolerance=0.0, facet_tolerance=0.0)
+    values = Fitter(anny, problem, untolerant, region_vertices=regions)._term_values(vertices, params)
     contact, facets = float(values["contact"]), float(values["facets"])
     assert contact > 0.0 and facets > 0.0
     config = FitConfig(contact_tolerance=contact / 2, facet_tolerance=facets + 0.005)
