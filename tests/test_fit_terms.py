@@ -171,3 +171,28 @@ def test_contact_and_facet_tolerances_zero_the_terms_of_nearby_regions(anny):
     values = Fitter(anny, problem, config, region_vertices=regions)._term_values(vertices, params)
     assert float(values["contact"]) == pytest.approx(contact / 2, rel=1e-5)  # pulled only by what exceeds the tolerance
     assert float(values["facets"]) == 0.0
+
+
+def test_region_contact_is_the_full_region_distance_and_follows_the_bodies(anny):
+    from contactlab.fit import metrics
+    from contactlab.fit.fitter import model_regions
+
+    params = anny.neutral_params(2)
+    params.transl[1, 0] = 0.6
+    with torch.no_grad():
+        vertices = anny.forward(params).vertices
+    regions = model_regions(anny)
+    pairs = np.array([[r, r] for r in range(0, 75, 7)])
+    contact = terms.RegionContact(regions, pairs, [[0, 1]] * len(pairs), candidates=4, refresh=3)
+    want = metrics.region_distances(vertices[0].numpy(), vertices[1].numpy(), pairs, regions)
+    assert np.allclose(contact(vertices).numpy(), want, atol=1e-5)
+    subsets = terms.people_region_distances(vertices, torch.tensor([[0, 1]] * len(pairs)), torch.as_tensor(pairs),
+                                            terms.RegionSets(regions))
+    assert (subsets.numpy() >= want - 1e-6).all() and (subsets.numpy() > want + 1e-3).any()  # sparse subsets overstate
+    moved = vertices.clone()
+    moved[1] -= torch.tensor([0.05, 0.0, 0.0])  # B 5 cm nearer, between refreshes
+    moved.requires_grad_(True)
+    distances = contact(moved)
+    assert (distances.detach().numpy() < want).all()
+    distances.sum().backward()
+    assert moved.grad[1, :, 0].sum() > 0  # descending it moves B (at +x) towards A

@@ -74,6 +74,11 @@ class FitConfig:
             truth the 40-vertex subsets are 0.5-3 cm apart where the full
             regions touch, and PCC is judged at 5 cm on the full regions.
         facet_tolerance: the same for the clicked facets' centroids (0: off).
+        contact_regions: ``"subsets"`` (the contact term measures each region
+            pair on its ``region_subset`` vertices, as published code does) or
+            ``"full"`` (on all the vertices of both regions, through the
+            ``contact_candidates`` closest vertex pairs refreshed every
+            ``contact_refresh`` steps: :class:`contactlab.fit.terms.RegionContact`).
         penetration: False turns the interpenetration term off in every stage.
         penetration_radius: only vertices of A closer than this (m) to a vertex of B
             are tested for being inside B.
@@ -110,6 +115,9 @@ class FitConfig:
     region_subset: int | None = 40
     contact_tolerance: float = 0.03
     facet_tolerance: float = 0.0
+    contact_regions: str = "subsets"
+    contact_candidates: int = 8
+    contact_refresh: int = 4
     penetration: bool = True
     penetration_radius: float = 0.05
     penetration_test: str = "normals"

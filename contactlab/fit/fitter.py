@@ -313,8 +313,11 @@ class Fitter:
         self._facet_pairs = torch.as_tensor(problem.facet_pairs, dtype=torch.long)
         self._region_people = torch.as_tensor(problem.region_people, dtype=torch.long)
         self._facet_people = torch.as_tensor(problem.facet_people, dtype=torch.long)
-        self._sets = None
-        if len(problem.region_pairs):
+        self._sets = self._region_contact = None
+        if len(problem.region_pairs) and self.config.contact_regions == "full":
+            self._region_contact = terms.RegionContact(self._regions(), problem.region_pairs, problem.region_people,
+                                                       self.config.contact_candidates, self.config.contact_refresh)
+        elif len(problem.region_pairs):
             self._sets = terms.RegionSets(self._regions(), self.config.region_subset, problem.seed)
         self._prepare_priors(problem, kw)
         self._overlap = None
@@ -408,8 +411,8 @@ class Fitter:
             values["init_pose"] = ((params.body_pose - self._init_pose) ** 2).sum((-1, -2)).mean()
         if w.get("shape"):
             values["shape"] = shape_prior(params.shape)
-        if w.get("contact") and self._sets is not None:
-            distances = terms.people_region_distances(vertices, self._region_people, self._region_pairs, self._sets)
+        if w.get("contact") and (self._sets is not None or self._region_contact is not None):
+            distances = self._contact_distances(vertices)
             values["contact"] = terms.hinge(distances, cfg.contact_tolerance).sum()  # summed: every contact pulls fully
             self._extras["contact_max"] = float(distances.detach().max())
         if w.get("facets") and len(self._facet_pairs):
@@ -434,6 +437,12 @@ class Fitter:
         for name, (_, term) in self.extra_terms.items():
             values[name] = term(vertices, params)
         return values
+
+    def _contact_distances(self, vertices: torch.Tensor) -> torch.Tensor:
+        """(N,) distance of each annotated region pair (FitConfig.contact_regions)."""
+        if self._region_contact is not None:
+            return self._region_contact(vertices)
+        return terms.people_region_distances(vertices, self._region_people, self._region_pairs, self._sets)
 
     def _surface_overlap(self) -> terms.SurfaceOverlap:
         if self._overlap is None:

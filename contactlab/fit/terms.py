@@ -233,6 +233,53 @@ def hinge(distances: torch.Tensor, tolerance: float) -> torch.Tensor:
     return torch.relu(distances - tolerance)
 
 
+class RegionContact:
+    """Smallest distance of each annotated region pair over all the vertices of both regions.
+
+    The 40-vertex subsets of published code (:class:`RegionSets`) sit 0.5-3 cm
+    apart where the full regions touch, so a fit that closes them pushes
+    touching bodies into each other. Here every ``refresh`` calls the
+    ``candidates`` closest vertex pairs of each correspondence are found on
+    the full regions (a KD-tree, no gradient); a step's distance is the
+    smallest current distance among them, so the gradient flows to the
+    pair that is closest now. ``region_vertices`` lists each region's vertex
+    ids; ``pairs[n] = (r_a, r_b)`` of persons ``people[n] = (a, b)``.
+    """
+
+    def __init__(self, region_vertices: Sequence[np.ndarray], pairs, people, candidates: int = 8, refresh: int = 4) -> None:
+        self.regions = [np.asarray(v, dtype=np.int64) for v in region_vertices]
+        self.pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        self.people = torch.as_tensor(np.asarray(people, dtype=np.int64).reshape(-1, 2))
+        self.candidates, self.refresh = max(1, int(candidates)), max(1, int(refresh))
+        if any(len(self.regions[r]) == 0 for r in self.pairs.reshape(-1)):
+            raise ValueError("RegionContact needs non-empty regions")
+        self._calls = 0
+        self._ia = self._ib = None
+
+    def __call__(self, vertices: torch.Tensor) -> torch.Tensor:
+        """(N,) distance (m) of each correspondence of the (P, V, 3) ``vertices``."""
+        if self._calls % self.refresh == 0:
+            self._match(vertices.detach().cpu().numpy())
+        self._calls += 1
+        pa = vertices[self.people[:, :1], self._ia]  # (N, K, 3)
+        pb = vertices[self.people[:, 1:], self._ib]
+        return ((pa - pb) ** 2).sum(-1).min(-1).values.clamp_min(1e-12).sqrt()
+
+    def _match(self, v: np.ndarray) -> None:
+        from scipy.spatial import cKDTree
+
+        k = self.candidates
+        ia = np.zeros((len(self.pairs), k), dtype=np.int64)
+        ib = np.zeros_like(ia)
+        for n, ((ra, rb), (a, b)) in enumerate(zip(self.pairs, self.people.numpy())):
+            region_a, region_b = self.regions[ra], self.regions[rb]
+            distance, nearest = cKDTree(v[b][region_b]).query(v[a][region_a])
+            order = np.argsort(distance, kind="stable")[:k]
+            order = np.resize(order, k)  # a region of fewer than k vertices repeats its pairs
+            ia[n], ib[n] = region_a[order], region_b[nearest[order]]
+        self._ia, self._ib = torch.as_tensor(ia), torch.as_tensor(ib)
+
+
 def ground_loss(vertices: torch.Tensor, normal: torch.Tensor, offset: float) -> torch.Tensor:
     """Mean over people of the summed squared depth (m^2) of vertices below the plane."""
     signed = vertices @ normal + offset
