@@ -43,6 +43,7 @@ class StartQuality:
     inside_outside: int
     deepest_outside_m: float
     reprojection: list[float]  # per person: mean px over its keypoints / its keypoint box size
+    head_turn: list[float] = dataclasses.field(default_factory=list)  # per person, rad (:func:`head_turns`)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +54,9 @@ class StartSelection:
     contact_tol: float = 0.05  # m: an annotated contact within this counts as met
     deep_tol: float = 0.01  # m: overlap outside the annotated regions deeper than this counts against a start
     deep_veto: float = 0.025  # m: ... deeper than this loses against any start without, whatever its contacts
+    # rad: a person's head turned further than this against its pelvis (:func:`head_turns`) loses against
+    # any start without, before the deep veto; None: not weighed
+    head_turn_veto: float | None = None
 
 
 SELECTION = StartSelection()
@@ -85,11 +89,12 @@ def start_quality(model, problem, vertices: torch.Tensor, region_vertices: Seque
         facets += metrics.facet_distances(v[a], v[b], faces, np.asarray([[fa, fb]])).tolist()
     reprojection = []
     with torch.no_grad():
+        turns = head_turns(model.keypoints(v, "coco17"))
         for p, (target, layout) in enumerate(zip(problem.keypoints, problem.layouts)):
             projected = problem.camera.project(model.keypoints(v[p:p + 1], layout))[0]
             errors = metrics.reprojection_errors(projected, target)
             reprojection.append(float(np.nanmean(errors)) / _box_size(np.asarray(target)))
-    return StartQuality(contact, facets, inside, deepest, reprojection)
+    return StartQuality(contact, facets, inside, deepest, reprojection, turns)
 
 
 def choose_start(criteria: Sequence[float], qualities: Sequence[StartQuality],
@@ -104,9 +109,30 @@ def choose_start(criteria: Sequence[float], qualities: Sequence[StartQuality],
     def rank(n: int) -> tuple:
         q = qualities[n]
         met = int(np.sum(np.asarray(q.contact_m + q.facet_m) < selection.contact_tol))
-        return (q.deepest_outside_m > selection.deep_veto, -met, q.deepest_outside_m > selection.deep_tol, criteria[n])
+        turned = selection.head_turn_veto is not None and max(q.head_turn, default=0.0) > selection.head_turn_veto
+        return (turned, q.deepest_outside_m > selection.deep_veto, -met, q.deepest_outside_m > selection.deep_tol, criteria[n])
 
     return min(close, key=rank)
+
+
+_COCO = {"left_ear": 3, "right_ear": 4, "left_shoulder": 5, "right_shoulder": 6, "left_hip": 11, "right_hip": 12}
+
+
+def head_turns(joints: torch.Tensor) -> list[float]:
+    """Per person of ``joints`` (P, 17, 3, COCO-17), the angle (radians, 0..pi) between the ears' and the
+    hips' left-right axes about the torso's axis: how far the head is turned against the pelvis."""
+    j = joints.detach().double()
+    c = _COCO
+    up = (j[:, c["left_shoulder"]] + j[:, c["right_shoulder"]] - j[:, c["left_hip"]] - j[:, c["right_hip"]]) / 2
+    up = up / up.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+    def across(left: str, right: str) -> torch.Tensor:
+        d = j[:, c[left]] - j[:, c[right]]
+        d = d - (d * up).sum(-1, keepdim=True) * up
+        return d / d.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+    cosine = (across("left_ear", "right_ear") * across("left_hip", "right_hip")).sum(-1).clamp(-1.0, 1.0)
+    return torch.arccos(cosine).tolist()
 
 
 def _people(people, count: int) -> np.ndarray:
