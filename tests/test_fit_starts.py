@@ -119,3 +119,53 @@ def test_a_depth_order_start_puts_a_smaller_body_in_contact_near_the_front_one_n
     assert behind[1] - behind[0] == pytest.approx(DEPTH_ORDER_MAX_GAP, abs=1e-4)
     in_front = initial_params(anny, keypoints, ["body25"] * 2, camera, depth_order=((1, 0),)).transl[:, 2]
     assert DEPTH_ORDER_GAP - 1e-4 <= in_front[0] - in_front[1] <= DEPTH_ORDER_MAX_GAP + 1e-4
+
+
+def _joints(head_yaw: float, tilt: float = 0.0) -> torch.Tensor:
+    """COCO-17 joints of an upright torso (y up, left towards +x), the ears turned by ``head_yaw`` about
+    the spine, the whole body then tilted by ``tilt`` about z (the measure is about the torso's own axis)."""
+    j = torch.zeros(17, 3, dtype=torch.float64)
+    j[5], j[6] = torch.tensor([0.2, 0.5, 0.0]), torch.tensor([-0.2, 0.5, 0.0])  # shoulders
+    j[11], j[12] = torch.tensor([0.12, 0.0, 0.0]), torch.tensor([-0.12, 0.0, 0.0])  # hips
+    c, s = np.cos(head_yaw), np.sin(head_yaw)
+    j[3], j[4] = torch.tensor([0.08 * c, 0.7, -0.08 * s]), torch.tensor([-0.08 * c, 0.7, 0.08 * s])  # ears
+    ct, st = np.cos(tilt), np.sin(tilt)
+    rotation = torch.tensor([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    return (j @ rotation.T)[None]
+
+
+def test_head_turn_is_the_ears_axis_against_the_hips_axis_about_the_torso():
+    from contactlab.fit.starts import head_turns
+
+    for yaw in (0.0, 0.6, 1.5, 2.4, 3.0):
+        assert head_turns(_joints(yaw))[0] == pytest.approx(yaw, abs=1e-6)
+        assert head_turns(_joints(yaw, tilt=0.5))[0] == pytest.approx(yaw, abs=1e-6)  # a leaning body alike
+    assert head_turns(_joints(-1.0))[0] == pytest.approx(1.0, abs=1e-6)  # either way round
+
+
+def test_a_head_turned_past_the_veto_loses_whatever_its_contacts_and_only_with_the_veto_set():
+    turned = dataclasses.replace(_quality([0.01, 0.02, 0.03]), head_turn=[0.3, 2.5])
+    straight = dataclasses.replace(_quality([0.01, 0.09, 0.12]), head_turn=[0.3, 0.4])
+    assert choose_start([0.8, 1.0], [turned, straight]) == 0  # default: not weighed
+    veto = dataclasses.replace(SELECTION, head_turn_veto=2.1)
+    assert choose_start([0.8, 1.0], [turned, straight], veto) == 1
+    assert choose_start([0.8, 1.0], [turned, dataclasses.replace(straight, head_turn=[2.2, 0.4])], veto) == 0
+
+
+def test_a_second_look_stops_the_starts_still_behind_then(anny):
+    """StartPruning.again: every start survives the first look (a margin nothing exceeds), at the second
+    only the best goes on; the others end at that step."""
+    from contactlab.fit.fitter import StartPruning, fit_from_best_start, plausible_starts
+    from contactlab.fit.problem import FitProblem
+    from fit_scene import short_config
+
+    scene, regions = _scene(anny)
+    problem = FitProblem(keypoints=scene.keypoints, camera=scene.camera, region_pairs=scene.region_pairs,
+                         facet_pairs=scene.facet_pairs)
+    starts = len(plausible_starts(anny, problem))
+    assert starts >= 2
+    events = []
+    fit_from_best_start(anny, problem, short_config(10, 6), region_vertices=regions, callback=events.append,
+                        pruning=StartPruning(after=4, since=0, margin=1e9, again=8, again_margin=0.0))
+    steps = {s: max(e.iteration for e in events if e.start == s) for s in {e.start for e in events}}
+    assert sorted(steps.values()) == [8] * (starts - 1) + [16]

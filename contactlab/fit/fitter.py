@@ -553,6 +553,10 @@ class StartPruning:
     after: int = 80
     since: int = 40
     margin: float = 0.5
+    # A second look at step ``again`` (None: none), the same score against ``again_margin``: the starts
+    # still far behind then stop too (docs/fitting.md, eighth pass (starts)).
+    again: int | None = None
+    again_margin: float = 0.3
 
 
 PRUNING = StartPruning()
@@ -640,8 +644,11 @@ def chosen_start(model, fitters: Sequence["Fitter"]) -> "Fitter":
 def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:
     """The starts still close to the best after ``pruning.after`` steps each (see :class:`StartPruning`);
     the others leave the batch."""
-    advance_together(fitters, pruning.after, callback)
-    return [fitters[n] for n in start_survivors([f.lowest_criterion(pruning.since) for f in fitters], pruning.margin)]
+    looks = [(pruning.after, pruning.margin)] + ([(pruning.again, pruning.again_margin)] if pruning.again else [])
+    for after, margin in looks:
+        advance_together(fitters, after, callback)
+        fitters = [fitters[n] for n in start_survivors([f.lowest_criterion(pruning.since) for f in fitters], margin)]
+    return fitters
 
 
 def advance_together(fitters: Sequence["Fitter"], until: int | None = None,
