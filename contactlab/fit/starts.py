@@ -12,7 +12,10 @@ knows (the keypoints, the annotated correspondences, the bodies):
 - vertices inside the other body outside the annotated contact regions and
   the deepest (the project's inside test, ``fit.metrics.penetration_depths``;
   the loss uses a cheaper tangent-plane depth);
-- the keypoint reprojection per person as a fraction of its keypoint box.
+- the keypoint reprojection per person as a fraction of its keypoint box;
+- each person's head turn against its pelvis (:func:`head_turns`), weighed
+  only with ``StartSelection.head_turn_veto`` (off: it changed no kept start,
+  docs/fitting.md, eighth pass (starts)).
 
 :func:`choose_start` keeps, among the starts whose criterion is within
 ``margin`` of the lowest, one without overlap outside contact deeper than
