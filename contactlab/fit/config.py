@@ -33,6 +33,8 @@ class StageConfig:
     weights: dict[str, float]
     lr_final: float = 1.0  # the learning rate at the step cap, x lr: a cosine decay over the stage (1: constant)
     keypoint_sigma: float | None = None  # the stage's Geman-McClure scale (px); None: FitConfig.keypoint_sigma
+    # x the keypoint weight for a person's limb keypoints near their annotated contact (FitConfig.contact_limb_radius)
+    contact_limb_keypoints: float = 1.0
 
     def lr_at(self, step: int) -> float:
         """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap)."""
@@ -87,6 +89,12 @@ class FitConfig:
             the one of least :meth:`best_key`: its criterion, x (1 + the loss's
             deepest depth outside the annotated regions beyond the knee, per
             the scale): of two close iterates the one less deep is kept.
+        contact_limb_radius: a person's limb keypoints (elbows, wrists, knees,
+            ankles, feet) within this distance (m, on the rest mesh) of a vertex
+            of their annotated contact regions or clicked facets are weighted
+            by the stage's ``contact_limb_keypoints``: where keypoints and
+            contact disagree (an occluded arm round the other), the contact
+            keeps its say when the stage pulls the keypoints harder.
         evidence_pull: extra weight of the pull to a natural pose for bones
             whose keypoints are missing (x (1 - evidence)).
         threads: torch threads while :meth:`Fitter.run` runs (restored after);
@@ -111,6 +119,7 @@ class FitConfig:
     contact_allowance: float = 0.01
     clearance: float = 0.002
     evidence_pull: float = 30.0
+    contact_limb_radius: float = 0.1
     best_tolerance: float = 1e-3
     best_deep_knee: float = 0.006
     best_deep_scale: float = 0.02
