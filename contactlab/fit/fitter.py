@@ -26,6 +26,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from contactlab.body.keypoints import layout_names
 from contactlab.body.params import FIELDS, BodyParams
 from contactlab.fit import terms
 from contactlab.fit.config import FitConfig, StageConfig
@@ -317,10 +318,39 @@ class Fitter:
         if len(problem.region_pairs):
             self._sets = terms.RegionSets(self._regions(), self.config.region_subset, problem.seed)
         self._prepare_priors(problem, kw)
+        self._contact_limbs = torch.as_tensor(self._contact_limb_table(problem), **kw)
         self._overlap = None
         self._ground = None
         if problem.ground is not None:
             self._ground = (torch.as_tensor(problem.ground.normal, **kw), float(problem.ground.offset))
+
+    def _contact_limb_table(self, problem: FitProblem) -> np.ndarray:
+        """(P, K) 1 where a person's limb keypoint is near their annotated contact (FitConfig.contact_limb_radius)."""
+        layouts = problem.layouts
+        table = np.zeros((len(layouts), max(len(layout_names(layout)) for layout in layouts)))
+        ids: list[list[np.ndarray]] = [[] for _ in layouts]
+        if len(problem.region_pairs):
+            regions = self._regions()
+            for pair, people in zip(problem.region_pairs, problem.region_people):
+                for region, person in zip(pair, people):
+                    ids[int(person)].append(np.asarray(regions[int(region)], dtype=np.int64))
+        faces = np.asarray(self.model.faces)
+        for pair, people in zip(problem.facet_pairs, problem.facet_people):
+            for face, person in zip(pair, people):
+                ids[int(person)].append(faces[int(face)])
+        if not any(ids):
+            return table
+        rest = self.model.neutral_vertices()
+        with torch.no_grad():
+            rest_t = torch.as_tensor(rest, device=self.model.device, dtype=self.model.dtype)[None]
+            for p, layout in enumerate(layouts):
+                if ids[p]:
+                    names = layout_names(layout)
+                    keypoints = self.model.keypoints(rest_t, layout)[0].cpu().numpy()
+                    near = terms.keypoints_near(keypoints, names, rest, np.concatenate(ids[p]),
+                                                self.config.contact_limb_radius)
+                    table[p, :len(names)] = near
+        return table
 
     def _prepare_priors(self, problem: FitProblem, kw: dict) -> None:
         """Natural-pose targets and extra pull for bones without keypoints; upright torsos without hips."""
@@ -456,7 +486,8 @@ class Fitter:
 
     def _keypoint_term(self, vertices: torch.Tensor) -> torch.Tensor:
         camera, cfg = self.problem.camera, self.config
-        sigma = self.config.stages[self._stage_index].keypoint_sigma or cfg.keypoint_sigma
+        stage = self.config.stages[self._stage_index]
+        sigma = stage.keypoint_sigma or cfg.keypoint_sigma
         layouts = self.problem.layouts
         groups: dict[str, list[int]] = {}
         for p, layout in enumerate(layouts):
@@ -465,8 +496,11 @@ class Fitter:
         for layout, people in groups.items():
             projected = camera.project(self.model.keypoints(vertices[people], layout))
             target = torch.stack([self._targets[p] for p in people])
+            scale = None
+            if stage.contact_limb_keypoints != 1.0:
+                scale = 1.0 + (stage.contact_limb_keypoints - 1.0) * self._contact_limbs[people, :target.shape[1]]
             loss = loss + len(people) * terms.keypoint_loss(projected, target, self._box_sizes[people],
-                                                            cfg.box_pixels, sigma)
+                                                            cfg.box_pixels, sigma, scale)
         return loss  # summed over people: a person's keypoints weigh the same in a pair and in a crowded image
 
     def _project_shape(self) -> None:

@@ -134,20 +134,40 @@ def gmof(residual: torch.Tensor, sigma: float) -> torch.Tensor:
     return sigma**2 * squared / (sigma**2 + squared)
 
 
-def keypoint_loss(projected: torch.Tensor, target: torch.Tensor, box_size: torch.Tensor, box_pixels: float, sigma: float) -> torch.Tensor:
+def keypoint_loss(projected: torch.Tensor, target: torch.Tensor, box_size: torch.Tensor, box_pixels: float, sigma: float,
+                  scale: torch.Tensor | None = None) -> torch.Tensor:
     """Robust reprojection loss of (P, K, 2) projections against (P, K, 3) targets.
 
     Residuals are rescaled so each person's keypoint box is ``box_pixels``
     wide (box_size is (P,)), passed through Geman-McClure with ``sigma``,
     confidence-weighted and averaged over keypoints, divided by sigma^2 (so a
     residual r much below sigma costs about (r / sigma)^2), then averaged
-    over people.
+    over people. ``scale`` ((P, K), optional) multiplies each keypoint's
+    cost; the average stays over the confidences, so a scale below 1 lowers
+    that keypoint's pull without raising the others'.
     """
     confidence = target[..., 2]
-    scale = (box_pixels / box_size)[:, None]
-    residual = (projected - target[..., :2]).norm(dim=-1) * scale
-    per_person = (confidence * gmof(residual, sigma)).sum(-1) / confidence.sum(-1).clamp_min(1e-9)
+    residual = (projected - target[..., :2]).norm(dim=-1) * (box_pixels / box_size)[:, None]
+    cost = confidence * gmof(residual, sigma) if scale is None else confidence * scale * gmof(residual, sigma)
+    per_person = cost.sum(-1) / confidence.sum(-1).clamp_min(1e-9)
     return per_person.mean() / sigma**2
+
+
+LIMB_KEYPOINTS = ("elbow", "wrist", "knee", "ankle", "big_toe", "small_toe", "heel")
+
+
+def keypoints_near(rest_keypoints: np.ndarray, names: Sequence[str], rest_vertices: np.ndarray,
+                   vertex_ids: np.ndarray, radius: float) -> np.ndarray:
+    """(K,) bool: the limb keypoints (:data:`LIMB_KEYPOINTS`, either side) of ``names`` whose
+    (K, 3) rest position is within ``radius`` (m) of one of ``vertex_ids`` of the (V, 3) rest mesh."""
+    near = np.zeros(len(names), dtype=bool)
+    if len(vertex_ids) == 0:
+        return near
+    points = rest_vertices[np.asarray(vertex_ids, dtype=np.int64)]
+    for k, name in enumerate(names):
+        if name.split("_", 1)[-1] in LIMB_KEYPOINTS:
+            near[k] = float(np.min(np.linalg.norm(points - rest_keypoints[k], axis=1))) < radius
+    return near
 
 
 def nearest_distance(points: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
