@@ -68,34 +68,3 @@ def test_the_fitter_weights_the_limb_keypoints_near_each_persons_contact(anny):
         scale[0, I["right_wrist"]] = scale[1, I["left_knee"]] = 0.25
         expected = 2 * terms.keypoint_loss(projected, target, fitter._box_sizes, 512.0, 100.0, scale)
     assert scaled < plain and torch.isclose(scaled, expected)
-
-
-def test_stage_two_holds_the_keypoints_against_a_contact_they_disagree_with(anny):
-    """Stage 2 pulls the keypoints twice as hard as stage 1 (the contact's pull is unchanged): a
-    correspondence the keypoints disagree with (A's right palm on B's skull, the bodies side by
-    side) drags the fitted keypoints less far than with stage 2 at stage 1's keypoint weight."""
-    import dataclasses
-
-    from fit_scene import make_scene, short_config, stand_in_regions
-
-    from contactlab.fit import metrics
-
-    regions, vertex_region = stand_in_regions(anny)
-    scene = make_scene(anny, regions, vertex_region, seed=0)
-    assert FitConfig().stages[1].weights["keypoints"] == 2 * FitConfig().stages[0].weights["keypoints"]
-    with torch.no_grad():
-        rest = torch.as_tensor(anny.neutral_vertices())
-    hand = int(vertex_region[int(torch.argmin(rest[:, 0]))])  # the vertex farthest to the right: a right hand
-    head = int(vertex_region[int(torch.argmax(rest[:, 1]))])
-    errors = []
-    for weights in ({}, {"stage2.keypoints": 1.0}):
-        problem = FitProblem(keypoints=scene.keypoints, camera=scene.camera, region_pairs=[[hand, head]],
-                             init_params=scene.truth.detach(), weights=weights)
-        config = dataclasses.replace(short_config(4, 20), penetration=False)
-        fitter = Fitter(anny, problem, config, region_vertices=regions)
-        result = fitter.run()
-        with torch.no_grad():
-            projected = scene.camera.project(anny.keypoints(anny.forward(result.params).vertices, "body25"))
-        errors.append(np.mean([np.nanmean(metrics.reprojection_errors(projected[p], scene.keypoints[p]))
-                               for p in range(2)]))
-    assert errors[0] < 0.9 * errors[1], errors  # 12.7 against 15.0 px

@@ -53,7 +53,7 @@ def default_stages() -> list[StageConfig]:
         ),
         StageConfig(
             "stage2", ("global_orient", "transl", "body_pose"), lr=0.02, max_steps=80, min_steps=30,
-            weights={"keypoints": 2.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 0.3,
+            weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 0.3,
                      "facets": 0.3, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
         ),
     ]
