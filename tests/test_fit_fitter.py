@@ -178,6 +178,21 @@ def test_learning_rate_decays_over_each_stage(anny, scene, regions):
     assert seen[6:] == pytest.approx([second.lr_at(n) for n in range(3)])  # a new stage starts at its own rate
 
 
+def test_a_stage_scales_the_learning_rate_of_one_parameter(anny, scene, regions):
+    from contactlab.fit.config import StageConfig
+
+    stage = StageConfig("s", ("transl", "body_pose"), lr=0.03, max_steps=80, min_steps=40, weights={},
+                        lr_final=0.2, lr_scale={"body_pose": 0.5})
+    assert stage.lr_at(40, "body_pose") == pytest.approx(0.5 * stage.lr_at(40))
+    assert stage.lr_at(40, "transl") == pytest.approx(stage.lr_at(40))  # not listed: the stage's rate
+    config = FitConfig()
+    config.stages[0].lr_scale = {"body_pose": 0.25}
+    fitter = Fitter(anny, perturbed_problem(scene, anny), config, region_vertices=regions[0])
+    fitter.step()
+    rates = {g["name"]: g["lr"] for g in fitter._optimizer.param_groups}
+    assert rates["body_pose"] == pytest.approx(0.25 * rates["transl"]) and rates["transl"] > 0
+
+
 def test_a_stage_keypoint_sigma_replaces_the_fit_wide_one(anny, scene, regions):
     def first_keypoint_loss(config: FitConfig) -> float:
         fitter = Fitter(anny, perturbed_problem(scene, anny), config, region_vertices=regions[0])

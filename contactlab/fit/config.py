@@ -33,13 +33,16 @@ class StageConfig:
     weights: dict[str, float]
     lr_final: float = 1.0  # the learning rate at the step cap, x lr: a cosine decay over the stage (1: constant)
     keypoint_sigma: float | None = None  # the stage's Geman-McClure scale (px); None: FitConfig.keypoint_sigma
+    lr_scale: dict[str, float] = dataclasses.field(default_factory=dict)  # parameter -> x lr (absent: 1)
 
-    def lr_at(self, step: int) -> float:
-        """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap)."""
+    def lr_at(self, step: int, param: str | None = None) -> float:
+        """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap),
+        x ``lr_scale[param]`` for one parameter's group."""
+        scale = self.lr_scale.get(param, 1.0) if param is not None else 1.0
         if self.lr_final == 1.0 or self.max_steps <= 0:
-            return self.lr
+            return self.lr * scale
         done = min(step, self.max_steps) / self.max_steps
-        return self.lr * (self.lr_final + (1.0 - self.lr_final) * 0.5 * (1.0 + math.cos(math.pi * done)))
+        return scale * self.lr * (self.lr_final + (1.0 - self.lr_final) * 0.5 * (1.0 + math.cos(math.pi * done)))
 
 
 def default_stages() -> list[StageConfig]:

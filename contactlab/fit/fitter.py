@@ -353,7 +353,7 @@ class Fitter:
 
     def _set_learning_rates(self, stage) -> None:
         for group in self._optimizer.param_groups:
-            group["lr"] = stage.lr_at(self._stage_steps) if group["name"] in stage.params else 0.0
+            group["lr"] = stage.lr_at(self._stage_steps, group["name"]) if group["name"] in stage.params else 0.0
 
     def _apply_pending(self) -> None:
         with self._lock:
