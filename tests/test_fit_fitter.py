@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 
 import numpy as np
@@ -176,6 +177,18 @@ def test_learning_rate_decays_over_each_stage(anny, scene, regions):
     first, second = config.stages
     assert seen[:6] == pytest.approx([first.lr_at(n) for n in range(6)])
     assert seen[6:] == pytest.approx([second.lr_at(n) for n in range(3)])  # a new stage starts at its own rate
+
+
+def test_learning_rate_warms_up_over_the_first_steps_of_a_stage():
+    from contactlab.fit.config import StageConfig
+
+    stage = StageConfig("s", ("transl",), lr=0.03, max_steps=80, min_steps=40, weights={}, lr_warmup=10)
+    rates = [stage.lr_at(n) for n in range(12)]
+    assert rates[0] == pytest.approx(0.003)  # Adam's first steps move every component by about the rate
+    assert all(a < b for a, b in zip(rates[:10], rates[1:10]))
+    assert rates[9:] == pytest.approx([0.03] * 3)
+    decayed = dataclasses.replace(stage, lr_final=0.2)
+    assert decayed.lr_at(5) == pytest.approx(0.6 * dataclasses.replace(stage, lr_warmup=0, lr_final=0.2).lr_at(5))
 
 
 def test_a_stage_scales_the_learning_rate_of_one_parameter(anny, scene, regions):

@@ -34,11 +34,15 @@ class StageConfig:
     lr_final: float = 1.0  # the learning rate at the step cap, x lr: a cosine decay over the stage (1: constant)
     keypoint_sigma: float | None = None  # the stage's Geman-McClure scale (px); None: FitConfig.keypoint_sigma
     lr_scale: dict[str, float] = dataclasses.field(default_factory=dict)  # parameter -> x lr (absent: 1)
+    lr_warmup: int = 0  # steps over which the rate grows linearly from lr / warmup to lr (0: none)
 
     def lr_at(self, step: int, param: str | None = None) -> float:
-        """The learning rate of the stage's ``step``-th step (cosine from ``lr`` to ``lr_final`` x lr at the cap),
-        x ``lr_scale[param]`` for one parameter's group."""
+        """The learning rate of the stage's ``step``-th step (0-based; a linear warm-up over ``lr_warmup``
+        steps, then cosine from ``lr`` to ``lr_final`` x lr at the cap), x ``lr_scale[param]`` for one
+        parameter's group."""
         scale = self.lr_scale.get(param, 1.0) if param is not None else 1.0
+        if self.lr_warmup > 0:
+            scale *= min(1.0, (step + 1) / self.lr_warmup)
         if self.lr_final == 1.0 or self.max_steps <= 0:
             return self.lr * scale
         done = min(step, self.max_steps) / self.max_steps
