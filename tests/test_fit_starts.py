@@ -50,7 +50,7 @@ def test_the_start_in_contact_is_kept_where_the_weighted_loss_keeps_the_one_that
     with torch.no_grad():
         projected = scene.camera.project(anny.keypoints(anny.forward(apart).vertices, "body25"))
     keypoints = [np.concatenate([projected[p].numpy(), np.ones((len(projected[p]), 1))], 1) for p in range(2)]
-    config = dataclasses.replace(short_config(2, 2), penetration_ramp=0)
+    config = dataclasses.replace(short_config(2, 2), penetration_ramp=0, contact_tolerance=0.0)  # the full pull: the 15 cm gap costs
     for stage in config.stages:
         stage.lr = 0.0  # each start stays where it was put
     fitters = []
