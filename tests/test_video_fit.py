@@ -265,6 +265,7 @@ def test_a_warm_frame_whose_contact_is_open_goes_on_until_it_is_made(anny, seque
     # holds it open
     assert not len(sequence.signatures[2]) and len(sequence.signatures[3])
     config = warm_config(None, 8 * 4)
+    config.contact_tolerance = 0.0  # the full pull: with the default 3 cm hinge a 5 mm tolerance is never met
 
     def fitted(rounds, tolerance):
         fitter = Fitter(anny, problem(sequence, 3, sequence.params_at(1)), config)
