@@ -265,7 +265,9 @@ def test_a_warm_frame_whose_contact_is_open_goes_on_until_it_is_made(anny, seque
     # holds it open
     assert not len(sequence.signatures[2]) and len(sequence.signatures[3])
     config = warm_config(None, 8 * 4)
-    config.contact_tolerance = 0.0  # the full pull: with the default 3 cm hinge a 5 mm tolerance is never met
+    # the published subset term at its full pull (this tests the rounds, not the term): with the default 1.5 cm
+    # hinge a 5 mm tolerance is never met, and the full-region term's fit still improves at the cap
+    config.contact_tolerance, config.contact_regions = 0.0, "subsets"
 
     def fitted(rounds, tolerance):
         fitter = Fitter(anny, problem(sequence, 3, sequence.params_at(1)), config)

@@ -7,8 +7,10 @@ FlickrCI3D sample, docs/fitting.md): interpenetration is on from the first
 step, bounded (an excess depth summed per vertex, in units of
 ``penetration_unit`` vertices) and ramped up over ``penetration_ramp``
 steps; one Adam optimizer runs through both stages (the stage change only
-freezes the shape and lowers the learning rate); contact is summed over the
-correspondences beyond a 3 cm tolerance; the fit returns its best iterate by the final weights.
+freezes the shape and lowers the learning rate); contact is measured on
+the full regions (not 40-vertex subsets) and summed over the
+correspondences beyond a 1.5 cm tolerance; limb keypoints near an annotated
+contact weigh half; the fit returns its best iterate by the final weights.
 Global orientation is optimised in both stages, learning rates are 0.03 /
 0.01 instead of 0.01 / 0.001.
 """
@@ -57,11 +59,13 @@ def default_stages() -> list[StageConfig]:
             "stage1", ("global_orient", "transl", "body_pose", "shape"), lr=0.03, max_steps=80, min_steps=40,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0, "shape": 0.01, "contact": 0.3,
                      "facets": 0.3, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
+            contact_limb_keypoints=0.5,
         ),
         StageConfig(
             "stage2", ("global_orient", "transl", "body_pose"), lr=0.02, max_steps=80, min_steps=30,
             weights={"keypoints": 1.0, "pose_prior": 0.002, "init_pose": 0.0005, "shape": 0.0, "contact": 0.3,
                      "facets": 0.3, "penetration": 0.5, "ground": 1.0, "upright": 0.05},
+            contact_limb_keypoints=0.5,
         ),
     ]
 
@@ -77,11 +81,11 @@ class FitConfig:
         keypoint_sigma: Geman-McClure scale of the reprojection residual, in
             pixels of a person box rescaled to ``box_pixels``.
         box_pixels: the size keypoint residuals are rescaled to (published: 512).
-        region_subset: vertices per region in the contact term (published: 40).
-        contact_tolerance: a region pair's subsets closer than this (m) are not
-            pulled (the term is sum(relu(d - tolerance))): at the synthetic
-            truth the 40-vertex subsets are 0.5-3 cm apart where the full
-            regions touch, and PCC is judged at 5 cm on the full regions.
+        region_subset: vertices per region of the contact term's ``"subsets"`` (published: 40).
+        contact_tolerance: a region pair closer than this (m) is not pulled
+            (the term is sum(relu(d - tolerance))): at the synthetic truth the
+            full regions are 0.1-1.3 cm apart where they touch (their
+            40-vertex subsets 0.5-3 cm), and PCC is judged at 5 cm.
         facet_tolerance: the same for the clicked facets' centroids (0: off).
         contact_regions: ``"subsets"`` (the contact term measures each region
             pair on its ``region_subset`` vertices, as published code does) or
@@ -128,15 +132,15 @@ class FitConfig:
     keypoint_sigma: float = 100.0
     box_pixels: float = 512.0
     region_subset: int | None = 40
-    contact_tolerance: float = 0.03
+    contact_tolerance: float = 0.015
     facet_tolerance: float = 0.0
-    contact_regions: str = "subsets"
+    contact_regions: str = "full"
     contact_candidates: int = 8
     contact_refresh: int = 4
     penetration: bool = True
     penetration_radius: float = 0.05
     penetration_test: str = "normals"
-    penetration_unit: float = 30.0
+    penetration_unit: float = 25.0
     penetration_ramp: int = 40
     penetration_start: float = 0.3
     penetration_refresh: int = 8
@@ -147,7 +151,7 @@ class FitConfig:
     contact_limb_radius: float = 0.1
     best_tolerance: float = 1e-3
     best_deep_knee: float = 0.006
-    best_deep_scale: float = 0.02
+    best_deep_scale: float = 0.01
     threads: int | None = 1
 
     def best_key(self, criterion: float, deepest_outside: float) -> float:
