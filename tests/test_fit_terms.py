@@ -196,3 +196,13 @@ def test_region_contact_is_the_full_region_distance_and_follows_the_bodies(anny)
     assert (distances.detach().numpy() < want).all()
     distances.sum().backward()
     assert moved.grad[1, :, 0].sum() > 0  # descending it moves B (at +x) towards A
+
+
+@pytest.mark.parametrize("field, value", [("contact_regions", "ful"), ("penetration_test", "exact")])
+def test_an_unknown_fit_option_value_names_its_field(field, value):
+    from contactlab.fit.config import FitConfig
+
+    with pytest.raises(ContactLabError, match=f"{field} '{value}' is not one of") as caught:
+        FitConfig(**{field: value})
+    assert caught.value.field == field
+    assert FitConfig(**{field: FitConfig.CHOICES[field][-1]})  # the allowed values still build

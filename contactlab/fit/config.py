@@ -154,6 +154,15 @@ class FitConfig:
     best_deep_scale: float = 0.01
     threads: int | None = 1
 
+    CHOICES = {"contact_regions": ("full", "subsets"), "penetration_test": ("normals", "winding")}
+
+    def __post_init__(self) -> None:
+        for name, allowed in self.CHOICES.items():
+            if getattr(self, name) not in allowed:
+                from contactlab.errors import ContactLabError
+
+                raise ContactLabError(f"{name} {getattr(self, name)!r} is not one of {', '.join(allowed)}", field=name)
+
     def best_key(self, criterion: float, deepest_outside: float) -> float:
         """What the best iterate of the last stage minimises: the criterion, x (1 + the loss's deepest depth
         outside the annotated regions beyond ``best_deep_knee``, per ``best_deep_scale``)."""
