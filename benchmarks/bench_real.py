@@ -1,6 +1,7 @@
 """The fit on the real FlickrCI3D sample, as a user runs it; prints the issue-10 figures.
 
     python benchmarks/bench_real.py [--keypoints openpose,vitpose] [--noise-runs 5] [--synth 6] [--synth-detail]
+                                    [--synth-basins]
 
 For each keypoint set: a fresh project (``contactlab import`` of the
 signature with its images, then of the keypoints), ``contactlab fit
@@ -17,7 +18,10 @@ signature with its images, then of the keypoints), ``contactlab fit
 ``--noise-runs N``: N more fits with N(0, 0.5 px) keypoint noise (seeds
 1..N), the spread of the pooled PCC at 5 cm. ``--synth N``: N synthetic
 scenes fitted from their keypoints only: PCC at 5 cm and PA-MPJPE
-(``--synth-detail``: also per person, per kind and per COCO-17 joint).
+(``--synth-detail``: also per person, per kind and per COCO-17 joint;
+``--synth-basins``: also fits started from the truth, at the default rates
+and at 0.1x them, with every fit's criterion at one common evaluation:
+whether the search or the objective loses the accuracy).
 Needs ../shared/fixtures/flickrci3d-signatures-sample.
 """
 
@@ -216,9 +220,54 @@ def render_fit(project_dir: Path, model, item_name: str, out: Path) -> None:
     print(f"rendered {item_name} with {len(bodies)} fitted bodies to {out}")
 
 
-def bench_synth(count: int, model, scheme, detail: bool = False) -> None:
+def criterion_at(model, problem, params, regions) -> float:
+    """The fit's criterion (final weights, without the stage-2 pose anchor) of ``params`` on ``problem``:
+    one evaluation for fits that ended in different fitters."""
+    import dataclasses
+
+    from contactlab.fit.fitter import Fitter
+
+    fitter = Fitter(model, dataclasses.replace(problem, init_params=params), region_vertices=regions)
+    with torch.no_grad():
+        start = fitter.params
+        losses, _ = fitter.step_losses(model.forward(start).vertices, start)
+    return losses["criterion"]
+
+
+def basins(model, problem, truth, regions, fitted) -> str:
+    """Fits of ``problem`` started from ``truth`` at the default rates and at 0.1x them: their PA-MPJPE
+    and criteria beside the criterion of ``fitted`` (the default fit's parameters)."""
+    import dataclasses
+
+    from contactlab.fit.config import FitConfig
+    from contactlab.fit.fitter import Fitter
+
+    slow = FitConfig()
+    for stage in slow.stages:
+        stage.lr *= 0.1
+    parts = [f"criterion {criterion_at(model, problem, fitted, regions):.4f}"]
+    for label, config in (("from truth", None), ("from truth at 0.1x rates", slow)):
+        fitter = Fitter(model, dataclasses.replace(problem, init_params=truth), config, region_vertices=regions)
+        params = fitter.run().params
+        parts.append(f"{label}: PA-MPJPE {pair_pa(model, params, truth):5.1f} mm, criterion "
+                     f"{criterion_at(model, problem, params, regions):.4f}")
+    return "; ".join(parts)
+
+
+def pair_pa(model, params, truth) -> float:
+    """Mean over the two persons of their PA-MPJPE (mm, COCO-17 joints)."""
+    from contactlab.fit import metrics
+
+    with torch.no_grad():
+        joints = model.keypoints(model.forward(params).vertices, "coco17")
+        true_joints = model.keypoints(model.forward(truth).vertices, "coco17")
+    return float(np.mean([metrics.pa_mpjpe(joints[p], true_joints[p]) for p in range(2)]))
+
+
+def bench_synth(count: int, model, scheme, detail: bool = False, with_basins: bool = False) -> None:
     """``count`` synthetic scenes (kinds in turn, seeds 0..count-1) fitted from their keypoints as
-    ``contactlab fit`` does; with ``detail`` also PA-MPJPE per person, per kind and per COCO-17 joint."""
+    ``contactlab fit`` does; with ``detail`` also PA-MPJPE per person, per kind and per COCO-17 joint;
+    with ``with_basins`` also :func:`basins`."""
     from contactlab.body.keypoints import COCO17
     from contactlab.fit import metrics
     from contactlab.fit.fitter import fit_from_best_start
@@ -251,6 +300,8 @@ def bench_synth(count: int, model, scheme, detail: bool = False) -> None:
                  f"{result.params.transl[0, 2]:.2f} / {scene.params.transl[0, 2]:.2f}, "
                  f"{result.params.transl[1, 2]:.2f} / {scene.params.transl[1, 2]:.2f} m)" if detail else "")
               + f"  {result.iterations} steps {result.seconds:.1f} s")
+        if with_basins:
+            print("    " + basins(model, problem, scene.params, regions, result.params), flush=True)
     pooled = np.concatenate(all_distances)
     print(f"synthetic, {count} scenes from keypoints only: PCC@5 {100 * (pooled < 0.05).mean():.1f} % pooled, "
           f"PA-MPJPE {np.mean(pa):.1f} mm (load average {os.getloadavg()[0]:.1f})")
@@ -268,6 +319,9 @@ def main() -> None:
     parser.add_argument("--synth", type=int, default=6, metavar="N")
     parser.add_argument("--synth-detail", action="store_true",
                         help="print the synthetic PA-MPJPE per person, per kind and per COCO-17 joint")
+    parser.add_argument("--synth-basins", action="store_true",
+                        help="also fit each synthetic scene from its truth (default and 0.1x rates) and print "
+                             "every fit's criterion")
     parser.add_argument("--render", metavar="ITEM:PNG", help="also render the first keypoint set's fit of ITEM over its photo")
     args = parser.parse_args()
     if not SAMPLE.is_dir():
@@ -285,7 +339,7 @@ def main() -> None:
     for n, keypoints in enumerate(k for k in args.keypoints.split(",") if k):
         bench_real(keypoints, args.noise_runs, model, scheme, render if n == 0 else None)
     if args.synth:
-        bench_synth(args.synth, model, scheme, args.synth_detail)
+        bench_synth(args.synth, model, scheme, args.synth_detail, args.synth_basins)
 
 
 if __name__ == "__main__":

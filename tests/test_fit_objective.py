@@ -242,3 +242,28 @@ def test_surface_overlap_depths_use_the_full_mesh_normals_of_the_nearest_vertice
         expected, expected_count = expected + excess.sum(), expected_count + int((excess > 0).sum())
     assert expected_count > 0 and abs(count - expected_count) <= 1  # a vertex at 0 excess may round either way
     assert torch.allclose(value, expected, rtol=1e-4)
+
+
+def test_the_pose_prior_ramp_weighs_the_prior_more_at_first_and_not_after(anny):
+    """FitConfig.pose_prior_start x the prior's weight at step 0, falling to 1 x at pose_prior_ramp steps;
+    the best iterate is not taken while the ramp runs."""
+    import dataclasses
+
+    from fit_scene import make_scene, perturbed_problem, short_config, stand_in_regions
+
+    from contactlab.fit.fitter import Fitter
+
+    regions, vertex_region = stand_in_regions(anny)
+    problem = perturbed_problem(make_scene(anny, regions, vertex_region, seed=1), anny, seed=2)
+    base = dataclasses.replace(short_config(3, 3), penetration_ramp=0)
+    totals = {}
+    for start in (1.0, 50.0):
+        fitter = Fitter(anny, problem, dataclasses.replace(base, pose_prior_start=start, pose_prior_ramp=4),
+                        region_vertices=regions)
+        fitter.run()
+        totals[start] = [(h["total"], h["pose_prior"], h["criterion"]) for h in fitter.history]
+    weight = base.stages[0].weights["pose_prior"]
+    (total_1, prior_1, _), (total_50, prior_50, _) = totals[1.0][0], totals[50.0][0]
+    assert prior_1 == pytest.approx(prior_50) and prior_1 > 0
+    assert total_50 - total_1 == pytest.approx(49.0 * weight * prior_1, rel=1e-4)
+    assert fitter._prior_ramp() == 1.0 and fitter.final_criterion in [c for _, _, c in totals[50.0][4:]]

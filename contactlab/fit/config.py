@@ -105,6 +105,11 @@ class FitConfig:
             (:func:`contactlab.fit.terms.soft_excess`; 0: linear, the default).
         penetration_ramp: steps over which the penetration weight grows
             from ``penetration_start`` x to its full value.
+        pose_prior_start, pose_prior_ramp: the pose prior's weight starts at
+            ``pose_prior_start`` x and falls geometrically to its value over
+            ``pose_prior_ramp`` steps (SMPLify's annealed prior; 0 steps: off,
+            the default: it did not keep the real sample's figures,
+            docs/fitting.md, ninth pass).
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.
@@ -144,6 +149,8 @@ class FitConfig:
     penetration_ramp: int = 40
     penetration_start: float = 0.3
     penetration_refresh: int = 8
+    pose_prior_start: float = 1.0
+    pose_prior_ramp: int = 0
     penetration_soft: float = 0.0
     contact_allowance: float = 0.01
     clearance: float = 0.002

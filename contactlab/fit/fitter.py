@@ -179,7 +179,7 @@ class Fitter:
     def _finish_step(self, vertices: torch.Tensor, params: BodyParams, losses: dict[str, float]) -> ProgressEvent:
         """After the backward of this step's total: best iterate, Adam step, stage bookkeeping, the event."""
         snapshot = params.detach()  # the parameters these vertices and losses belong to
-        ramp_done = self._penetration_ramp() >= 1.0
+        ramp_done = self._penetration_ramp() >= 1.0 and self._prior_ramp() <= 1.0
         if ramp_done:
             self._keep_best(snapshot, losses)
         self._set_learning_rates(self.config.stages[self._stage_index])  # the stage's decay at this step
@@ -400,8 +400,8 @@ class Fitter:
 
     def _losses(self, vertices: torch.Tensor, params: BodyParams, stage: StageConfig) -> tuple[dict[str, float], torch.Tensor]:
         values = self._term_values(vertices, params)
-        ramp = self._penetration_ramp()
-        total = sum(self._weights[name] * value * (ramp if name == "penetration" else 1.0) for name, value in values.items())
+        ramps = {"penetration": self._penetration_ramp(), "pose_prior": self._prior_ramp()}
+        total = sum(self._weights[name] * value * ramps.get(name, 1.0) for name, value in values.items())
         losses = {name: float(value.detach()) for name, value in values.items()}
         losses["total"] = float(total.detach())
         # the criterion of the best iterate, of convergence and of the choice of start: the final weights
@@ -419,6 +419,13 @@ class Fitter:
         if cfg.penetration_ramp <= 0 or self.iteration >= cfg.penetration_ramp:
             return 1.0
         return float(cfg.penetration_start ** (1.0 - self.iteration / cfg.penetration_ramp))
+
+    def _prior_ramp(self) -> float:
+        """Multiplier of the pose-prior weight: falls geometrically from ``pose_prior_start`` to 1."""
+        cfg = self.config
+        if cfg.pose_prior_ramp <= 0 or self.iteration >= cfg.pose_prior_ramp:
+            return 1.0
+        return float(cfg.pose_prior_start ** (1.0 - self.iteration / cfg.pose_prior_ramp))
 
     def _keep_best(self, params: BodyParams, losses: dict[str, float]) -> None:
         """Remember the best iterate of the last stage by the final weights and the deepest overlap (best_key)."""
