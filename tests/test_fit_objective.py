@@ -244,9 +244,9 @@ def test_surface_overlap_depths_use_the_full_mesh_normals_of_the_nearest_vertice
     assert torch.allclose(value, expected, rtol=1e-4)
 
 
-def test_the_pose_prior_ramp_weighs_the_prior_more_at_first_and_not_after(anny):
-    """FitConfig.pose_prior_start x the prior's weight at step 0, falling to 1 x at pose_prior_ramp steps;
-    the best iterate is not taken while the ramp runs."""
+def test_the_pose_prior_ramp_weighs_the_prior_more_at_first_on_a_cold_start_only(anny):
+    """FitConfig.pose_prior_start x the prior's weight at a cold start's step 0, falling geometrically to 1 x at
+    pose_prior_ramp steps (the best iterate is not taken while it runs); a warm start has no ramp."""
     import dataclasses
 
     from fit_scene import make_scene, perturbed_problem, short_config, stand_in_regions
@@ -255,15 +255,21 @@ def test_the_pose_prior_ramp_weighs_the_prior_more_at_first_and_not_after(anny):
 
     regions, vertex_region = stand_in_regions(anny)
     problem = perturbed_problem(make_scene(anny, regions, vertex_region, seed=1), anny, seed=2)
-    base = dataclasses.replace(short_config(3, 3), penetration_ramp=0)
-    totals = {}
-    for start in (1.0, 50.0):
-        fitter = Fitter(anny, problem, dataclasses.replace(base, pose_prior_start=start, pose_prior_ramp=4),
-                        region_vertices=regions)
-        fitter.run()
-        totals[start] = [(h["total"], h["pose_prior"], h["criterion"]) for h in fitter.history]
+    base = dataclasses.replace(short_config(4, 3), penetration_ramp=0)
     weight = base.stages[0].weights["pose_prior"]
-    (total_1, prior_1, _), (total_50, prior_50, _) = totals[1.0][0], totals[50.0][0]
-    assert prior_1 == pytest.approx(prior_50) and prior_1 > 0
-    assert total_50 - total_1 == pytest.approx(49.0 * weight * prior_1, rel=1e-4)
-    assert fitter._prior_ramp() == 1.0 and fitter.final_criterion in [c for _, _, c in totals[50.0][4:]]
+    firsts = {}
+    for warm in (False, True):
+        for start in (1.0, 50.0):
+            config = dataclasses.replace(base, pose_prior_start=start, pose_prior_ramp=4)
+            started = problem if warm else dataclasses.replace(problem, init_params=None)  # None: from the keypoints
+            fitter = Fitter(anny, started, config, region_vertices=regions)
+            fitter.run()
+            firsts[warm, start] = fitter.history[1]  # step 0 is at rest (no prior); both make the same first step
+            if not warm and start == 50.0:
+                assert fitter._prior_ramp() == 1.0
+                assert fitter.final_criterion in [h["criterion"] for h in fitter.history[4:]]
+    cold_1, cold_50 = firsts[False, 1.0], firsts[False, 50.0]
+    assert cold_1["pose_prior"] == pytest.approx(cold_50["pose_prior"]) and cold_1["pose_prior"] > 0
+    ramp = 50.0 ** (1.0 - 1 / 4)  # at step 1 of 4
+    assert cold_50["total"] - cold_1["total"] == pytest.approx((ramp - 1.0) * weight * cold_1["pose_prior"], rel=1e-3)
+    assert firsts[True, 50.0]["total"] == pytest.approx(firsts[True, 1.0]["total"])

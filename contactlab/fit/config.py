@@ -10,7 +10,9 @@ steps; one Adam optimizer runs through both stages (the stage change only
 freezes the shape and lowers the learning rate); contact is measured on
 the full regions (not 40-vertex subsets) and summed over the
 correspondences beyond a 1.5 cm tolerance; limb keypoints near an annotated
-contact weigh half; the fit returns its best iterate by the final weights.
+contact weigh half; from keypoints alone the pose prior starts 150x heavier
+and falls to its weight over 60 steps; the fit returns its best iterate by
+the final weights.
 Global orientation is optimised in both stages, learning rates are 0.03 /
 0.01 instead of 0.01 / 0.001.
 """
@@ -105,11 +107,12 @@ class FitConfig:
             (:func:`contactlab.fit.terms.soft_excess`; 0: linear, the default).
         penetration_ramp: steps over which the penetration weight grows
             from ``penetration_start`` x to its full value.
-        pose_prior_start, pose_prior_ramp: the pose prior's weight starts at
-            ``pose_prior_start`` x and falls geometrically to its value over
-            ``pose_prior_ramp`` steps (SMPLify's annealed prior; 0 steps: off,
-            the default: it did not keep the real sample's figures,
-            docs/fitting.md, ninth pass).
+        pose_prior_start, pose_prior_ramp: on a cold start (no ``init_params``,
+            no warm start) the pose prior's weight starts at ``pose_prior_start``
+            x and falls geometrically to its value over ``pose_prior_ramp``
+            steps (at most the first stage's; 0: off), as SMPLify anneals its prior: the limbs move first
+            where the keypoints see them, and the fit ends in lower minima of
+            the same criterion (docs/fitting.md, ninth pass).
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.
@@ -149,8 +152,8 @@ class FitConfig:
     penetration_ramp: int = 40
     penetration_start: float = 0.3
     penetration_refresh: int = 8
-    pose_prior_start: float = 1.0
-    pose_prior_ramp: int = 0
+    pose_prior_start: float = 150.0
+    pose_prior_ramp: int = 60
     penetration_soft: float = 0.0
     contact_allowance: float = 0.01
     clearance: float = 0.002

@@ -290,6 +290,7 @@ class Fitter:
         self.problem = problem
         torch.manual_seed(problem.seed)
         start = problem.init_params or warm
+        self._cold = start is None  # a start from the keypoints alone (the pose prior's ramp runs only then)
         if start is None:
             start = initial_params(self.model, list(problem.keypoints), problem.layouts, problem.camera,
                                    tuple(problem.flip_facing), tuple(map(tuple, problem.depth_order)))
@@ -421,11 +422,13 @@ class Fitter:
         return float(cfg.penetration_start ** (1.0 - self.iteration / cfg.penetration_ramp))
 
     def _prior_ramp(self) -> float:
-        """Multiplier of the pose-prior weight: falls geometrically from ``pose_prior_start`` to 1."""
+        """Multiplier of the pose-prior weight: falls geometrically from ``pose_prior_start`` to 1 on a cold
+        start; 1 on a warm one (a fitted pose is not pulled back to rest by a re-fit)."""
         cfg = self.config
-        if cfg.pose_prior_ramp <= 0 or self.iteration >= cfg.pose_prior_ramp:
+        steps = min(cfg.pose_prior_ramp, cfg.stages[0].max_steps)  # within the first stage, however short
+        if not self._cold or steps <= 0 or self.iteration >= steps:
             return 1.0
-        return float(cfg.pose_prior_start ** (1.0 - self.iteration / cfg.pose_prior_ramp))
+        return float(cfg.pose_prior_start ** (1.0 - self.iteration / steps))
 
     def _keep_best(self, params: BodyParams, losses: dict[str, float]) -> None:
         """Remember the best iterate of the last stage by the final weights and the deepest overlap (best_key)."""
