@@ -10,9 +10,7 @@ steps; one Adam optimizer runs through both stages (the stage change only
 freezes the shape and lowers the learning rate); contact is measured on
 the full regions (not 40-vertex subsets) and summed over the
 correspondences beyond a 1.5 cm tolerance; limb keypoints near an annotated
-contact weigh half; from keypoints alone the pose prior starts 150x heavier
-and falls to its weight over 60 steps; the fit returns its best iterate by
-the final weights.
+contact weigh half; the fit returns its best iterate by the final weights.
 Global orientation is optimised in both stages, learning rates are 0.03 /
 0.01 instead of 0.01 / 0.001.
 """
@@ -110,9 +108,11 @@ class FitConfig:
         pose_prior_start, pose_prior_ramp: on a cold start (no ``init_params``,
             no warm start) the pose prior's weight starts at ``pose_prior_start``
             x and falls geometrically to its value over ``pose_prior_ramp``
-            steps (at most the first stage's; 0: off), as SMPLify anneals its prior: the limbs move first
-            where the keypoints see them, and the fit ends in lower minima of
-            the same criterion (docs/fitting.md, ninth pass).
+            steps (at most the first stage's; 0: off, the default), as SMPLify
+            anneals its prior. 150x over 60 steps met every real target and
+            took the synthetic PA-MPJPE from 52.1 to 48.0 mm, but moved the
+            24-frame video fit's first frame to another minimum (PCC@5 90 %,
+            docs/fitting.md, ninth pass).
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.
@@ -153,7 +153,7 @@ class FitConfig:
     penetration_start: float = 0.3
     penetration_refresh: int = 8
     pose_prior_start: float = 150.0
-    pose_prior_ramp: int = 60
+    pose_prior_ramp: int = 0
     penetration_soft: float = 0.0
     contact_allowance: float = 0.01
     clearance: float = 0.002
