@@ -165,7 +165,74 @@ def test_a_second_look_stops_the_starts_still_behind_then(anny):
     starts = len(plausible_starts(anny, problem))
     assert starts >= 2
     events = []
-    fit_from_best_start(anny, problem, short_config(10, 6), region_vertices=regions, callback=events.append,
-                        pruning=StartPruning(after=4, since=0, margin=1e9, again=8, again_margin=0.0))
+    config = dataclasses.replace(short_config(10, 6), limb_starts=False)  # the rest starts only
+    fit_from_best_start(anny, problem, config, region_vertices=regions, callback=events.append,
+                        pruning=StartPruning(after=4, since=0, margin=1e9, again=8, again_margin=0.0, twins=None))
     steps = {s: max(e.iteration for e in events if e.start == s) for s in {e.start for e in events}}
     assert sorted(steps.values()) == [8] * (starts - 1) + [16]
+
+
+def test_a_limb_start_points_the_seen_limb_segments_along_their_keypoints(anny):
+    """FitProblem.limb_start: the start's projected upper and lower limb segments run along the keypoints'
+    2D segments; a segment whose keypoint is not seen stays at rest; without it every limb is at rest."""
+    from contactlab.body.keypoints import BODY25
+    from contactlab.fit.init import initial_params
+
+    scene, _ = _scene(anny)
+    names = anny.pose_joint_names
+    posed = scene.truth.detach()
+    posed.body_pose[:, names.index("lowerarm01.L"), 0] = -1.2  # elbows bent, knees bent, an arm raised
+    posed.body_pose[:, names.index("lowerleg01.R"), 0] = 1.0
+    posed.body_pose[:, names.index("upperarm01.R"), 1] = 0.8
+    with torch.no_grad():
+        pixels = scene.camera.project(anny.keypoints(anny.forward(posed).vertices, "body25")).numpy()
+    keypoints = [np.concatenate([pixels[p], np.ones((len(pixels[p]), 1))], 1) for p in range(2)]
+    keypoints[1][BODY25.index("right_wrist"), 2] = 0.0  # person 1's right forearm unseen
+    rest = initial_params(anny, keypoints, ["body25"] * 2, scene.camera)
+    limbs = initial_params(anny, keypoints, ["body25"] * 2, scene.camera, limbs=True)
+    assert float(rest.body_pose.abs().max()) == 0.0
+    assert float(limbs.body_pose[1, names.index("lowerarm01.R")].abs().max()) == 0.0
+    assert float(limbs.body_pose[1, names.index("upperarm01.R")].abs().max()) > 0.0
+    with torch.no_grad():
+        heads = [anny.forward(p).joints for p in (rest, limbs)]  # bone heads in the camera frame
+    labels = list(anny.bone_labels)
+    rest_cosines = []
+    for bone, end, start_kp, end_kp in (("upperarm01.L", "lowerarm01.L", "left_shoulder", "left_elbow"),
+                                        ("lowerarm01.L", "wrist.L", "left_elbow", "left_wrist"),
+                                        ("upperarm01.R", "lowerarm01.R", "right_shoulder", "right_elbow"),
+                                        ("upperleg01.L", "lowerleg01.L", "left_hip", "left_knee"),
+                                        ("lowerleg01.R", "foot.R", "right_knee", "right_ankle")):
+        for p in range(2):
+            target = keypoints[p][BODY25.index(end_kp), :2] - keypoints[p][BODY25.index(start_kp), :2]
+            # the segment's direction facing the camera (x, y), which the start turns along the 2D segment
+            at_rest, turned = (np.asarray(h[p, labels.index(end), :2] - h[p, labels.index(bone), :2]) for h in heads)
+            cos = lambda u: float(u @ target / (np.linalg.norm(u) * np.linalg.norm(target)))
+            assert cos(turned) > 0.95, (bone, p)  # within ~18 degrees: bone heads are not the keypoints
+            rest_cosines.append(cos(at_rest))
+    assert min(rest_cosines) < 0.9  # some segment of the scene is far from its rest direction
+
+
+def test_each_depth_order_start_is_tried_with_its_limbs_at_rest_and_along_the_keypoints(anny):
+    """FitConfig.limb_starts doubles a pair's depth-order starts (FitProblem.limb_start); at
+    StartPruning.twins, of two starts differing only in their limbs the one scoring higher stops."""
+    from contactlab.fit.fitter import _better_twins, advance_together, group_starts, plausible_starts
+    from contactlab.fit.problem import FitProblem
+    from fit_scene import short_config
+
+    scene, regions = _scene(anny)
+    problem = FitProblem(keypoints=scene.keypoints, camera=scene.camera, region_pairs=scene.region_pairs,
+                         facet_pairs=scene.facet_pairs)
+    orders = [s for s in plausible_starts(anny, problem) if not s[0]]
+    fitters = group_starts(anny, problem, short_config(4, 2), regions)
+    limb = [f for f in fitters if f.problem.limb_start]
+    assert len(limb) == len(orders) > 0
+    assert len(group_starts(anny, problem, dataclasses.replace(short_config(4, 2), limb_starts=False), regions)) \
+        == len(fitters) - len(limb)
+    assert len(group_starts(anny, dataclasses.replace(problem, init_params=scene.truth), short_config(4, 2), regions)) == 1
+    advance_together(fitters, 3)
+    kept = _better_twins(fitters, 0)
+    assert len(kept) == len(fitters) - len(limb)
+    for fitter in limb:
+        twin = next(f for f in fitters if not f.problem.limb_start and f.problem.depth_order == fitter.problem.depth_order)
+        better = fitter if fitter.lowest_criterion(0) < twin.lowest_criterion(0) else twin
+        assert better in kept and ({fitter, twin} - {better}).isdisjoint(kept)

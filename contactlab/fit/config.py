@@ -113,6 +113,9 @@ class FitConfig:
             took the synthetic PA-MPJPE from 52.1 to 48.0 mm, but moved the
             24-frame video fit's first frame to another minimum (PCC@5 90 %,
             docs/fitting.md, ninth pass).
+        limb_starts: each plausible start of ``fit.fitter.fit_from_best_start``
+            is tried twice, with the limbs at rest and along their keypoints
+            (``FitProblem.limb_start``); the choice of start decides.
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.
@@ -154,6 +157,7 @@ class FitConfig:
     penetration_refresh: int = 8
     pose_prior_start: float = 150.0
     pose_prior_ramp: int = 0
+    limb_starts: bool = True
     penetration_soft: float = 0.0
     contact_allowance: float = 0.01
     clearance: float = 0.002

@@ -293,7 +293,8 @@ class Fitter:
         self._cold = start is None  # a start from the keypoints alone (the pose prior's ramp runs only then)
         if start is None:
             start = initial_params(self.model, list(problem.keypoints), problem.layouts, problem.camera,
-                                   tuple(problem.flip_facing), tuple(map(tuple, problem.depth_order)))
+                                   tuple(problem.flip_facing), tuple(map(tuple, problem.depth_order)),
+                                   problem.limb_start)
         start = start.to(device=self.model.device, dtype=self.model.dtype).detach()
         self._init_pose = start.body_pose.clone()
         self._tensors = {name: getattr(start, name).clone().requires_grad_(True) for name in FIELDS}
@@ -612,6 +613,9 @@ class StartPruning:
     # still far behind then stop too (docs/fitting.md, eighth pass (starts)).
     again: int | None = None
     again_margin: float = 0.3
+    # At step ``twins`` (None: never) of two starts differing only in their limbs (FitConfig.limb_starts) the one
+    # of higher score stops: the limb starts cost no more than a quarter more (docs/fitting.md, ninth pass).
+    twins: int | None = 40
 
 
 PRUNING = StartPruning()
@@ -669,11 +673,18 @@ def _fit_group(model, problem: FitProblem, config, trial_steps, region_vertices,
 
 
 def group_starts(model, problem: FitProblem, config: FitConfig | None, region_vertices=None) -> list["Fitter"]:
-    """A fitter for each of the group's :func:`plausible_starts` (a start identical to one listed: once)."""
+    """A fitter for each of the group's :func:`plausible_starts` with the limbs at rest; for a group of two
+    persons without ``init_params`` (with ``FitConfig.limb_starts``) also each depth-order start with the
+    limbs along their keypoints (``FitProblem.limb_start``; a larger group already has up to
+    :data:`MAX_STARTS` starts, and twins of its batch cost the most). A start identical to one listed: once."""
+    starts = plausible_starts(model, problem)
+    variants = [(flip, order, False) for flip, order in starts]
+    if (config or FitConfig()).limb_starts and problem.init_params is None and problem.num_people == 2:
+        variants += [(flip, order, True) for flip, order in starts if not flip]
     fitters: list[Fitter] = []
-    for flip, order in plausible_starts(model, problem):
-        fitter = Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order), config,
-                        region_vertices=region_vertices)
+    for flip, order, limb_start in variants:
+        fitter = Fitter(model, dataclasses.replace(problem, flip_facing=flip, depth_order=order,
+                                                   limb_start=limb_start), config, region_vertices=region_vertices)
         region_vertices = fitter._region_vertices
         if not any(_same_start(fitter, other) for other in fitters):
             fitters.append(fitter)
@@ -699,11 +710,24 @@ def chosen_start(model, fitters: Sequence["Fitter"]) -> "Fitter":
 def _pruned(fitters: list["Fitter"], pruning: StartPruning, callback: ProgressCallback | None) -> list["Fitter"]:
     """The starts still close to the best after ``pruning.after`` steps each (see :class:`StartPruning`);
     the others leave the batch."""
+    if pruning.twins is not None and any(f.problem.limb_start for f in fitters):
+        advance_together(fitters, pruning.twins, callback)
+        fitters = _better_twins(fitters, pruning.since)
     looks = [(pruning.after, pruning.margin)] + ([(pruning.again, pruning.again_margin)] if pruning.again else [])
     for after, margin in looks:
         advance_together(fitters, after, callback)
         fitters = [fitters[n] for n in start_survivors([f.lowest_criterion(pruning.since) for f in fitters], margin)]
     return fitters
+
+
+def _better_twins(fitters: list["Fitter"], since: int) -> list["Fitter"]:
+    """Of the starts that differ only in their limbs (``FitProblem.limb_start``), the one scoring lower."""
+    best: dict = {}
+    for fitter in fitters:
+        key = (tuple(fitter.problem.flip_facing), tuple(map(tuple, fitter.problem.depth_order)))
+        if key not in best or fitter.lowest_criterion(since) < best[key].lowest_criterion(since):
+            best[key] = fitter
+    return [f for f in fitters if f in best.values()]
 
 
 def advance_together(fitters: Sequence["Fitter"], until: int | None = None,

@@ -3,7 +3,11 @@
 Depth comes from body size and focal length (the 2D torso and shoulder
 lengths against the neutral body's), facing from the left-right order of
 shoulders and hips (and the nose's side when the body is turned), the
-position from the torso keypoints. Pose stays at rest, shape at the average.
+position from the torso keypoints. Pose stays at rest, shape at the average,
+except in a limb start (``limbs``): there each seen upper and lower limb
+segment is turned along its 2D segment, foreshortened by how much shorter
+than the rest segment it is seen, towards the depth of the smaller turn (the
+one the pose prior prefers; the keypoints leave it open).
 """
 
 from __future__ import annotations
@@ -80,14 +84,17 @@ DEPTH_ORDER_MAX_GAP = 1.0
 
 
 def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camera: Camera,
-                   flip_facing: tuple[int, ...] = (), depth_order: tuple[tuple[int, int], ...] = ()) -> BodyParams:
+                   flip_facing: tuple[int, ...] = (), depth_order: tuple[tuple[int, int], ...] = (),
+                   limbs: bool = False) -> BodyParams:
     """Start parameters for each person from its (K, 3) keypoints (pixels + confidence).
 
     ``flip_facing`` turns the listed persons by 180 degrees from the guess;
     each ``(front, back)`` of ``depth_order`` puts ``front`` at least
     :data:`DEPTH_ORDER_GAP` and ``back`` at most :data:`DEPTH_ORDER_MAX_GAP`
     behind ``front`` (the annotator's hints, and the starts of ``fit.fitter``:
-    every pair in contact with either in front).
+    every pair in contact with either in front). ``limbs``: the seen limbs
+    start along their keypoints (:class:`LimbRig`; models without Anny's limb
+    bones keep them at rest).
     """
     params = model.neutral_params(len(keypoints))
     with torch.no_grad():
@@ -97,13 +104,88 @@ def initial_params(model, keypoints: list[np.ndarray], layouts: list[str], camer
     body25 = [to_body25(np.asarray(raw, dtype=np.float64), layout) for raw, layout in zip(keypoints, layouts)]
     guesses = [_depth(kp, torso_3d, widths_3d, focal) for kp in body25]
     depths = _ordered([g[0] for g in guesses], depth_order)
+    rig = LimbRig.of(model) if limbs else None
     for person, kp in enumerate(body25):
         yaw = _facing_yaw(kp, guesses[person][1]) + (math.pi if person in flip_facing else 0.0)
         orient = orientation_from_yaw(yaw)
         rotated = rest @ roma.rotvec_to_rotmat(orient).numpy().T
         params.global_orient[person] = orient.to(params.global_orient.dtype)
         params.transl[person] = torch.as_tensor(_translation(kp, rotated, depths[person], camera), dtype=params.transl.dtype)
+        if rig is not None:
+            pose = rig.pose(kp, orient, focal / depths[person])
+            params.body_pose[person] = torch.as_tensor(pose, dtype=params.body_pose.dtype)
     return params
+
+
+LIMB_CONFIDENCE = 0.3  # both keypoints of a segment at least this sure, or the segment stays at rest
+# (bone, its segment's end bone, BODY_25 keypoints at the segment's ends), upper segments before lower
+_LIMBS = [("upperarm01", "lowerarm01", "shoulder", "elbow"), ("lowerarm01", "wrist", "elbow", "wrist"),
+          ("upperleg01", "lowerleg01", "hip", "knee"), ("lowerleg01", "foot", "knee", "ankle")]
+_PARENT_SEGMENT = {"lowerarm01": "upperarm01", "lowerleg01": "upperleg01"}  # the posed bone above each lower one
+
+
+class LimbRig:
+    """Rest directions of a body model's limb segments (Anny's bones), to point them along 2D keypoints."""
+
+    def __init__(self, model) -> None:
+        from contactlab.fit.priors import joint_limits
+
+        self.names = list(model.pose_joint_names)
+        with torch.no_grad():
+            joints = model.forward(model.neutral_params(1)).joints[0].double().cpu()
+        self.to_world = model._to_world.double().cpu()
+        own = (joints @ self.to_world).numpy()  # bone heads in the model's own (Anny) frame
+        labels = list(model.bone_labels)
+        self.rest = {(bone, side): own[labels.index(end + side)] - own[labels.index(bone + side)]
+                     for bone, end, _, _ in _LIMBS for side in (".L", ".R")}
+        self.low, self.high = joint_limits(self.names)
+
+    @classmethod
+    def of(cls, model) -> "LimbRig | None":
+        """The rig of ``model`` (built once per model), or None when it lacks Anny's limb bones."""
+        labels = set(getattr(model, "bone_labels", ()))
+        needed = {b + side for bone, end, _, _ in _LIMBS for b in (bone, end) for side in (".L", ".R")}
+        if not needed <= labels or not hasattr(model, "_to_world"):
+            return None
+        if getattr(model, "_limb_rig", None) is None:
+            model._limb_rig = cls(model)
+        return model._limb_rig
+
+    def pose(self, kp: np.ndarray, orient: torch.Tensor, pixels_per_m: float) -> np.ndarray:
+        """(J, 3) rest pose with each seen limb segment of (25, 3) keypoints ``kp`` turned along its 2D
+        segment (see module docstring); ``pixels_per_m``: the image scale at the person's depth."""
+        pose = np.zeros((len(self.names), 3))
+        to_camera = (roma.rotvec_to_rotmat(orient.double()) @ self.to_world).numpy()  # model frame -> camera
+        for side, prefix in ((".L", "left_"), (".R", "right_")):
+            for bone, _, start, end in _LIMBS:
+                a, b = kp[_I[prefix + start]], kp[_I[prefix + end]]
+                step = b[:2] - a[:2]
+                if min(a[2], b[2]) < LIMB_CONFIDENCE or np.linalg.norm(step) < 1.0:
+                    continue
+                above = _PARENT_SEGMENT.get(bone)
+                parent = _rotation(pose[self.names.index(above + side)]) if above else np.eye(3)
+                rest = self.rest[bone, side]
+                seen = min(1.0, float(np.linalg.norm(step)) / (pixels_per_m * float(np.linalg.norm(rest))))
+                flat = np.array([step[0], step[1], 0.0]) / np.linalg.norm(step) * seen
+                depth = math.sqrt(max(0.0, 1.0 - seen**2))
+                j = self.names.index(bone + side)
+                turns = [np.clip(_rotvec_between(rest, parent.T @ to_camera.T @ (flat + [0.0, 0.0, sign * depth])),
+                                 self.low[j], self.high[j]) for sign in (1.0, -1.0)]
+                pose[j] = min(turns, key=lambda t: float(np.linalg.norm(t)))
+        return pose
+
+
+def _rotation(rotvec: np.ndarray) -> np.ndarray:
+    return roma.rotvec_to_rotmat(torch.as_tensor(rotvec, dtype=torch.float64)).numpy()
+
+
+def _rotvec_between(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Axis-angle of the smallest rotation taking direction ``source`` onto ``target`` (zero if parallel or
+    opposite: the fit decides)."""
+    a, b = source / np.linalg.norm(source), target / np.linalg.norm(target)
+    axis = np.cross(a, b)
+    sin, cos = float(np.linalg.norm(axis)), float(np.dot(a, b))
+    return np.zeros(3) if sin < 1e-9 else axis / sin * math.atan2(sin, cos)
 
 
 AMBIGUOUS_WIDTH = 0.6  # shoulders narrower than this share of a frontal view: facing is a guess

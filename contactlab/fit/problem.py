@@ -53,6 +53,8 @@ class FitProblem:
             by 180 degrees (the annotator's hint).
         depth_order: (front, back) person indices: the first is nearer the
             camera (the annotator's hint; else the keypoints decide).
+        limb_start: start (without ``init_params``) with the seen limbs along
+            their keypoints rather than at rest (one of ``fit.fitter``'s starts).
     """
 
     keypoints: Sequence[np.ndarray]
@@ -69,6 +71,7 @@ class FitProblem:
     facet_people: np.ndarray | Sequence | None = None
     flip_facing: tuple[int, ...] = ()
     depth_order: tuple[tuple[int, int], ...] = ()
+    limb_start: bool = False
 
     @property
     def num_people(self) -> int:
