@@ -113,9 +113,11 @@ class FitConfig:
             took the synthetic PA-MPJPE from 52.1 to 48.0 mm, but moved the
             24-frame video fit's first frame to another minimum (PCC@5 90 %,
             docs/fitting.md, ninth pass).
-        limb_starts: each plausible start of ``fit.fitter.fit_from_best_start``
-            is tried twice, with the limbs at rest and along their keypoints
-            (``FitProblem.limb_start``); the choice of start decides.
+        limb_starts: in a group of two persons, each depth-order start of
+            ``fit.fitter.fit_from_best_start`` is tried twice, with the limbs
+            at rest and along their keypoints (``FitProblem.limb_start``); the
+            worse twin stops at ``StartPruning.twins``, then the choice of
+            start decides (docs/fitting.md, ninth pass).
         contact_allowance: overlap (m) allowed without cost to the vertices of
             the annotated contact regions (soft tissue); elsewhere surfaces
             are kept ``clearance`` (m) apart.

@@ -614,7 +614,7 @@ class StartPruning:
     again: int | None = None
     again_margin: float = 0.3
     # At step ``twins`` (None: never) of two starts differing only in their limbs (FitConfig.limb_starts) the one
-    # of higher score stops: the limb starts cost no more than a quarter more (docs/fitting.md, ninth pass).
+    # of higher score stops: with it the limb starts cost 10-15 % more CPU, not 80 % (docs/fitting.md, ninth pass).
     twins: int | None = 40
 
 

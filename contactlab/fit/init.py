@@ -133,7 +133,7 @@ class LimbRig:
         self.names = list(model.pose_joint_names)
         with torch.no_grad():
             joints = model.forward(model.neutral_params(1)).joints[0].double().cpu()
-        self.to_world = model._to_world.double().cpu()
+        self.to_world = model._to_world.double().cpu()  # the model frame -> world (AnnyBody's; LimbRig.of checks)
         own = (joints @ self.to_world).numpy()  # bone heads in the model's own (Anny) frame
         labels = list(model.bone_labels)
         self.rest = {(bone, side): own[labels.index(end + side)] - own[labels.index(bone + side)]
