@@ -112,7 +112,7 @@ def test_pruning_drops_a_start_far_behind_and_keeps_the_start_a_full_run_chooses
     from fit_scene import short_config
 
     problem, regions = _scene_problem(anny)
-    config, after = short_config(10, 6), 8
+    config, after = dataclasses.replace(short_config(10, 6), limb_starts=False), 8  # the rest starts only
     starts = plausible_starts(anny, problem)
     assert len(starts) >= 2
     fitters = [Fitter(anny, dataclasses.replace(problem, flip_facing=f, depth_order=o), config, region_vertices=regions)
@@ -205,7 +205,7 @@ def test_a_pruned_start_leaves_the_batch(anny):
     from fit_scene import short_config
 
     problem, regions = _scene_problem(anny)
-    config, after = short_config(10, 6), 8
+    config, after = dataclasses.replace(short_config(10, 6), limb_starts=False), 8  # the rest starts only
     body = _CountingBody(anny)
     starts = len(plausible_starts(anny, problem))
     events = []
