@@ -249,13 +249,14 @@ def basins(model, problem, truth, regions, fitted) -> str:
     for label, config in (("from truth", None), ("from truth at 0.1x rates", slow)):
         fitter = Fitter(model, dataclasses.replace(problem, init_params=truth), config, region_vertices=regions)
         params = fitter.run().params
-        parts.append(f"{label}: PA-MPJPE {pair_pa(model, params, truth):5.1f} mm, criterion "
+        parts.append(f"{label}: PA-MPJPE {mean_person_pa(model, params, truth):5.1f} mm, criterion "
                      f"{criterion_at(model, problem, params, regions):.4f}")
     return "; ".join(parts)
 
 
-def pair_pa(model, params, truth) -> float:
-    """Mean over the two persons of their PA-MPJPE (mm, COCO-17 joints)."""
+def mean_person_pa(model, params, truth) -> float:
+    """Mean over the two persons of their own PA-MPJPE (mm, COCO-17 joints; not metrics.pair_pa_mpjpe, one
+    alignment of both)."""
     from contactlab.fit import metrics
 
     with torch.no_grad():
